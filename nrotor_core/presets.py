@@ -1,0 +1,283 @@
+"""YAML presets: loading, validation with field paths and line numbers, and writing.
+
+Format version 1 (documented in ``presets/README.md``)::
+
+    name: Crazyflie 2.1 (x)
+    version: 1                 # optional
+    description: ...           # optional
+    vehicle:
+      mass: 0.032              # kg
+      gravity: 9.81            # optional, m/s^2
+      inertia: [1.66e-5, 1.66e-5, 2.93e-5]   # kg m^2, or a 3x3 list
+      cog_offset: [0.0, 0.0]   # optional, m
+      body_drag: [0.0, 0.0, 0.0]   # optional, N s^2/m^2
+      motor_time_constant: 0.0 # optional, s
+      rotors:
+        - {x: 0.0325, y: -0.0325, c: -0.006, thrust_min: 0.0, thrust_max: 0.15, efficiency: 1.0}
+
+Files are read with a safe loader only (no YAML tags that build objects);
+duplicate keys, unknown keys (with a did-you-mean suggestion), wrong types,
+non-finite numbers and out-of-range values are errors that name the field
+path and its line.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from .errors import PresetError
+from .validation import reject_unknown
+from .vehicle import Rotor, Vehicle
+
+FORMAT_VERSION = 1
+#: Largest preset file accepted [bytes].
+MAX_PRESET_BYTES = 1 << 20
+
+TOP_LEVEL_KEYS = ("name", "version", "description", "vehicle")
+VEHICLE_KEYS = ("mass", "gravity", "inertia", "cog_offset", "body_drag", "motor_time_constant", "rotors")
+VEHICLE_REQUIRED = ("mass", "inertia", "rotors")
+ROTOR_KEYS = ("x", "y", "c", "thrust_min", "thrust_max", "efficiency")
+ROTOR_REQUIRED = ("x", "y", "c", "thrust_max")
+
+
+@dataclass(frozen=True, eq=False)
+class Preset:
+    """A validated preset.
+
+    Attributes
+    ----------
+    name : str
+    vehicle : Vehicle
+        The simulated ("_true") vehicle.
+    description : str
+    version : int
+        Format version the file was written in.
+    source : str or None
+        Where it was loaded from.
+    """
+
+    name: str
+    vehicle: Vehicle
+    description: str = ""
+    version: int = FORMAT_VERSION
+    source: str | None = field(default=None, compare=False)
+
+    def to_dict(self) -> dict:
+        """Plain data in the preset format; :func:`preset_from_dict` reads it back unchanged."""
+        out = {"name": self.name, "version": self.version}
+        if self.description:
+            out["description"] = self.description
+        out["vehicle"] = self.vehicle.to_dict()
+        return out
+
+    def __eq__(self, other):
+        return isinstance(other, Preset) and self.to_dict() == other.to_dict()
+
+    __hash__ = None
+
+
+# ---------------------------------------------------------------- YAML layer
+class _LineDict(dict):
+    """A mapping that remembers the line of each key."""
+
+    lines: dict
+
+
+class _LineList(list):
+    """A sequence that remembers the line of each item."""
+
+    lines: list
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe loader that records lines, rejects duplicate keys and reads ``1e-5`` as a float."""
+
+
+def _construct_mapping(loader, node):
+    loader.flatten_mapping(node)
+    out = _LineDict()
+    out.lines = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            hash(key)
+        except TypeError:
+            raise PresetError("a mapping key must be plain text", line=key_node.start_mark.line + 1) from None
+        if key in out:
+            raise PresetError(
+                f"duplicate key '{key}' (first given on line {out.lines[key]})",
+                line=key_node.start_mark.line + 1,
+            )
+        out[key] = loader.construct_object(value_node, deep=True)
+        out.lines[key] = key_node.start_mark.line + 1
+    return out
+
+
+def _construct_sequence(loader, node):
+    out = _LineList(loader.construct_object(child, deep=True) for child in node.value)
+    out.lines = [child.start_mark.line + 1 for child in node.value]
+    return out
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def parse_yaml(text: str | bytes):
+    """Parse preset text safely; YAML errors become :class:`PresetError` with the line."""
+    if isinstance(text, bytes):
+        if len(text) > MAX_PRESET_BYTES:
+            raise PresetError(f"the file is {len(text)} bytes; presets may be at most {MAX_PRESET_BYTES} bytes")
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise PresetError(f"the file is not UTF-8 text ({err.reason} at byte {err.start})") from None
+    if len(text) > MAX_PRESET_BYTES:
+        raise PresetError(f"the text is {len(text)} characters; presets may be at most {MAX_PRESET_BYTES}")
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader derives from SafeLoader
+    except yaml.constructor.ConstructorError as err:
+        line = err.problem_mark.line + 1 if err.problem_mark else None
+        raise PresetError(f"YAML tags that construct objects are not allowed ({err.problem})", line=line) from None
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        line = mark.line + 1 if mark else None
+        problem = getattr(err, "problem", None) or str(err)
+        raise PresetError(f"not valid YAML: {problem}", line=line) from None
+
+
+_PATH_TOKEN = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
+
+
+def line_of(tree, path: str) -> int | None:
+    """The YAML line of ``path`` (e.g. ``vehicle.rotors[2].x``) in a parsed tree, or of its nearest parent."""
+    line = None
+    node = tree
+    for name, index in _PATH_TOKEN.findall(path or ""):
+        key = name if name else int(index)
+        if isinstance(node, _LineDict) and key in node:
+            line = node.lines[key]
+            node = node[key]
+        elif isinstance(node, _LineList) and isinstance(key, int) and key < len(node):
+            line = node.lines[key]
+            node = node[key]
+        else:
+            break
+    return line
+
+
+# ---------------------------------------------------------- dict <-> objects
+def _require_mapping(value, path):
+    if not isinstance(value, dict):
+        raise PresetError(f"must be a mapping of fields, got {type(value).__name__}", path or None)
+    return value
+
+
+def _require(mapping, keys, path):
+    for k in keys:
+        if k not in mapping:
+            raise PresetError(f"missing required field '{k}'", f"{path}.{k}" if path else k)
+
+
+def vehicle_from_dict(data, path: str = "vehicle") -> Vehicle:
+    """A :class:`Vehicle` from the plain data of a preset's ``vehicle:`` section."""
+    data = _require_mapping(data, path)
+    reject_unknown(data, VEHICLE_KEYS, path)
+    _require(data, VEHICLE_REQUIRED, path)
+    rotors_data = data["rotors"]
+    if not isinstance(rotors_data, list) or not rotors_data:
+        raise PresetError("must be a list of at least one rotor", f"{path}.rotors")
+    rotors = []
+    for i, r in enumerate(rotors_data):
+        rpath = f"{path}.rotors[{i}]"
+        r = _require_mapping(r, rpath)
+        reject_unknown(r, ROTOR_KEYS, rpath)
+        _require(r, ROTOR_REQUIRED, rpath)
+        rotors.append(Rotor(**{k: r[k] for k in ROTOR_KEYS if k in r}))
+    kwargs = {k: data[k] for k in VEHICLE_KEYS if k in data and k != "rotors"}
+    return Vehicle(rotors=tuple(rotors), **kwargs)
+
+
+def preset_from_dict(data, *, source: str | None = None) -> Preset:
+    """Validate plain data (as parsed from YAML) into a :class:`Preset`.
+
+    Raises
+    ------
+    PresetError
+        Naming the field path, and its line when ``data`` came from
+        :func:`parse_yaml`.
+    """
+    try:
+        return _preset_from_dict(data, source)
+    except PresetError as err:
+        if err.line is None and err.path:
+            raise PresetError(err.detail, err.path, line_of(data, err.path)) from None
+        raise
+
+
+def _preset_from_dict(data, source):
+    if data is None:
+        raise PresetError("the preset is empty")
+    data = _require_mapping(data, "")
+    version = data.get("version", FORMAT_VERSION)
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise PresetError(f"must be the integer {FORMAT_VERSION}, got {version!r}", "version")
+    if version != FORMAT_VERSION:
+        raise PresetError(
+            f"this preset is written in format version {version}, but this nrotor-lab reads version "
+            f"{FORMAT_VERSION}; "
+            + ("upgrade nrotor-lab to load it" if version > FORMAT_VERSION else "set 'version: 1' and check its fields"),
+            "version",
+        )
+    reject_unknown(data, TOP_LEVEL_KEYS, "")
+    _require(data, ("name", "vehicle"), "")
+    name = data["name"]
+    if not isinstance(name, str) or not name.strip() or len(name) > 200:
+        raise PresetError("must be a non-empty text of at most 200 characters", "name")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise PresetError("must be text", "description")
+    vehicle = vehicle_from_dict(data["vehicle"])
+    return Preset(name=name, vehicle=vehicle, description=description, version=version, source=source)
+
+
+def parse_preset(text: str | bytes, *, source: str | None = None) -> Preset:
+    """A :class:`Preset` from YAML text (e.g. an upload)."""
+    return preset_from_dict(parse_yaml(text), source=source)
+
+
+def load_preset(path) -> Preset:
+    """Load and validate a preset file.
+
+    Raises
+    ------
+    PresetError
+        The file cannot be read, is not valid YAML, or a field is invalid; the
+        message starts with the file name and names the field and line.
+    """
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+        if size > MAX_PRESET_BYTES:
+            raise PresetError(f"the file is {size} bytes; presets may be at most {MAX_PRESET_BYTES}", source=str(p))
+        data = p.read_bytes()
+    except OSError as err:
+        raise PresetError(f"cannot read the preset ({err.strerror})", source=str(p)) from None
+    try:
+        return parse_preset(data, source=str(p))
+    except PresetError as err:
+        raise PresetError(err.detail, err.path, err.line, source=str(p)) from None
+
+
+def dump_preset(preset: Preset) -> str:
+    """YAML text of a preset; :func:`parse_preset` reads it back to an equal preset."""
+    return yaml.safe_dump(preset.to_dict(), sort_keys=False, default_flow_style=None, width=100)

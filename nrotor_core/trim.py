@@ -1,0 +1,226 @@
+"""Hover equilibrium (sec. 4.1, 4.3.1): trim thrusts, their margin, and failure analysis.
+
+The equilibrium thrusts solve eq. 4.1, ``M_layout f = [m g, 0, 0, 0]``, with
+each produced thrust inside ``[efficiency * thrust_min, efficiency *
+thrust_max]``. For N >= 5 there are infinitely many; sec. 4.3.1 asks for
+one that keeps every thrust well away from its limits, because the
+controller adjusts thrusts both ways. This module picks the solution that
+**maximises the smallest distance of any healthy rotor to either of its
+limits** (a linear programme); among those it takes the one nearest to the
+middle of each rotor's range, which makes the answer unique. The
+pseudo-inverse is not used: for N >= 5 it can put thrusts at zero.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog, minimize
+
+from .actuators import ACTUATORS, actuation_report, layout_matrix
+from .errors import TrimError
+from .vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class TrimResult:
+    """Equilibrium thrusts of eq. 4.1 and how far they are from the limits.
+
+    Attributes
+    ----------
+    thrusts : (N,) ndarray
+        Produced thrust of each rotor at hover [N] (0 for a failed rotor).
+    commands : (N,) ndarray
+        The commands that produce them, ``thrusts / efficiency`` [N].
+    margin : float
+        Smallest distance of a healthy rotor's produced thrust to its lower or
+        upper limit [N]; the largest such margin any trim can have.
+    limiting : tuple of int
+        0-based indices of the rotors at that smallest distance.
+    """
+
+    thrusts: np.ndarray
+    commands: np.ndarray
+    margin: float
+    limiting: tuple[int, ...]
+
+
+def _bounds(vehicle: Vehicle):
+    eff = vehicle.efficiency
+    return eff * vehicle.thrust_min, eff * vehicle.thrust_max, eff > 0.0
+
+
+def trim(vehicle: Vehicle) -> TrimResult:
+    """Equilibrium thrusts of eq. 4.1 with the largest margin to the thrust limits.
+
+    Raises
+    ------
+    TrimError
+        If no thrusts within the limits hold hover: the vehicle is too heavy
+        (or too light for the minimum thrusts), or the torques cannot be
+        balanced. The message gives the numbers.
+    """
+    M = layout_matrix(vehicle)
+    n = vehicle.n_rotors
+    w = np.array([vehicle.weight, 0.0, 0.0, 0.0])
+    lo, hi, healthy = _bounds(vehicle)
+    idx = np.flatnonzero(healthy)
+    if idx.size == 0:
+        raise TrimError("every rotor has failed (efficiency 0): nothing can hold hover")
+    # variables [f_1..f_N, t]; maximise t subject to f_i - lo_i >= t, hi_i - f_i >= t
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    A_ub = np.zeros((2 * idx.size, n + 1))
+    b_ub = np.zeros(2 * idx.size)
+    for row, i in enumerate(idx):
+        A_ub[2 * row, i], A_ub[2 * row, -1], b_ub[2 * row] = -1.0, 1.0, -lo[i]
+        A_ub[2 * row + 1, i], A_ub[2 * row + 1, -1], b_ub[2 * row + 1] = 1.0, 1.0, hi[i]
+    A_eq = np.hstack([M, np.zeros((4, 1))])
+    res = linprog(
+        cost,
+        A_ub=A_ub,
+        b_ub=b_ub,
+        A_eq=A_eq,
+        b_eq=w,
+        bounds=[(lo[i], hi[i]) for i in range(n)] + [(0.0, None)],
+        method="highs",
+    )
+    if res.status != 0:
+        raise TrimError(_infeasible_reason(vehicle, M, lo, hi))
+    margin = float(res.x[-1])
+    f = _central_solution(M, w, lo, hi, healthy, margin, res.x[:n])
+    gaps = np.where(healthy, np.minimum(f - lo, hi - f), np.inf)
+    margin = float(np.min(gaps))
+    limiting = tuple(int(i) for i in np.flatnonzero(gaps <= margin + 1e-9 * vehicle.weight))
+    eff = vehicle.efficiency
+    commands = np.divide(f, eff, out=np.zeros(n), where=healthy)
+    return TrimResult(thrusts=f, commands=commands, margin=margin, limiting=limiting)
+
+
+def equilibrium_thrusts(vehicle: Vehicle) -> np.ndarray:
+    """(N,) produced thrusts at hover, eq. 4.1; see :func:`trim` for the choice among many."""
+    return trim(vehicle).thrusts
+
+
+def _central_solution(M, w, lo, hi, healthy, margin, f0):
+    """Among trims with ``margin``, the one nearest the middle of each rotor's range."""
+    idx = np.flatnonzero(healthy)
+    Mh = M[:, idx]
+    # the solution is already unique when the healthy columns leave no null space
+    if np.linalg.matrix_rank(Mh) == idx.size:
+        return _polish(M, w, f0, idx)
+    mid = 0.5 * (lo[idx] + hi[idx])
+    half = 0.5 * (hi[idx] - lo[idx])
+    shrink = 1.0 - 1e-9  # keep the box strictly inside the margin for the solver
+    bounds = [(lo[i] + margin * shrink, hi[i] - margin * shrink) for i in idx]
+    res = minimize(
+        lambda g: np.sum(((g - mid) / half) ** 2),
+        f0[idx],
+        jac=lambda g: 2.0 * (g - mid) / half**2,
+        method="SLSQP",
+        bounds=bounds,
+        constraints=[{"type": "eq", "fun": lambda g: Mh @ g - w, "jac": lambda g: Mh}],
+        options={"ftol": 1e-15, "maxiter": 500},
+    )
+    f = f0.copy()
+    if res.success:
+        f[idx] = res.x
+    return _polish(M, w, f, idx)
+
+
+def _polish(M, w, f, idx):
+    """Project onto ``M f = w`` exactly (to rounding), moving only healthy rotors."""
+    f = f.copy()
+    Mh = M[:, idx]
+    f[idx] += np.linalg.lstsq(Mh, w - M @ f, rcond=None)[0]
+    others = np.setdiff1d(np.arange(f.size), idx)
+    f[others] = 0.0
+    return f
+
+
+def _infeasible_reason(vehicle, M, lo, hi) -> str:
+    weight = vehicle.weight
+    need = f"hover needs f_total = m g = {vehicle.mass:g} kg x {vehicle.gravity:g} m/s^2 = {weight:.4g} N"
+    if weight > hi.sum() * (1 + 1e-12):
+        return f"too heavy: {need}, but the rotors give at most {hi.sum():.4g} N together"
+    if weight < lo.sum() * (1 - 1e-12):
+        return f"too light: {need}, but the rotors' minimum thrusts add up to {lo.sum():.4g} N"
+    report = actuation_report(vehicle, healthy_only=True)
+    ranges = torque_ranges(vehicle)
+    bad = [
+        f"{name} can only reach [{a:.4g}, {b:.4g}] N m"
+        for name, (a, b) in ranges.items()
+        if a is not None and (a > 1e-12 or b < -1e-12)
+    ]
+    detail = "; ".join(bad) if bad else "no thrusts within the limits zero all three torques at once"
+    extra = f" (M_layout of the healthy rotors has rank {report.rank}: {'; '.join(report.missing)})" if report.missing else ""
+    return f"cannot balance the torques at hover: {need} and zero torque, but at that thrust {detail}{extra}"
+
+
+def torque_ranges(vehicle: Vehicle) -> dict[str, tuple[float | None, float | None]]:
+    """Reachable range of each body torque alone while ``f_total = m g`` and the other two torques are zero.
+
+    This is the roll, pitch and yaw authority left at hover (discussion
+    2.6.2 b ii). Values are ``(None, None)`` where even that is impossible.
+    """
+    M = layout_matrix(vehicle)
+    lo, hi, _ = _bounds(vehicle)
+    out = {}
+    for axis in (1, 2, 3):
+        others = [r for r in (1, 2, 3) if r != axis]
+        A_eq = M[[0] + others]
+        b_eq = np.array([vehicle.weight, 0.0, 0.0])
+        ends = []
+        for sign in (1.0, -1.0):
+            res = linprog(sign * M[axis], A_eq=A_eq, b_eq=b_eq, bounds=list(zip(lo, hi)), method="highs")
+            ends.append(sign * res.fun if res.status == 0 else None)
+        out[ACTUATORS[axis]] = (ends[0], ends[1])
+    return out
+
+
+@dataclass(frozen=True)
+class FailureCase:
+    """Outcome of one rotor failing (discussion 2.6.2 b iii).
+
+    Attributes
+    ----------
+    rotor : int
+        0-based index of the failed rotor.
+    can_hover : bool
+        Whether thrusts strictly inside the limits of the others still satisfy
+        eq. 4.1 (a trim with a rotor at its limit leaves nothing to control with).
+    margin : float or None
+        The trim margin with it failed [N]; None where no trim exists.
+    full_actuation : bool
+        Whether the remaining rotors can still set f_total, tau_x, tau_y and
+        tau_z independently (rank 4): needed to stay controllable.
+    reason : str
+        Why it cannot hover or is not fully actuated; empty otherwise.
+    """
+
+    rotor: int
+    can_hover: bool
+    margin: float | None
+    full_actuation: bool
+    reason: str
+
+
+def single_failure_report(vehicle: Vehicle) -> list[FailureCase]:
+    """For each rotor: can the vehicle still hover with that rotor failed, and with what margin."""
+    cases = []
+    for i in range(vehicle.n_rotors):
+        damaged = vehicle.with_rotor(i, efficiency=0.0)
+        report = actuation_report(damaged, healthy_only=True)
+        try:
+            t = trim(damaged)
+        except TrimError as err:
+            cases.append(FailureCase(i, False, None, report.full_rank, str(err)))
+            continue
+        reasons = list(report.missing)
+        can = t.margin > 1e-9 * vehicle.weight
+        if not can:
+            at_limit = ", ".join(str(k + 1) for k in t.limiting)
+            reasons.insert(0, f"hover only with rotor(s) {at_limit} at a thrust limit: no margin left to control")
+        cases.append(FailureCase(i, can, t.margin if can else 0.0, report.full_rank, "; ".join(reasons)))
+    return cases

@@ -1,0 +1,225 @@
+"""The N-rotor vehicle: rigid body, rotors and their actuators (sec. 2.1, 2.2).
+
+A :class:`Vehicle` describes either the simulated vehicle (the script's
+"_true" parameters) or what a controller believes about it ("_for_controller");
+both use this one type. Instances are immutable and validated on
+construction; derive changed copies with :meth:`Vehicle.replace` and
+:meth:`Vehicle.with_rotor`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import PresetError
+from .validation import LIMITS, MAX_ROTORS, check_inertia, check_number, check_vector
+
+
+@dataclass(frozen=True)
+class Rotor:
+    """One propeller: position, spin and thrust limits.
+
+    Parameters
+    ----------
+    x, y : float
+        Position of the rotor axis in the body frame, relative to the
+        vehicle's geometric centre [m].
+    c : float
+        Torque-to-thrust ratio ``tau_i = c_i f_i`` [m]; its sign is the spin
+        direction (sec. 2.2).
+    thrust_max : float
+        Largest thrust the rotor can be commanded [N].
+    thrust_min : float, default 0
+        Smallest thrust [N].
+    efficiency : float in [0, 1], default 1
+        Produced thrust and drag torque are ``efficiency`` times the command:
+        1 is a healthy propeller, 0 a failed one.
+    """
+
+    x: float
+    y: float
+    c: float
+    thrust_max: float
+    thrust_min: float = 0.0
+    efficiency: float = 1.0
+
+    def validated(self, path: str = "rotor") -> "Rotor":
+        values = {
+            name: check_number(getattr(self, name), f"{path}.{name}", LIMITS[f"rotor.{name}"])
+            for name in ("x", "y", "c", "thrust_min", "thrust_max", "efficiency")
+        }
+        if values["thrust_max"] <= values["thrust_min"]:
+            raise PresetError(
+                f"must be greater than thrust_min ({values['thrust_min']:g} N), got {values['thrust_max']:g} N",
+                f"{path}.thrust_max",
+            )
+        return Rotor(**values)
+
+    @property
+    def failed(self) -> bool:
+        return self.efficiency == 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class Vehicle:
+    """Rigid body with N >= 1 rotors in one plane (sec. 2.1).
+
+    Parameters
+    ----------
+    mass : float
+        ``m`` [kg].
+    inertia : array_like
+        ``J`` about the CoG in body axes [kg m^2]: 3 principal values or a
+        symmetric positive-definite 3x3 matrix. Stored as 3x3.
+    rotors : sequence of Rotor
+    gravity : float, default 9.81
+        ``g`` [m/s^2].
+    cog_offset : (float, float), default (0, 0)
+        Position of the centre of gravity relative to the geometric centre in
+        the body x-y plane [m]. The body frame sits at the CoG (sec. 2.1), so
+        every rotor's lever arm is its position minus this offset.
+    body_drag : (float, float, float), default (0, 0, 0)
+        ``(c_d,x, c_d,y, c_d,z)`` [N s^2/m^2]: the body drag force of eq. 2.4,
+        ``-c_d,j v_j |v_j|`` on the body-frame velocity.
+    motor_time_constant : float, default 0
+        First-order lag from commanded to produced thrust [s]; 0 means the
+        thrust follows the command at once.
+
+    Raises
+    ------
+    PresetError
+        Any field out of its range (see :data:`nrotor_core.validation.LIMITS`).
+    """
+
+    mass: float
+    inertia: np.ndarray
+    rotors: tuple[Rotor, ...]
+    gravity: float = 9.81
+    cog_offset: tuple[float, float] = (0.0, 0.0)
+    body_drag: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    motor_time_constant: float = 0.0
+    _arrays: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "mass", check_number(self.mass, "vehicle.mass", LIMITS["vehicle.mass"]))
+        set_(self, "gravity", check_number(self.gravity, "vehicle.gravity", LIMITS["vehicle.gravity"]))
+        J = check_inertia(self.inertia)
+        J.setflags(write=False)
+        set_(self, "inertia", J)
+        set_(self, "cog_offset", check_vector(self.cog_offset, "vehicle.cog_offset", 2, LIMITS["vehicle.cog_offset"]))
+        set_(self, "body_drag", check_vector(self.body_drag, "vehicle.body_drag", 3, LIMITS["vehicle.body_drag"]))
+        set_(
+            self,
+            "motor_time_constant",
+            check_number(self.motor_time_constant, "vehicle.motor_time_constant", LIMITS["vehicle.motor_time_constant"]),
+        )
+        rotors = self.rotors
+        if isinstance(rotors, Rotor) or not hasattr(rotors, "__len__") or len(rotors) < 1:
+            raise PresetError("must be a list of at least one rotor", "vehicle.rotors")
+        if len(rotors) > MAX_ROTORS:
+            raise PresetError(f"at most {MAX_ROTORS} rotors are supported, got {len(rotors)}", "vehicle.rotors")
+        checked = []
+        for i, r in enumerate(rotors):
+            if not isinstance(r, Rotor):
+                raise PresetError(f"must be a Rotor, got {type(r).__name__}", f"vehicle.rotors[{i}]")
+            checked.append(r.validated(f"vehicle.rotors[{i}]"))
+        set_(self, "rotors", tuple(checked))
+        set_(self, "_arrays", None)
+
+    # ----------------------------------------------------------------- views
+    @property
+    def n_rotors(self) -> int:
+        """``N``, the number of rotors."""
+        return len(self.rotors)
+
+    @property
+    def weight(self) -> float:
+        """``m g`` [N], the total thrust hover needs (eq. 4.1)."""
+        return self.mass * self.gravity
+
+    def _column(self, name: str) -> np.ndarray:
+        return np.array([getattr(r, name) for r in self.rotors], dtype=float)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(N, 2) rotor positions relative to the geometric centre [m]."""
+        return np.column_stack([self._column("x"), self._column("y")])
+
+    @property
+    def lever_arms(self) -> np.ndarray:
+        """(N, 2) rotor positions ``(x_i, y_i)`` relative to the CoG [m], as used in eq. 2.8 and 2.17."""
+        return self.positions - np.asarray(self.cog_offset)
+
+    @property
+    def torque_ratios(self) -> np.ndarray:
+        """(N,) the ``c_i`` of ``tau_i = c_i f_i`` [m]."""
+        return self._column("c")
+
+    @property
+    def thrust_min(self) -> np.ndarray:
+        return self._column("thrust_min")
+
+    @property
+    def thrust_max(self) -> np.ndarray:
+        return self._column("thrust_max")
+
+    @property
+    def efficiency(self) -> np.ndarray:
+        return self._column("efficiency")
+
+    @property
+    def inertia_inv(self) -> np.ndarray:
+        return np.linalg.inv(self.inertia)
+
+    def plant_arrays(self):
+        """``(body, J, J_inv, rotors)``: the arrays the Numba kernels take (see :mod:`nrotor_core.kernels.plant`)."""
+        if self._arrays is None:
+            body = np.array(
+                [self.mass, self.gravity, *self.body_drag, self.motor_time_constant], dtype=float
+            )
+            arms = self.lever_arms
+            rotors = np.column_stack(
+                [arms[:, 0], arms[:, 1], self.torque_ratios, self.thrust_min, self.thrust_max, self.efficiency]
+            )
+            J = np.array(self.inertia, dtype=float)
+            arrays = (body, J, np.linalg.inv(J), np.ascontiguousarray(rotors))
+            for a in arrays:
+                a.setflags(write=False)
+            object.__setattr__(self, "_arrays", arrays)
+        return self._arrays
+
+    # --------------------------------------------------------------- changes
+    def replace(self, **changes) -> "Vehicle":
+        """A validated copy with some fields changed (``rotors`` must then be a full list)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_rotor(self, index: int, **changes) -> "Vehicle":
+        """A copy with rotor ``index`` (0-based) changed, e.g. ``with_rotor(2, efficiency=0.0)``."""
+        if not 0 <= index < self.n_rotors:
+            raise PresetError(f"rotor index must be in [0, {self.n_rotors - 1}], got {index}", "vehicle.rotors")
+        rotors = list(self.rotors)
+        rotors[index] = dataclasses.replace(rotors[index], **changes)
+        return self.replace(rotors=tuple(rotors))
+
+    def to_dict(self) -> dict:
+        """Plain-data form, as written to a preset's ``vehicle:`` section."""
+        J = self.inertia
+        inertia = [float(v) for v in np.diag(J)] if np.count_nonzero(J - np.diag(np.diag(J))) == 0 else J.tolist()
+        return {
+            "mass": self.mass,
+            "gravity": self.gravity,
+            "inertia": inertia,
+            "cog_offset": list(self.cog_offset),
+            "body_drag": list(self.body_drag),
+            "motor_time_constant": self.motor_time_constant,
+            "rotors": [dataclasses.asdict(r) for r in self.rotors],
+        }
+
+    def __eq__(self, other):
+        return isinstance(other, Vehicle) and self.to_dict() == other.to_dict()
+
+    __hash__ = None
