@@ -3,12 +3,28 @@
 Numba caches compiled kernels next to the source file by default, which fails
 for a package installed into a read-only site-packages. Unless the user has
 chosen a folder with ``NUMBA_CACHE_DIR``, the cache goes to
-``$XDG_CACHE_HOME/nrotor-lab/numba`` (``~/.cache/nrotor-lab/numba``). This module
-must be imported before any kernel is defined; ``nrotor_core.kernels`` does so.
+``$XDG_CACHE_HOME/nrotor-lab/numba/<hash>`` (``~/.cache/nrotor-lab/numba/<hash>``).
+
+``<hash>`` digests the source of every kernel module. Numba checks only the
+timestamp of the file a cached function is defined in, not of the kernels it
+calls from other files, so without it an edited or upgraded kernel could run
+stale machine code. This module must be imported before any kernel is
+defined; ``nrotor_core.kernels`` does so.
 """
 
+import hashlib
 import os
 from pathlib import Path
+
+_KERNELS = Path(__file__).parent / "kernels"
+
+
+def _source_digest() -> str:
+    h = hashlib.sha1()
+    for f in sorted(_KERNELS.glob("*.py")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def cache_dir() -> Path:
@@ -16,7 +32,7 @@ def cache_dir() -> Path:
     if os.environ.get("NUMBA_CACHE_DIR"):
         return Path(os.environ["NUMBA_CACHE_DIR"])
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "nrotor-lab" / "numba"
+    return Path(base) / "nrotor-lab" / "numba" / _source_digest()
 
 
 def _configure():

@@ -23,13 +23,17 @@ path and its line.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
-from .errors import PresetError
+from .control.config import ControllerConfig, controller_from_dict, controller_vehicle
+from .errors import NRotorError, PresetError
+from .references import Reference, reference_from_dict
+from .simulation import SimulationConfig, simulation_from_dict
 from .validation import reject_unknown
 from .vehicle import Rotor, Vehicle
 
@@ -37,7 +41,7 @@ FORMAT_VERSION = 1
 #: Largest preset file accepted [bytes].
 MAX_PRESET_BYTES = 1 << 20
 
-TOP_LEVEL_KEYS = ("name", "version", "description", "vehicle")
+TOP_LEVEL_KEYS = ("name", "version", "description", "vehicle", "controller", "reference", "simulation")
 VEHICLE_KEYS = ("mass", "gravity", "inertia", "cog_offset", "body_drag", "motor_time_constant", "rotors")
 VEHICLE_REQUIRED = ("mass", "inertia", "rotors")
 ROTOR_KEYS = ("x", "y", "c", "thrust_min", "thrust_max", "efficiency")
@@ -65,6 +69,18 @@ class Preset:
     description: str = ""
     version: int = FORMAT_VERSION
     source: str | None = field(default=None, compare=False)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    reference: Reference = field(default_factory=Reference)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+
+    @property
+    def vehicle_for_controller(self) -> Vehicle:
+        """What the controller believes about the vehicle ("_for_controller", sec. 3.1.3)."""
+        return controller_vehicle(self.vehicle, self.controller)
+
+    def replace(self, **changes) -> "Preset":
+        """A copy with some parts changed (vehicle, controller, reference, simulation, name...)."""
+        return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
         """Plain data in the preset format; :func:`preset_from_dict` reads it back unchanged."""
@@ -72,6 +88,9 @@ class Preset:
         if self.description:
             out["description"] = self.description
         out["vehicle"] = self.vehicle.to_dict()
+        out["controller"] = self.controller.to_dict()
+        out["reference"] = self.reference.to_dict()
+        out["simulation"] = self.simulation.to_dict()
         return out
 
     def __eq__(self, other):
@@ -204,7 +223,12 @@ def vehicle_from_dict(data, path: str = "vehicle") -> Vehicle:
         _require(r, ROTOR_REQUIRED, rpath)
         rotors.append(Rotor(**{k: r[k] for k in ROTOR_KEYS if k in r}))
     kwargs = {k: data[k] for k in VEHICLE_KEYS if k in data and k != "rotors"}
-    return Vehicle(rotors=tuple(rotors), **kwargs)
+    try:
+        return Vehicle(rotors=tuple(rotors), **kwargs)
+    except PresetError as err:  # Vehicle names its fields vehicle.*; say where they really are
+        if path != "vehicle" and err.path and err.path.startswith("vehicle"):
+            raise PresetError(err.detail, path + err.path[len("vehicle") :]) from None
+        raise
 
 
 def preset_from_dict(data, *, source: str | None = None) -> Preset:
@@ -247,7 +271,25 @@ def _preset_from_dict(data, source):
     if not isinstance(description, str):
         raise PresetError("must be text", "description")
     vehicle = vehicle_from_dict(data["vehicle"])
-    return Preset(name=name, vehicle=vehicle, description=description, version=version, source=source)
+    controller = controller_from_dict(data.get("controller"))
+    reference = reference_from_dict(data.get("reference"))
+    simulation = simulation_from_dict(data.get("simulation"))
+    preset = Preset(name=name, vehicle=vehicle, description=description, version=version, source=source,
+                    controller=controller, reference=reference, simulation=simulation)  # fmt: skip
+    check_flyable(preset)
+    return preset
+
+
+def check_flyable(preset: Preset) -> None:
+    """The controller's model must be able to hover: its trim is the feed-forward (eq. 4.9)."""
+    from .trim import trim
+
+    vc = controller_vehicle(preset.vehicle, preset.controller)
+    try:
+        trim(vc)
+    except NRotorError as err:
+        path = "controller.model" if preset.controller.model else "vehicle"
+        raise PresetError(f"the controller's model cannot hover, so it has no feed-forward: {err}", path) from None
 
 
 def parse_preset(text: str | bytes, *, source: str | None = None) -> Preset:

@@ -1,0 +1,9 @@
+"""Control (sec. 4.3): configuration, LQR design, allocation, and packing for the kernels."""
+
+from .allocation import allocate, allocation_arrays
+from .config import (
+    CONTINUOUS, ControllerConfig, Limits, LQRConfig, LQRWeights, PIDConfig, PIDGains,
+    controller_from_dict, controller_vehicle, decimation, rate_hz,
+)  # fmt: skip
+from .lqr import channel_gain, channel_models, design_gains, discretise
+from .pack import ControllerArrays, controller_arrays

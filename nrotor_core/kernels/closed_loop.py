@@ -1,0 +1,154 @@
+"""The closed loop in Numba: reference, controller, allocation, actuators, plant, ground.
+
+One call advances ``n_steps`` plant steps; the engine calls it in chunks, so
+every piece of state that must survive a chunk (plant, motors, controller
+memory, held commands, step counter) lives in arrays the caller owns.
+
+Controller timing: the outer loop updates at steps ``k % n_outer == 0``, the
+inner loop (and allocation) at ``k % n_inner == 0``, reading the state at the
+start of that step; between updates their outputs are held (zero-order
+hold). ``k`` is the global step index, so chunking does not shift updates.
+
+Ground (``ground`` array ``[enabled, touchdown_speed, touchdown_tilt, bound]``):
+the plane z = 0 carries the vehicle. Reaching it faster than
+``touchdown_speed`` [m/s] or tilted more than ``touchdown_tilt`` [rad] is a
+crash; otherwise the vehicle rests (velocity and body rates zero, flat, yaw
+kept) until the thrust lifts it. Leaving the box ``|p_i| <= bound`` or a
+non-finite state is a crash too.
+"""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from . import control as kc
+from .plant import JIT, N_X, quaternion_to_euler, rk4_step, state_from_internal
+from .reference import reference_at
+
+CRASH_NONE, CRASH_NONFINITE, CRASH_BOUNDS, CRASH_SPEED, CRASH_TILT = range(5)
+G_ENABLED, G_SPEED, G_TILT, G_BOUND = range(4)
+#: aux columns: omega_ref (3), f_total, tau (3)
+N_AUX = 7
+
+
+@njit(**JIT)
+def measure(x, state, meas):
+    """Ideal measurements ``[p, p_dot, psi, psi_dot, omega]`` from the internal state."""
+    state_from_internal(x, state)
+    for j in range(12):
+        meas[j] = state[j]
+    for j in range(3):
+        meas[12 + j] = x[10 + j]
+
+
+@njit(**JIT)
+def ground_contact(x, ground, status, t):
+    """Apply the ground plane after a step; returns False on a crash (written to ``status``)."""
+    for j in range(N_X):
+        if not math.isfinite(x[j]):
+            status[0], status[1], status[2] = CRASH_NONFINITE, t, 0.0
+            return False
+    bound = ground[G_BOUND]
+    for j in range(3):
+        if abs(x[j]) > bound:
+            status[0], status[1], status[2] = CRASH_BOUNDS, t, x[j]
+            return False
+    if ground[G_ENABLED] == 0.0 or x[2] >= 0.0:
+        return True
+    qx, qy = x[7], x[8]
+    tilt = math.acos(min(1.0, max(-1.0, 1.0 - 2.0 * (qx * qx + qy * qy))))
+    if -x[5] > ground[G_SPEED]:
+        status[0], status[1], status[2] = CRASH_SPEED, t, -x[5]
+        return False
+    if tilt > ground[G_TILT]:
+        status[0], status[1], status[2] = CRASH_TILT, t, tilt
+        return False
+    _, _, yaw = quaternion_to_euler(x[6], x[7], x[8], x[9])
+    x[2] = 0.0
+    for j in (3, 4, 5, 10, 11, 12):
+        x[j] = 0.0
+    x[6] = math.cos(0.5 * yaw)
+    x[7] = 0.0
+    x[8] = 0.0
+    x[9] = math.sin(0.5 * yaw)
+    return True
+
+
+@njit(**JIT)
+def closed_loop(
+    x, motor, cmd, mem, k0, n_steps, dt,
+    body, J, J_inv, rotors,
+    cs, pid, lqr, Jc, alloc, n_inner, n_outer, h_inner, h_outer,
+    ref_signals, ref_waypoints, ground,
+    record_every, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux, status,
+):  # fmt: skip
+    """Advance the closed loop ``n_steps`` steps from global step ``k0``.
+
+    ``x`` (13,), ``motor`` (N,), ``cmd`` (N,) and ``mem`` (N_MEM,) are updated
+    in place. A row is recorded at every step ``k`` with ``k % record_every
+    == 0`` (after the controller's update, before the plant step) and after a
+    crash. Returns the number of rows written; ``status`` (3,) gets
+    ``[crash code, time, value]`` (code 0: none).
+    """
+    n = rotors.shape[0]
+    work = np.empty((5, N_X))
+    target = np.empty(n)
+    scratch = np.empty(n)
+    state = np.empty(12)
+    meas = np.empty(kc.N_MEAS)
+    ref = np.empty(4)
+    rows = 0
+    for j in range(n_steps):
+        k = k0 + j
+        t = k * dt
+        measure(x, state, meas)
+        reference_at(ref_signals, ref_waypoints, t, ref)
+        if k % n_outer == 0:
+            kc.outer_update(meas, ref, cs, pid, lqr, mem, h_outer)
+        if k % n_inner == 0:
+            kc.inner_update(meas, cs, pid, lqr, Jc, mem, h_inner)
+            kc.allocate(mem[kc.M_F_TOTAL], mem[kc.M_TAU], mem[kc.M_TAU + 1], mem[kc.M_TAU + 2], alloc, scratch, cmd)
+        if k % record_every == 0 and rows < rec_t.shape[0]:
+            _record(rows, t, state, ref, cmd, motor, rotors, mem, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux)
+            rows += 1
+        rk4_step(x, motor, cmd, dt, body, J, J_inv, rotors, work, target)
+        if not ground_contact(x, ground, status, t + dt):
+            if rows < rec_t.shape[0]:
+                measure(x, state, meas)
+                _record(rows, t + dt, state, ref, cmd, motor, rotors, mem,
+                        rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux)  # fmt: skip
+                rows += 1
+            return rows
+    return rows
+
+
+@njit(**JIT)
+def _record(row, t, state, ref, cmd, motor, rotors, mem, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux):
+    rec_t[row] = t
+    rec_state[row, :] = state
+    rec_ref[row, :] = ref
+    for i in range(rotors.shape[0]):
+        rec_cmd[row, i] = cmd[i]
+        rec_thrust[row, i] = motor[i] * rotors[i, 5]
+    for a in range(N_AUX):
+        rec_aux[row, a] = mem[kc.M_OMEGA_REF + a]
+
+
+@njit(parallel=True, nogil=True, cache=True)
+def closed_loop_batch(
+    x, motor, cmd, mem, n_steps, dt,
+    body, J, J_inv, rotors,
+    cs, pid, lqr, Jc, alloc, n_inner, n_outer, h_inner, h_outer,
+    ref_signals, ref_waypoints, ground,
+    record_every, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux, status, rows,
+):  # fmt: skip
+    """:func:`closed_loop` over B parameter sets at once (``prange``); every array gains a leading axis B."""
+    for b in prange(x.shape[0]):
+        rows[b] = closed_loop(
+            x[b], motor[b], cmd[b], mem[b], 0, n_steps, dt,
+            body[b], J[b], J_inv[b], rotors[b],
+            cs[b], pid[b], lqr[b], Jc[b], alloc[b], n_inner[b], n_outer[b], h_inner[b], h_outer[b],
+            ref_signals[b], ref_waypoints[b], ground[b],
+            record_every, rec_t[b], rec_state[b], rec_ref[b], rec_cmd[b], rec_thrust[b], rec_aux[b], status[b],
+        )  # fmt: skip

@@ -1,0 +1,269 @@
+"""Controller kernels: PID channel, outer and inner loop updates, thrust allocation.
+
+Array conventions (built by :func:`nrotor_core.control.pack.controller_arrays`):
+
+``cs`` (N_CS,)
+    Scalars, indices ``C_*``: type (0 PID, 1 LQR), the controller model's mass
+    and g, output limits, total-thrust range.
+``pid`` (9, 5)
+    Rows ``P_X, P_Y, P_Z`` (position, output m/s^2), ``A_ROLL, A_PITCH, A_YAW``
+    (attitude, output rad/s), ``R_ROLL, R_PITCH, R_YAW`` (body rates, output
+    rad/s^2); columns ``kp, ki, kd, filter, integral_limit``.
+``lqr`` (7, 4)
+    Rows ``L_X, L_Y`` (gains on ``[p - r, v, angle, int(p - r)]``), ``L_Z``
+    (``[p - r, v, -, int]``), ``L_YAW`` (``[yaw - r, -, -, int]``),
+    ``L_RROLL, L_RPITCH, L_RYAW`` (``[omega - omega_ref, int, -, -]``):
+    ``u = -K x``; a zero integral gain means no integral action.
+``Jc`` (3, 3)
+    The controller model's inertia.
+``alloc`` (N, 7)
+    Per rotor: collective direction ``d_T`` (trim thrust / m g), the three
+    torque columns of a right inverse of the healthy layout, the produced
+    thrust bounds ``lo, hi`` the controller believes in, its efficiency.
+``mem`` (N_MEM,)
+    The controller's memory: integrators, derivative filters, the previous
+    gyro reading and the held outputs ``omega_ref``, ``f_total``, ``tau``.
+
+Measurements ``meas`` (15,): ``[p, p_dot, psi, psi_dot, omega]``.
+"""
+
+import math
+
+from numba import njit
+
+from .plant import JIT
+
+# cs indices
+C_TYPE, C_MASS, C_G, C_MAX_TILT, C_MAX_RATE, C_MAX_YAW_RATE, C_FMIN, C_FMAX = range(8)
+N_CS = 8
+TYPE_PID, TYPE_LQR = 0, 1
+# pid rows and columns
+P_X, P_Y, P_Z, A_ROLL, A_PITCH, A_YAW, R_ROLL, R_PITCH, R_YAW = range(9)
+K_P, K_I, K_D, K_FILTER, K_ILIMIT = range(5)
+# lqr rows
+L_X, L_Y, L_Z, L_YAW, L_RROLL, L_RPITCH, L_RYAW = range(7)
+# alloc columns
+A_DT, A_PX, A_PY, A_PZ, A_LO, A_HI, A_EFF = range(7)
+# mem layout: integrators, derivative filter states (same channel order as pid rows), ...
+M_INT = 0  # 9 integrators, indexed by pid row (LQR uses the rows of its channels)
+M_DER = 9  # 9 derivative filter states
+M_PREV_W = 18  # previous gyro reading (3)
+M_OMEGA_REF = 21  # held outer outputs: omega_ref (3), f_total
+M_F_TOTAL = 24
+M_TAU = 25  # held inner output (3)
+N_MEM = 28
+N_MEAS = 15
+
+BIG = 1.0e300
+
+
+@njit(**JIT)
+def clamp(v, lo, hi):
+    return lo if v < lo else hi if v > hi else v
+
+
+@njit(**JIT)
+def wrap_angle(a):
+    """``a`` wrapped into [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(**JIT)
+def pid_channel(pid, row, mem, e, d_meas, h, lo, hi):
+    """One PID update; returns the output, saturated to ``[lo, hi]``.
+
+    ``u = kp e + I + D``, with ``D`` the derivative of the measurement
+    (``d_meas``) times ``-kd`` through a first-order filter of time constant
+    ``filter`` (backward Euler: ``D <- a D + (1 - a)(-kd d_meas)``,
+    ``a = filter / (filter + h)``). The integrator is advanced after the
+    output (``I <- I + ki e h``, forward Euler), clamped to
+    ``+-integral_limit``, and frozen while the output saturates in the
+    direction the error pushes (conditional-integration anti-windup).
+    """
+    kp = pid[row, K_P]
+    a = pid[row, K_FILTER] / (pid[row, K_FILTER] + h)
+    d = a * mem[M_DER + row] + (1.0 - a) * (-pid[row, K_D] * d_meas)
+    mem[M_DER + row] = d
+    u_free = kp * e + mem[M_INT + row] + d
+    u = clamp(u_free, lo, hi)
+    if not ((u_free > hi and e > 0.0) or (u_free < lo and e < 0.0)):
+        lim = pid[row, K_ILIMIT]
+        mem[M_INT + row] = clamp(mem[M_INT + row] + pid[row, K_I] * e * h, -lim, lim)
+    return u
+
+
+@njit(**JIT)
+def _integrate_error(mem, row, err, h, u_free, lo, hi):
+    """LQR integral state ``int(p - r)``, frozen while ``u = -K x`` saturates further."""
+    if not ((u_free > hi and err < 0.0) or (u_free < lo and err > 0.0)):
+        mem[M_INT + row] += err * h
+
+
+@njit(**JIT)
+def outer_update(meas, ref, cs, pid, lqr, mem, h):
+    """Outer loop (Figure 4.3): position and yaw errors -> ``f_total`` and ``omega_ref``.
+
+    The inertial x-y error and velocity are rotated into the yaw frame by the
+    measured yaw. Results are stored in ``mem[M_OMEGA_REF:M_OMEGA_REF+3]`` and
+    ``mem[M_F_TOTAL]``.
+    """
+    g = cs[C_G]
+    m = cs[C_MASS]
+    roll, pitch, yaw = meas[6], meas[7], meas[8]
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    ex, ey, ez = ref[0] - meas[0], ref[1] - meas[1], ref[2] - meas[2]
+    ebx = cy * ex + sy * ey
+    eby = -sy * ex + cy * ey
+    vbx = cy * meas[3] + sy * meas[4]
+    vby = -sy * meas[3] + cy * meas[4]
+    vz = meas[5]
+    eyaw = wrap_angle(ref[3] - yaw)
+    max_tilt = cs[C_MAX_TILT]
+    max_rate = cs[C_MAX_RATE]
+    max_yaw_rate = cs[C_MAX_YAW_RATE]
+    a_lo = cs[C_FMIN] / m - g
+    a_hi = cs[C_FMAX] / m - g
+    if cs[C_TYPE] == TYPE_PID:
+        a_tilt = g * math.tan(max_tilt)
+        ax = pid_channel(pid, P_X, mem, ebx, vbx, h, -a_tilt, a_tilt)
+        ay = pid_channel(pid, P_Y, mem, eby, vby, h, -a_tilt, a_tilt)
+        az = pid_channel(pid, P_Z, mem, ez, vz, h, a_lo, a_hi)
+        # small-angle relations of eq. 4.12: p_x'' = g pitch, p_y'' = -g roll
+        pitch_ref = clamp(math.atan(ax / g), -max_tilt, max_tilt)
+        roll_ref = clamp(math.atan(-ay / g), -max_tilt, max_tilt)
+        wx = pid_channel(pid, A_ROLL, mem, roll_ref - roll, meas[9], h, -max_rate, max_rate)
+        wy = pid_channel(pid, A_PITCH, mem, pitch_ref - pitch, meas[10], h, -max_rate, max_rate)
+        wz = pid_channel(pid, A_YAW, mem, eyaw, meas[11], h, -max_yaw_rate, max_yaw_rate)
+        df = m * az
+    else:
+        k = lqr[L_X]
+        u = -(k[0] * -ebx + k[1] * vbx + k[2] * pitch + k[3] * mem[M_INT + P_X])
+        wy = clamp(u, -max_rate, max_rate)
+        if k[3] != 0.0:
+            _integrate_error(mem, P_X, -ebx, h, u, -max_rate, max_rate)
+        k = lqr[L_Y]
+        u = -(k[0] * -eby + k[1] * vby + k[2] * roll + k[3] * mem[M_INT + P_Y])
+        wx = clamp(u, -max_rate, max_rate)
+        if k[3] != 0.0:
+            _integrate_error(mem, P_Y, -eby, h, u, -max_rate, max_rate)
+        k = lqr[L_Z]
+        u = -(k[0] * -ez + k[1] * vz + k[3] * mem[M_INT + P_Z])
+        df = clamp(u, m * a_lo, m * a_hi)
+        if k[3] != 0.0:
+            _integrate_error(mem, P_Z, -ez, h, u, m * a_lo, m * a_hi)
+        k = lqr[L_YAW]
+        u = -(k[0] * -eyaw + k[3] * mem[M_INT + A_YAW])
+        wz = clamp(u, -max_yaw_rate, max_yaw_rate)
+        if k[3] != 0.0:
+            _integrate_error(mem, A_YAW, -eyaw, h, u, -max_yaw_rate, max_yaw_rate)
+        # tilt limit: no rate that tilts further once at the limit
+        if (pitch >= max_tilt and wy > 0.0) or (pitch <= -max_tilt and wy < 0.0):
+            wy = 0.0
+        if (roll >= max_tilt and wx > 0.0) or (roll <= -max_tilt and wx < 0.0):
+            wx = 0.0
+    # collective: trim thrust m g plus the adjustment, compensated for tilt
+    tilt_cos = max(math.cos(roll) * math.cos(pitch), 0.5)
+    mem[M_F_TOTAL] = clamp((m * g + df) / tilt_cos, cs[C_FMIN], cs[C_FMAX])
+    mem[M_OMEGA_REF + 0] = wx
+    mem[M_OMEGA_REF + 1] = wy
+    mem[M_OMEGA_REF + 2] = wz
+
+
+@njit(**JIT)
+def inner_update(meas, cs, pid, lqr, Jc, mem, h):
+    """Inner loop (Figure 4.4): body-rate errors -> body torques ``mem[M_TAU:M_TAU+3]``.
+
+    PID: angular acceleration per axis, times the controller model's ``J``.
+    LQR: ``tau_i = -K_i (omega_i - omega_ref,i)`` on eq. 4.11.
+    """
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    for i in range(3):
+        w = meas[12 + i]
+        e = mem[M_OMEGA_REF + i] - w
+        if cs[C_TYPE] == TYPE_PID:
+            acc = pid_channel(pid, R_ROLL + i, mem, e, (w - mem[M_PREV_W + i]) / h, h, -BIG, BIG)
+            if i == 0:
+                ax = acc
+            elif i == 1:
+                ay = acc
+            else:
+                az = acc
+        else:
+            k = lqr[L_RROLL + i]
+            mem[M_TAU + i] = -(k[0] * -e + k[1] * mem[M_INT + R_ROLL + i])
+            if k[1] != 0.0:
+                mem[M_INT + R_ROLL + i] += -e * h
+        mem[M_PREV_W + i] = w
+    if cs[C_TYPE] == TYPE_PID:
+        for r in range(3):
+            mem[M_TAU + r] = Jc[r, 0] * ax + Jc[r, 1] * ay + Jc[r, 2] * az
+
+
+@njit(**JIT)
+def _collective_range(s, alloc, f_total):
+    """Total thrusts F for which ``F d_T + s d_rp`` fits the bounds; (ok, F_lo, F_hi)."""
+    lo_f = -BIG
+    hi_f = BIG
+    for i in range(alloc.shape[0]):
+        if alloc[i, A_EFF] <= 0.0:
+            continue
+        d = s * f_total[i]
+        lo = alloc[i, A_LO] - d
+        hi = alloc[i, A_HI] - d
+        dt = alloc[i, A_DT]
+        if dt > 1e-12:
+            lo_f = max(lo_f, lo / dt)
+            hi_f = min(hi_f, hi / dt)
+        elif lo > 1e-12 or hi < -1e-12:
+            return False, 0.0, 0.0
+    return lo_f <= hi_f, lo_f, hi_f
+
+
+@njit(**JIT)
+def allocate(f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
+    """Rotor commands for ``[f_total, tau]`` within the thrust bounds, with priorities.
+
+    Roll and pitch torque come first: they are scaled down (together, keeping
+    their direction) only if no collective thrust makes them fit. Then the
+    collective is the nearest to ``f_total`` that fits, and last the yaw
+    torque is scaled down to what still fits. Within limits the produced
+    thrusts reproduce the request exactly (``M_layout f = [f_total, tau]``).
+    Commands are the produced thrusts divided by the believed efficiency;
+    rotors believed failed get 0. ``d_rp`` is (N,) scratch.
+    """
+    n = alloc.shape[0]
+    for i in range(n):
+        d_rp[i] = alloc[i, A_PX] * tau_x + alloc[i, A_PY] * tau_y
+    ok, f_lo, f_hi = _collective_range(1.0, alloc, d_rp)
+    s = 1.0
+    if not ok:
+        lo_s, hi_s = 0.0, 1.0
+        for _ in range(40):
+            mid = 0.5 * (lo_s + hi_s)
+            ok_mid, _a, _b = _collective_range(mid, alloc, d_rp)
+            if ok_mid:
+                lo_s = mid
+            else:
+                hi_s = mid
+        s = lo_s
+        ok, f_lo, f_hi = _collective_range(s, alloc, d_rp)
+    f = clamp(f_total, f_lo, f_hi) if ok else f_total
+    # largest yaw share s_z in [0, 1] that keeps every healthy rotor within bounds
+    s_z = 1.0
+    for i in range(n):
+        if alloc[i, A_EFF] <= 0.0:
+            continue
+        base = f * alloc[i, A_DT] + s * d_rp[i]
+        dz = alloc[i, A_PZ] * tau_z
+        if dz > 0.0 and base + dz > alloc[i, A_HI]:
+            s_z = min(s_z, max(0.0, (alloc[i, A_HI] - base) / dz))
+        elif dz < 0.0 and base + dz < alloc[i, A_LO]:
+            s_z = min(s_z, max(0.0, (alloc[i, A_LO] - base) / dz))
+    for i in range(n):
+        eff = alloc[i, A_EFF]
+        if eff <= 0.0:
+            cmd[i] = 0.0
+        else:
+            cmd[i] = (f * alloc[i, A_DT] + s * d_rp[i] + s_z * alloc[i, A_PZ] * tau_z) / eff

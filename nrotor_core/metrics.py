@@ -1,0 +1,72 @@
+"""Step-response and tracking metrics per channel (x, y, z, yaw).
+
+For a channel whose reference is a step (or changes once, as a waypoint
+does), measured from the step time ``t0`` with step size ``d = final -
+initial``:
+
+* rise time: from 10 % to 90 % of ``d``;
+* overshoot: largest excursion beyond the final value, in % of ``|d|``;
+* settling time (2 %): last time the response is outside ``final +- 0.02 |d|``;
+* steady-state error: mean error over the last 10 % of the run (at least 0.2 s).
+
+Every channel gets the RMS tracking error over the whole run. Yaw errors are
+wrapped to [-pi, pi).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+CHANNEL_COLUMNS = {"x": 0, "y": 1, "z": 2, "yaw": 8}
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def channel_metrics(t, y, r, *, angle=False) -> dict:
+    """Metrics of one channel: response ``y`` to reference ``r`` sampled at ``t``."""
+    err = _wrap(r - y) if angle else r - y
+    out = {"rms_error": float(np.sqrt(np.mean(err**2))) if len(t) else None}
+    jumps = np.flatnonzero(np.abs(np.diff(r)) > 1e-9)
+    if len(jumps) != 1:
+        return out | {"step": False}
+    k0 = jumps[0] + 1
+    t0, r0, r1 = t[k0], r[k0 - 1], r[k0]
+    d = r1 - r0
+    ts, ys = t[k0:] - t0, y[k0:]
+    if angle:
+        ys = r1 - _wrap(r1 - ys)  # unwrap around the target
+    frac = (ys - r0) / d
+    window = max(0.1 * ts[-1], 0.2)
+    sse = float(np.mean(r1 - ys[ts >= ts[-1] - window]))
+    rise = None
+    i10 = np.flatnonzero(frac >= 0.1)
+    i90 = np.flatnonzero(frac >= 0.9)
+    if len(i10) and len(i90):
+        rise = float(ts[i90[0]] - ts[i10[0]])
+    overshoot = float(max(0.0, np.max(frac) - 1.0) * 100.0)
+    outside = np.flatnonzero(np.abs(ys - r1) > 0.02 * abs(d))
+    if len(outside) == 0:
+        settling = 0.0
+    elif outside[-1] == len(ts) - 1:
+        settling = None  # not settled by the end
+    else:
+        settling = float(ts[outside[-1] + 1])
+    return out | {
+        "step": True,
+        "step_time": float(t0),
+        "step_size": float(d),
+        "rise_time": rise,
+        "overshoot_percent": overshoot,
+        "settling_time": settling,
+        "steady_state_error": sse,
+    }
+
+
+def step_metrics(result) -> dict:
+    """:func:`channel_metrics` for x, y, z and yaw of a :class:`~nrotor_core.simulation.SimulationResult`."""
+    out = {}
+    for i, (name, col) in enumerate(CHANNEL_COLUMNS.items()):
+        out[name] = channel_metrics(result.t, result.states[:, col], result.references[:, i], angle=name == "yaw")
+    return out

@@ -1,0 +1,382 @@
+"""Closed-loop simulation: the preset's ``simulation:`` section, :func:`simulate` and its result.
+
+Everything inside the loop (reference, controller, allocation, actuators,
+plant, ground) runs in one Numba kernel (:mod:`nrotor_core.kernels.closed_loop`);
+this module validates and packs the inputs once, and unpacks the result.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .control.config import controller_vehicle
+from .control.pack import ControllerArrays, controller_arrays, initial_memory
+from .dynamics import STATE_NAMES
+from .errors import PresetError
+from .kernels import closed_loop as kcl
+from .kernels import control as kc
+from .kernels import plant as kp
+from .validation import Limit, check_number, check_vector, reject_unknown
+
+SIM_KEYS = ("dt", "duration", "initial_state", "start", "ground", "bounds", "touchdown_speed",
+            "touchdown_tilt", "record_every")  # fmt: skip
+INITIAL_KEYS = ("position", "velocity", "attitude", "yaw", "body_rates")
+_LIMITS = {
+    "dt": Limit(1e-5, 0.05, "s"),
+    "duration": Limit(0.0, 3600.0, "s", low_open=True),
+    "bounds": Limit(0.1, 1e5, "m"),
+    "touchdown_speed": Limit(0.0, 100.0, "m/s"),
+    "touchdown_tilt": Limit(0.0, math.pi, "rad"),
+}
+CRASH_REASONS = {
+    kcl.CRASH_NONFINITE: "the state became non-finite (diverged)",
+    kcl.CRASH_BOUNDS: "left the simulation box (|p| > {bound:g} m): {value:.4g} m",
+    kcl.CRASH_SPEED: "hit the ground at {value:.3g} m/s (touchdown limit {speed:g} m/s)",
+    kcl.CRASH_TILT: "touched the ground tilted {deg:.3g} deg (limit {limit_deg:.3g} deg)",
+}
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """The ``simulation:`` section.
+
+    Attributes
+    ----------
+    dt : float
+        Plant step [s] (RK4, thrust commands held over a step).
+    duration : float
+        Length of a run [s].
+    position, velocity : (3,) floats
+        Initial position [m] and velocity [m/s], inertial frame.
+    attitude : (3,) floats
+        Initial (roll, pitch, yaw) [rad]; ``initial_state.yaw`` alone sets just yaw.
+    body_rates : (3,) floats
+        Initial body rates [rad/s].
+    start : "hover" or "ground"
+        ``ground`` puts the vehicle on z = 0 at rest, motors off.
+    ground : bool
+        Whether the ground plane z = 0 exists (crash and rest rules).
+    bounds : float
+        Half-width of the box the vehicle must stay in [m].
+    touchdown_speed, touchdown_tilt : float
+        Fastest [m/s] and most tilted [rad] ground contact that is not a crash.
+    record_every : int
+        Keep every n-th step in the result.
+    """
+
+    dt: float = 0.001
+    duration: float = 10.0
+    position: tuple = (0.0, 0.0, 1.0)
+    velocity: tuple = (0.0, 0.0, 0.0)
+    attitude: tuple = (0.0, 0.0, 0.0)
+    body_rates: tuple = (0.0, 0.0, 0.0)
+    start: str = "hover"
+    ground: bool = True
+    bounds: float = 100.0
+    touchdown_speed: float = 1.0
+    touchdown_tilt: float = 0.6
+    record_every: int = 1
+
+    def initial_state(self) -> np.ndarray:
+        """The 12-state at t = 0 (Euler rates from the body rates via eq. 2.13)."""
+        s = np.zeros(12)
+        s[0:3] = self.position
+        s[3:6] = self.velocity
+        s[6:9] = self.attitude
+        x = np.empty(kp.N_X)
+        kp.internal_from_state(s, x)
+        x[10:13] = self.body_rates
+        if self.start == "ground":
+            x[2] = 0.0
+            x[3:6] = 0.0
+            x[10:13] = 0.0
+        out = np.empty(12)
+        kp.state_from_internal(x, out)
+        return out
+
+    def to_dict(self) -> dict:
+        return {
+            "dt": self.dt,
+            "duration": self.duration,
+            "initial_state": {
+                "position": list(self.position),
+                "velocity": list(self.velocity),
+                "attitude": list(self.attitude),
+                "body_rates": list(self.body_rates),
+            },
+            "start": self.start,
+            "ground": self.ground,
+            "bounds": self.bounds,
+            "touchdown_speed": self.touchdown_speed,
+            "touchdown_tilt": self.touchdown_tilt,
+            "record_every": self.record_every,
+        }
+
+
+def simulation_from_dict(data, path="simulation") -> SimulationConfig:
+    """A :class:`SimulationConfig` from a preset's ``simulation:`` section (every field optional)."""
+    if data is None:
+        return SimulationConfig()
+    if not isinstance(data, dict):
+        raise PresetError("must be a mapping", path)
+    reject_unknown(data, SIM_KEYS, path)
+    kw = {k: check_number(data[k], f"{path}.{k}", lim) for k, lim in _LIMITS.items() if k in data}
+    if "start" in data:
+        if data["start"] not in ("hover", "ground"):
+            raise PresetError(f"must be 'hover' or 'ground', got {data['start']!r}", f"{path}.start")
+        kw["start"] = data["start"]
+    if "ground" in data:
+        if not isinstance(data["ground"], bool):
+            raise PresetError(f"must be true or false, got {data['ground']!r}", f"{path}.ground")
+        kw["ground"] = data["ground"]
+    if "record_every" in data:
+        r = data["record_every"]
+        if isinstance(r, bool) or not isinstance(r, int) or not 1 <= r <= 100000:
+            raise PresetError(f"must be an integer in [1, 100000], got {r!r}", f"{path}.record_every")
+        kw["record_every"] = r
+    init = data.get("initial_state")
+    if init is not None:
+        ipath = f"{path}.initial_state"
+        if not isinstance(init, dict):
+            raise PresetError("must be a mapping", ipath)
+        reject_unknown(init, INITIAL_KEYS, ipath)
+        pos = Limit(-1e4, 1e4, "m")
+        if "position" in init:
+            kw["position"] = check_vector(init["position"], f"{ipath}.position", 3, pos)
+        if "velocity" in init:
+            kw["velocity"] = check_vector(init["velocity"], f"{ipath}.velocity", 3, Limit(-100, 100, "m/s"))
+        if "attitude" in init and "yaw" in init:
+            raise PresetError("give attitude or yaw, not both", ipath)
+        if "attitude" in init:
+            kw["attitude"] = check_vector(init["attitude"], f"{ipath}.attitude", 3, Limit(-math.pi, math.pi, "rad"))
+        if "yaw" in init:
+            kw["attitude"] = (0.0, 0.0, check_number(init["yaw"], f"{ipath}.yaw", Limit(-math.pi, math.pi, "rad")))
+        if "body_rates" in init:
+            kw["body_rates"] = check_vector(init["body_rates"], f"{ipath}.body_rates", 3, Limit(-100, 100, "rad/s"))
+    cfg = SimulationConfig(**kw)
+    if cfg.start == "hover" and cfg.ground and cfg.position[2] < 0.0:
+        raise PresetError(f"starts below the ground (z = {cfg.position[2]:g} m)", f"{path}.initial_state.position")
+    return cfg
+
+
+@dataclass(frozen=True)
+class Crash:
+    """Why and when a simulation ended early."""
+
+    code: int
+    time: float
+    value: float
+    reason: str
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A closed-loop run, one row per recorded step.
+
+    Attributes
+    ----------
+    t : (K,) s
+    states : (K, 12)
+        The script's 12-state (Euler-angle rates in the last three columns).
+    references : (K, 4)
+        ``[x, y, z, yaw]`` reference.
+    commands : (K, N)
+        Rotor thrust commands of the controller [N].
+    thrusts : (K, N)
+        Thrusts produced [N] (after saturation, lag and efficiency).
+    internals : (K, 7)
+        Controller outputs: ``omega_ref`` (3) [rad/s], ``f_total`` [N], ``tau`` (3) [N m].
+    saturated : (K, N) bool
+        Whether each command was outside the rotor's ``[thrust_min, thrust_max]``.
+    crash : Crash or None
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    references: np.ndarray
+    commands: np.ndarray
+    thrusts: np.ndarray
+    internals: np.ndarray
+    saturated: np.ndarray
+    crash: Crash | None = None
+    preset_name: str = ""
+
+    def metrics(self) -> dict:
+        """Step-response metrics per channel (see :mod:`nrotor_core.metrics`)."""
+        from .metrics import step_metrics
+
+        return step_metrics(self)
+
+    def to_csv(self, path) -> None:
+        """Write the run as CSV: t, the 12-state, ref_x..ref_yaw, f1..fN (produced thrusts).
+
+        After a crash the last row is the state at the crash.
+        """
+        n = self.thrusts.shape[1]
+        header = ["t", *STATE_NAMES, "ref_x", "ref_y", "ref_z", "ref_yaw", *[f"f{i + 1}" for i in range(n)]]
+        data = np.column_stack([self.t, self.states, self.references, self.thrusts])
+        np.savetxt(path, data, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
+
+
+@dataclass
+class LoopSetup:
+    """Packed inputs of the closed-loop kernel for one preset (also used by the engine)."""
+
+    plant: tuple
+    ctrl: ControllerArrays
+    ref: tuple
+    ground: np.ndarray
+    dt: float
+    x0: np.ndarray
+    motor0: np.ndarray
+    cmd0: np.ndarray
+    mem0: np.ndarray
+    vehicle_c: object = field(repr=False, default=None)
+
+
+def ground_array(sim: SimulationConfig) -> np.ndarray:
+    return np.array([1.0 if sim.ground else 0.0, sim.touchdown_speed, sim.touchdown_tilt, sim.bounds])
+
+
+def setup_loop(preset, *, vehicle=None, controller=None, reference=None, simulation=None) -> LoopSetup:
+    """Validate and pack everything the kernel needs; each part may be overridden."""
+    vehicle = vehicle or preset.vehicle
+    controller = controller or preset.controller
+    reference = reference or preset.reference
+    sim = simulation or preset.simulation
+    vehicle_c = controller_vehicle(vehicle, controller)
+    ctrl = controller_arrays(controller, vehicle_c, sim.dt)
+    plant = vehicle.plant_arrays()
+    state0 = sim.initial_state()
+    x0 = np.empty(kp.N_X)
+    kp.internal_from_state(state0, x0)
+    mem0 = initial_memory(ctrl, x0[10:13])
+    cmd0 = np.zeros(vehicle.n_rotors)
+    ref = reference.arrays()
+    # one controller update at t = 0 so the motors start in steady state on the first command
+    meas = np.empty(kc.N_MEAS)
+    kcl.measure(x0, np.empty(12), meas)
+    r0 = np.empty(4)
+    from .kernels.reference import reference_at
+
+    reference_at(ref[0], ref[1], 0.0, r0)
+    mem_probe = mem0.copy()
+    kc.outer_update(meas, r0, ctrl.cs, ctrl.pid, ctrl.lqr, mem_probe, ctrl.h_outer)
+    kc.inner_update(meas, ctrl.cs, ctrl.pid, ctrl.lqr, ctrl.Jc, mem_probe, ctrl.h_inner)
+    kc.allocate(mem_probe[kc.M_F_TOTAL], *mem_probe[kc.M_TAU : kc.M_TAU + 3], ctrl.alloc, np.empty_like(cmd0), cmd0)
+    motor0 = np.clip(cmd0, plant[3][:, kp.R_FMIN], plant[3][:, kp.R_FMAX])
+    if sim.start == "ground":
+        motor0[:] = 0.0
+    return LoopSetup(plant, ctrl, ref, ground_array(sim), sim.dt, x0, motor0, cmd0, mem0, vehicle_c)
+
+
+def crash_from_status(status, sim: SimulationConfig) -> Crash | None:
+    code = int(status[0])
+    if code == kcl.CRASH_NONE:
+        return None
+    value = float(status[2])
+    reason = CRASH_REASONS[code].format(
+        value=value, bound=sim.bounds, speed=sim.touchdown_speed,
+        deg=math.degrees(value), limit_deg=math.degrees(sim.touchdown_tilt),
+    )  # fmt: skip
+    return Crash(code, float(status[1]), value, reason)
+
+
+def simulate(preset, duration: float | None = None, **overrides) -> SimulationResult:
+    """Fly ``preset``'s reference with its controller for ``duration`` s (default: the preset's).
+
+    Parameters
+    ----------
+    preset : Preset
+    duration : float, optional
+    **overrides
+        ``vehicle=``, ``controller=``, ``reference=`` or ``simulation=`` to
+        replace that part of the preset for this run.
+
+    Returns
+    -------
+    SimulationResult
+        Ends early, with ``crash`` set, on a crash; never contains NaN.
+    """
+    sim = overrides.get("simulation") or preset.simulation
+    if duration is not None:
+        sim = replace(sim, duration=check_number(duration, "duration", _LIMITS["duration"]))
+        overrides["simulation"] = sim
+    setup = setup_loop(preset, **overrides)
+    n_steps = int(round(sim.duration / sim.dt))
+    every = sim.record_every
+    n_rec = n_steps // every + 2
+    n = setup.motor0.size
+    rec = _allocate_records(n_rec, n)
+    status = np.zeros(3)
+    x, motor, cmd, mem = setup.x0.copy(), setup.motor0.copy(), setup.cmd0.copy(), setup.mem0.copy()
+    c = setup.ctrl
+    rows = kcl.closed_loop(
+        x, motor, cmd, mem, 0, n_steps + 1, sim.dt, *setup.plant,
+        c.cs, c.pid, c.lqr, c.Jc, c.alloc, c.n_inner, c.n_outer, c.h_inner, c.h_outer,
+        setup.ref[0], setup.ref[1], setup.ground, every, *rec, status,
+    )  # fmt: skip
+    return _result(rec, rows, status, sim, setup.plant[3], preset.name)
+
+
+def _allocate_records(n_rec, n):
+    return (
+        np.zeros(n_rec), np.zeros((n_rec, 12)), np.zeros((n_rec, 4)),
+        np.zeros((n_rec, n)), np.zeros((n_rec, n)), np.zeros((n_rec, kcl.N_AUX)),
+    )  # fmt: skip
+
+
+def _result(rec, rows, status, sim, rotors, name) -> SimulationResult:
+    t, st, ref, cmd, thr, aux = (a[:rows].copy() for a in rec)
+    sat = (cmd < rotors[:, kp.R_FMIN] - 1e-12) | (cmd > rotors[:, kp.R_FMAX] + 1e-12)
+    return SimulationResult(t, st, ref, cmd, thr, aux, sat, crash_from_status(status, sim), name)
+
+
+def simulate_batch(presets, duration: float | None = None) -> list[SimulationResult]:
+    """:func:`simulate` for many presets at once, in parallel over the cores (Numba ``prange``).
+
+    All presets must have the same number of rotors, plant step and
+    ``record_every``; the longest duration (or ``duration``) is run for all.
+    """
+    presets = list(presets)
+    if not presets:
+        return []
+    sims = [p.simulation if duration is None else replace(p.simulation, duration=duration) for p in presets]
+    setups = [setup_loop(p, simulation=s) for p, s in zip(presets, sims)]
+    n = setups[0].motor0.size
+    dt, every = sims[0].dt, sims[0].record_every
+    for p, s, su in zip(presets, sims, setups):
+        if su.motor0.size != n or s.dt != dt or s.record_every != every:
+            raise PresetError(f"{p.name}: a batch needs equal rotor count, dt and record_every")
+    n_steps = int(round(max(s.duration for s in sims) / dt))
+    B = len(presets)
+    n_rec = n_steps // every + 2
+    stack = lambda arrs: np.ascontiguousarray(np.stack(arrs))  # noqa: E731
+    W = max(su.ref[1].shape[0] for su in setups)
+    wps = [np.vstack([su.ref[1], np.repeat(su.ref[1][-1:], W - su.ref[1].shape[0], axis=0)])
+           if su.ref[1].shape[0] else np.zeros((W, 5)) for su in setups]  # fmt: skip
+    if W == 0:
+        wps = [np.zeros((0, 5)) for _ in setups]
+    rec = [np.zeros((B,) + a.shape) for a in _allocate_records(n_rec, n)]
+    status = np.zeros((B, 3))
+    rows = np.zeros(B, dtype=np.int64)
+    kcl.closed_loop_batch(
+        stack([su.x0 for su in setups]), stack([su.motor0 for su in setups]),
+        stack([su.cmd0 for su in setups]), stack([su.mem0 for su in setups]), n_steps + 1, dt,
+        *(stack([su.plant[i] for su in setups]) for i in range(4)),
+        stack([su.ctrl.cs for su in setups]), stack([su.ctrl.pid for su in setups]),
+        stack([su.ctrl.lqr for su in setups]), stack([su.ctrl.Jc for su in setups]),
+        stack([su.ctrl.alloc for su in setups]),
+        np.array([su.ctrl.n_inner for su in setups]), np.array([su.ctrl.n_outer for su in setups]),
+        np.array([su.ctrl.h_inner for su in setups]), np.array([su.ctrl.h_outer for su in setups]),
+        stack([su.ref[0] for su in setups]), stack(wps), stack([su.ground for su in setups]),
+        every, *rec, status, rows,
+    )  # fmt: skip
+    out = []
+    for b, (p, s, su) in enumerate(zip(presets, sims, setups)):
+        r = int(min(rows[b], int(round(s.duration / dt)) // every + 1)) if status[b, 0] == 0 else int(rows[b])
+        out.append(_result([a[b] for a in rec], r, status[b], s, su.plant[3], p.name))
+    return out

@@ -1,0 +1,644 @@
+"""Preset loading, validation and writing (``nrotor_core.presets``).
+
+The malformed presets are built here from one valid base text, one fault at a
+time, so each case knows the field path and YAML line it must be reported at.
+Messages are checked for the field path, the line, the value found / the
+allowed bound (as numbers in the message) and a key word of the reason, not
+for exact wording.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import nrotor_core as nc
+
+PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
+SHIPPED = sorted(PRESETS_DIR.glob("*.yaml"))
+MIB = 1 << 20
+
+# A valid 0.5 kg quad. Rotor 0 is written in block style (one field a line),
+# rotors 1-3 in flow style, so both layouts get line numbers checked.
+R1 = "{x: -0.1, y: -0.1, c: 0.01, thrust_min: 0.0, thrust_max: 4.0, efficiency: 1.0}"
+R2 = "{x: -0.1, y: 0.1, c: -0.01, thrust_min: 0.0, thrust_max: 4.0, efficiency: 1.0}"
+R3 = "{x: 0.1, y: 0.1, c: 0.01, thrust_min: 0.0, thrust_max: 4.0, efficiency: 1.0}"
+BASE = f"""\
+name: Test quad
+version: 1
+description: a valid quad, the base of the malformed cases
+vehicle:
+  mass: 0.5
+  gravity: 9.81
+  inertia: [0.004, 0.004, 0.007]
+  cog_offset: [0.0, 0.0]
+  body_drag: [0.0, 0.0, 0.0]
+  motor_time_constant: 0.0
+  rotors:
+    - x: 0.1
+      y: -0.1
+      c: -0.01
+      thrust_min: 0.0
+      thrust_max: 4.0
+      efficiency: 1.0
+    - {R1}
+    - {R2}
+    - {R3}
+"""
+ROTORS_BLOCK = BASE[BASE.index("  rotors:") :]
+VEHICLE_BLOCK = BASE[BASE.index("vehicle:") :]
+
+
+def mutate(old: str, new: str, text: str = BASE) -> str:
+    assert text.count(old) == 1, f"test bug: {old!r} is not unique in the base preset"
+    return text.replace(old, new)
+
+
+def line_containing(text: str, anchor: str) -> int:
+    hits = [i + 1 for i, line in enumerate(text.splitlines()) if anchor in line]
+    assert len(hits) == 1, f"test bug: anchor {anchor!r} is on lines {hits}"
+    return hits[0]
+
+
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def numbers_in(message: str) -> list[float]:
+    return [float(m) for m in _NUMBER.findall(message)]
+
+
+def message_without_location(err: nc.PresetError, *extra: str) -> str:
+    """str(err) minus file, field path and line, so numbers in them cannot satisfy a value check."""
+    msg = str(err)
+    for part in (err.source, err.path, f"(line {err.line})" if err.line else None, *extra):
+        if part:
+            msg = msg.replace(str(part), " ")
+    return msg
+
+
+def write(tmp_path: Path, text, name: str = "preset.yaml") -> Path:
+    p = tmp_path / name
+    if isinstance(text, bytes):
+        p.write_bytes(text)
+    else:
+        p.write_text(text, encoding="utf-8")
+    return p
+
+
+def load_error(path) -> nc.PresetError:
+    with pytest.raises(nc.PresetError) as info:
+        nc.load_preset(path)
+    return info.value
+
+
+def test_base_preset_is_valid(tmp_path):
+    p = nc.load_preset(write(tmp_path, BASE))
+    assert p.name == "Test quad"
+    assert p.vehicle.n_rotors == 4
+    assert p.vehicle.mass == 0.5
+
+
+def test_preset_error_is_a_value_error():
+    assert issubclass(nc.PresetError, ValueError)
+    assert issubclass(nc.PresetError, nc.NRotorError)
+
+
+# ---------------------------------------------------------------- malformed
+def case(id_, old, new, path, words=(), numbers=(), anchor="", line=True):
+    """One fault: replace ``old`` by ``new`` in BASE.
+
+    ``anchor`` finds the expected line (default: the first line of ``new``);
+    ``line=False``: no line is expected to exist (e.g. a missing top-level key).
+    A ``path`` ending in ``*`` matches as a prefix.
+    """
+    if anchor == "" and new.strip():
+        anchor = new.strip().splitlines()[0]
+    return pytest.param(old, new, path, words, numbers, anchor if line else None, id=id_)
+
+
+MISSING = r"missing|required"
+UPGRADE = r"upgrade|update|newer|later"
+NUMBER = r"number"
+
+MALFORMED = [
+    # -- types: a string or boolean (or nothing) where a number belongs
+    case("mass-text", "  mass: 0.5", "  mass: heavy", "vehicle.mass", ["heavy", NUMBER]),
+    case("mass-boolean", "  mass: 0.5", "  mass: true", "vehicle.mass", ["bool", NUMBER]),
+    case("mass-null", "  mass: 0.5", "  mass:", "vehicle.mass", [NUMBER]),
+    case("gravity-quoted", "  gravity: 9.81", "  gravity: '9.81'", "vehicle.gravity", [NUMBER], [9.81]),
+    case("rotor2-thrust_max-quoted", R2, R2.replace("thrust_max: 4.0", "thrust_max: '4.0'"),
+         "vehicle.rotors[2].thrust_max", [NUMBER], [4.0]),
+    case("rotor0-efficiency-yes", "      efficiency: 1.0", "      efficiency: yes",
+         "vehicle.rotors[0].efficiency", ["bool"]),
+    case("rotor1-x-text", R1, R1.replace("x: -0.1", "x: left"), "vehicle.rotors[1].x", ["left", NUMBER]),
+    case("inertia-text-element", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [0.004, abc, 0.007]",
+         "vehicle.inertia[1]", ["abc", NUMBER]),
+    case("cog_offset-text", "  cog_offset: [0.0, 0.0]", "  cog_offset: left", "vehicle.cog_offset", ["left"], [2]),
+    # -- ranges: mass > 0, thrust_max > thrust_min >= 0, efficiency in [0, 1], ...
+    case("mass-zero", "  mass: 0.5", "  mass: 0", "vehicle.mass", [], [0]),
+    case("mass-negative", "  mass: 0.5", "  mass: -0.5", "vehicle.mass", [], [-0.5, 0]),
+    case("rotor1-thrust_max-below-min", R1, R1.replace("thrust_min: 0.0, thrust_max: 4.0", "thrust_min: 3.0, thrust_max: 2.0"),
+         "vehicle.rotors[1].thrust_max", ["thrust_min"], [2.0, 3.0]),
+    case("rotor2-thrust_max-equals-min", R2, R2.replace("thrust_min: 0.0", "thrust_min: 4.0"),
+         "vehicle.rotors[2].thrust_max", ["thrust_min"], [4.0]),
+    case("rotor3-thrust_min-negative", R3, R3.replace("thrust_min: 0.0", "thrust_min: -0.5"),
+         "vehicle.rotors[3].thrust_min", [], [-0.5, 0]),
+    case("rotor0-thrust_max-zero", "      thrust_max: 4.0", "      thrust_max: 0",
+         "vehicle.rotors[0].thrust_max", [], [0]),
+    case("rotor0-efficiency-above-1", "      efficiency: 1.0", "      efficiency: 1.5",
+         "vehicle.rotors[0].efficiency", [], [1.5, 0, 1]),
+    case("rotor3-efficiency-negative", R3, R3.replace("efficiency: 1.0", "efficiency: -0.1"),
+         "vehicle.rotors[3].efficiency", [], [-0.1, 0, 1]),
+    case("gravity-negative", "  gravity: 9.81", "  gravity: -9.81", "vehicle.gravity", [], [-9.81]),
+    case("body_drag-negative", "  body_drag: [0.0, 0.0, 0.0]", "  body_drag: [0.0, 0.0, -0.2]",
+         "vehicle.body_drag[2]", [], [-0.2]),
+    case("motor_time_constant-negative", "  motor_time_constant: 0.0", "  motor_time_constant: -0.01",
+         "vehicle.motor_time_constant", [], [-0.01]),
+    # -- inertia: 3 positive values or a symmetric positive-definite 3x3
+    case("inertia-principal-zero", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [0.004, 0.0, 0.007]",
+         "vehicle.inertia*", [], [0]),
+    case("inertia-principal-negative", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [-0.004, 0.004, 0.007]",
+         "vehicle.inertia*", [], [-0.004]),
+    case("inertia-singular", "  inertia: [0.004, 0.004, 0.007]",
+         "  inertia: [[0.004, 0, 0], [0, 0.004, 0], [0, 0, 0]]", "vehicle.inertia", ["positive", "definite"]),
+    case("inertia-negative-definite", "  inertia: [0.004, 0.004, 0.007]",
+         "  inertia: [[-0.004, 0, 0], [0, -0.004, 0], [0, 0, -0.007]]", "vehicle.inertia", ["positive", "definite"]),
+    case("inertia-indefinite", "  inertia: [0.004, 0.004, 0.007]",
+         "  inertia: [[0.004, 0.01, 0], [0.01, 0.004, 0], [0, 0, 0.007]]", "vehicle.inertia", ["positive", "definite"]),
+    case("inertia-non-symmetric", "  inertia: [0.004, 0.004, 0.007]",
+         "  inertia: [[0.004, 0.001, 0], [0, 0.004, 0], [0, 0, 0.007]]", "vehicle.inertia", ["symmetric"]),
+    case("inertia-two-values", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [0.004, 0.004]",
+         "vehicle.inertia", [r"3\s*[x×]\s*3"]),
+    case("inertia-four-values", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [0.004, 0.004, 0.007, 0.001]",
+         "vehicle.inertia", [r"3\s*[x×]\s*3"]),
+    case("inertia-rows-of-two", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [[0.004, 0], [0, 0.004], [0, 0]]",
+         "vehicle.inertia*", [], [3]),
+    case("inertia-scalar", "  inertia: [0.004, 0.004, 0.007]", "  inertia: 0.004",
+         "vehicle.inertia", [r"3\s*[x×]\s*3"]),
+    # -- required fields
+    case("missing-mass", "  mass: 0.5\n", "", "vehicle.mass", [MISSING, "mass"], anchor="vehicle:"),
+    case("missing-inertia", "  inertia: [0.004, 0.004, 0.007]\n", "", "vehicle.inertia", [MISSING, "inertia"],
+         anchor="vehicle:"),
+    case("missing-rotors", ROTORS_BLOCK, "", "vehicle.rotors", [MISSING, "rotors"], anchor="vehicle:"),
+    case("missing-vehicle", VEHICLE_BLOCK, "", "vehicle", [MISSING, "vehicle"], line=False),
+    case("missing-name", "name: Test quad\n", "", "name", [MISSING, "name"], line=False),
+    case("rotor0-missing-thrust_max", "      thrust_max: 4.0\n", "", "vehicle.rotors[0].thrust_max",
+         [MISSING, "thrust_max"], anchor="    - x: 0.1"),
+    case("rotor1-missing-y", R1, R1.replace("y: -0.1, ", ""), "vehicle.rotors[1].y", [MISSING]),
+    case("rotor2-missing-x", R2, R2.replace("x: -0.1, ", ""), "vehicle.rotors[2].x", [MISSING]),
+    case("rotor3-missing-c", R3, R3.replace("c: 0.01, ", ""), "vehicle.rotors[3].c", [MISSING]),
+    # -- unknown keys, with a did-you-mean suggestion
+    case("mas", "  mass: 0.5", "  mas: 0.5", "vehicle.mas", ["did you mean 'mass'"]),
+    case("inerta", "  inertia: [0.004", "  inerta: [0.004", "vehicle.inerta", ["did you mean 'inertia'"]),
+    case("rotor0-thrust_mx", "      thrust_max: 4.0", "      thrust_mx: 4.0", "vehicle.rotors[0].thrust_mx",
+         ["did you mean 'thrust_max'"]),
+    case("rotor2-efficency", R2, R2.replace("efficiency", "efficency"), "vehicle.rotors[2].efficency",
+         ["did you mean 'efficiency'"]),
+    case("top-level-vehicel", "vehicle:\n", "vehicel:\n", "vehicel", ["did you mean 'vehicle'"]),
+    case("unknown-without-match", "  mass: 0.5\n", "  mass: 0.5\n  colour: red\n", "vehicle.colour",
+         ["unknown", "colour"], anchor="colour"),
+    # -- non-finite numbers
+    case("mass-nan", "  mass: 0.5", "  mass: .nan", "vehicle.mass", ["finite"]),
+    case("gravity-inf", "  gravity: 9.81", "  gravity: .inf", "vehicle.gravity", ["finite"]),
+    case("rotor2-x-minus-inf", R2, R2.replace("x: -0.1", "x: -.inf"), "vehicle.rotors[2].x", ["finite"]),
+    case("rotor0-thrust_max-inf", "      thrust_max: 4.0", "      thrust_max: .inf", "vehicle.rotors[0].thrust_max",
+         ["finite"]),
+    case("cog_offset-NaN", "  cog_offset: [0.0, 0.0]", "  cog_offset: [.NaN, 0.0]", "vehicle.cog_offset[0]",
+         ["finite"]),
+    case("inertia-nan-element", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [0.004, 0.004, .nan]",
+         "vehicle.inertia*", ["finite"]),
+    # -- format version
+    case("version-2", "version: 1", "version: 2", "version", [UPGRADE], [2, 1]),
+    case("version-0", "version: 1", "version: 0", "version", ["version"], [0, 1]),
+    case("version-text", "version: 1", "version: '1'", "version", ["integer"]),
+    # -- structure
+    case("rotors-empty", ROTORS_BLOCK, "  rotors: []\n", "vehicle.rotors", [r"at least|empty|one"]),
+    case("rotors-mapping", ROTORS_BLOCK, "  rotors: {x: 0.1, y: 0.1, c: 0.01, thrust_max: 4.0}\n",
+         "vehicle.rotors", ["list"]),
+    case("rotor1-a-number", f"    - {R1}", "    - 7", "vehicle.rotors[1]", [r"mapping|dict|fields"]),
+    case("vehicle-a-list", VEHICLE_BLOCK, "vehicle: [1, 2]\n", "vehicle", [r"mapping|dict|fields"]),
+    case("name-a-number", "name: Test quad", "name: 42", "name", [r"text|string"]),
+    case("name-empty", "name: Test quad", "name: ''", "name", [r"text|string|empty"]),
+    case("cog_offset-three-values", "  cog_offset: [0.0, 0.0]", "  cog_offset: [0.0, 0.0, 0.0]",
+         "vehicle.cog_offset", [], [2]),
+    case("body_drag-two-values", "  body_drag: [0.0, 0.0, 0.0]", "  body_drag: [0.0, 0.0]",
+         "vehicle.body_drag", [], [3]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("old, new, path, words, numbers, anchor", MALFORMED)
+def test_malformed_field_is_reported_with_path_line_and_reason(tmp_path, old, new, path, words, numbers, anchor):
+    text = mutate(old, new)
+    file = write(tmp_path, text)
+    err = load_error(file)
+    msg = str(err)
+
+    # field path, as attribute and in the message
+    if path.endswith("*"):
+        assert err.path is not None and err.path.startswith(path[:-1]), (err.path, msg)
+    else:
+        assert err.path == path, msg
+    assert err.path in msg
+    # the YAML line, as attribute and as "(line N)"
+    if anchor is not None:
+        expected_line = line_containing(text, anchor)
+        assert err.line == expected_line, msg
+        assert f"(line {expected_line})" in msg
+    # the file it came from
+    assert str(file) in msg
+    # a key word of the reason (regular expressions, case-insensitive)
+    for word in words:
+        assert re.search(word, msg, re.IGNORECASE), f"{word!r} not in {msg!r}"
+    # the value found and the bound allowed, as numbers in the message proper
+    found = numbers_in(message_without_location(err))
+    for value in numbers:
+        assert any(math.isclose(value, f, rel_tol=1e-9, abs_tol=1e-12) for f in found), (value, msg)
+
+    # the same fault in text (no file) gives the same path and line
+    with pytest.raises(nc.PresetError) as info:
+        nc.parse_preset(text)
+    assert (info.value.path, info.value.line) == (err.path, err.line)
+
+
+def test_there_are_at_least_30_distinct_malformed_cases():
+    texts = {mutate(p.values[0], p.values[1]) for p in MALFORMED}
+    assert len(texts) == len(MALFORMED) >= 30
+
+
+@pytest.mark.parametrize(
+    "old, new, value",
+    [
+        pytest.param("name: Test quad", "name: 42", 42, id="name-42"),
+        pytest.param(ROTORS_BLOCK, "  rotors: 7\n", 7, id="rotors-7"),
+    ],
+)
+def test_error_names_the_value_found(old, new, value):
+    """The contract: the message names the value found, for non-numeric fields too."""
+    with pytest.raises(nc.PresetError) as info:
+        nc.parse_preset(mutate(old, new))
+    found = numbers_in(message_without_location(info.value))
+    assert value in found, str(info.value)
+
+
+# ------------------------------------------------------------ duplicate keys
+@pytest.mark.parametrize(
+    "old, new, key, second",
+    [
+        pytest.param("  gravity: 9.81\n", "  gravity: 9.81\n  mass: 0.6\n", "mass", "mass: 0.6", id="vehicle-mass"),
+        pytest.param("version: 1\n", "version: 1\nname: Other\n", "name", "name: Other", id="top-level-name"),
+        pytest.param(R1, R1.replace("y: -0.1", "x: -0.2"), "x", "x: -0.2", id="rotor1-x-flow"),
+        pytest.param("      efficiency: 1.0\n", "      efficiency: 1.0\n      c: 0.02\n", "c", "c: 0.02",
+                     id="rotor0-c-block"),
+    ],
+)  # fmt: skip
+def test_duplicate_key_is_rejected_with_its_line(tmp_path, old, new, key, second):
+    text = mutate(old, new)
+    err = load_error(write(tmp_path, text))
+    msg = str(err)
+    assert re.search("duplicate", msg, re.IGNORECASE), msg
+    assert f"'{key}'" in msg or f'"{key}"' in msg
+    expected_line = line_containing(text, second)
+    assert err.line == expected_line
+    assert re.search(rf"\bline {expected_line}\b", msg), msg
+
+
+def test_duplicate_key_error_names_the_field_path():
+    """The contract: a PresetError's message names the field path, here ``vehicle.rotors[1].x``."""
+    text = mutate(R1, R1.replace("y: -0.1", "x: -0.2"))
+    with pytest.raises(nc.PresetError) as info:
+        nc.parse_preset(text)
+    assert "vehicle.rotors[1].x" in str(info.value), str(info.value)
+
+
+# ------------------------------------------------------------ unsafe YAML tags
+@pytest.mark.parametrize(
+    "template, anchor",
+    [
+        pytest.param("name: !!python/object/apply:os.system ['touch {marker}']\n", "name:", id="apply-os-system"),
+        pytest.param("  mass: !!python/object/apply:os.system ['touch {marker}']\n", "mass:", id="apply-in-vehicle"),
+        pytest.param("name: !!python/object/new:os.system ['touch {marker}']\n", "name:", id="object-new"),
+        pytest.param("name: !!python/name:os.system\n", "name:", id="python-name"),
+        pytest.param("  mass: !!python/object/apply:builtins.float ['0.5']\n", "mass:", id="apply-float"),
+        pytest.param("name: !!python/tuple [a, b]\n", "name:", id="python-tuple"),
+    ],
+)
+def test_object_constructing_tags_are_rejected_and_never_run(tmp_path, template, anchor):
+    marker = tmp_path / "executed"
+    line = template.format(marker=marker)
+    old = "  mass: 0.5\n" if line.startswith("  mass") else "name: Test quad\n"
+    text = mutate(old, line)
+    err = load_error(write(tmp_path, text))
+    assert re.search(r"\btags?\b", str(err), re.IGNORECASE), str(err)
+    assert err.line == line_containing(text, anchor)
+    assert not marker.exists(), "the YAML tag was executed"
+
+
+# ------------------------------------------------------------ whole documents
+@pytest.mark.parametrize(
+    "text, word",
+    [
+        pytest.param("", "empty", id="empty"),
+        pytest.param("# only a comment\n\n", "empty", id="comments-only"),
+        pytest.param("~\n", "empty", id="null-document"),
+        pytest.param("- name: a\n- name: b\n", r"mapping|dict", id="top-level-list"),
+        pytest.param("just some text\n", r"mapping|dict", id="top-level-scalar"),
+    ],
+)
+def test_document_that_is_not_a_preset_mapping(tmp_path, text, word):
+    err = load_error(write(tmp_path, text))
+    assert re.search(word, str(err), re.IGNORECASE), str(err)
+    with pytest.raises(nc.PresetError):
+        nc.parse_preset(text)
+
+
+@pytest.mark.parametrize(
+    "text, line",
+    [
+        pytest.param("name: a\nvehicle: [1, 2\n", 3, id="unclosed-flow-list"),
+        pytest.param("name: a\n\tvehicle: {}\n", 2, id="tab-indent"),
+        pytest.param("name: a\nvehicle:\n  mass: 1\n mass2: 2\n", 4, id="bad-indent"),
+    ],
+)
+def test_invalid_yaml_is_a_preset_error_with_line(tmp_path, text, line):
+    err = load_error(write(tmp_path, text))
+    assert re.search("yaml", str(err), re.IGNORECASE), str(err)
+    assert err.line == line
+    assert re.search(rf"\bline {line}\b", str(err))
+
+
+def preset_error_or_fail(func, arg) -> nc.PresetError:
+    """Call ``func(arg)``, expecting a PresetError; any other exception fails with a one-line message."""
+    leaked = "no exception"
+    try:
+        func(arg)
+    except nc.PresetError as err:
+        return err
+    except Exception as err:  # noqa: BLE001 - the point: which exception leaked
+        leaked = f"{type(err).__name__}: {str(err)[:200]}"
+    pytest.fail(f"expected PresetError, got {leaked}", pytrace=False)
+
+
+def test_huge_integer_is_a_preset_error_not_a_crash():
+    """`mass: 1000...0` (401 digits) is a number out of range, not an OverflowError."""
+    text = mutate("  mass: 0.5", "  mass: 1" + "0" * 400)
+    err = preset_error_or_fail(nc.parse_preset, text)
+    assert err.path == "vehicle.mass"
+    assert err.line == line_containing(text, "mass:")
+
+
+def test_deeply_nested_yaml_is_a_preset_error_not_a_crash(tmp_path):
+    """A 6 kB file of nested brackets must be rejected as bad input, not raise RecursionError."""
+    text = "name: a\nvehicle: " + "[" * 3000 + "]" * 3000 + "\n"
+    preset_error_or_fail(nc.load_preset, write(tmp_path, text))
+
+
+# ------------------------------------------------------------------- files
+def test_missing_file(tmp_path):
+    path = tmp_path / "no_such_preset.yaml"
+    err = load_error(path)
+    assert str(path) in str(err)
+    assert re.search(r"cannot read|no such|not found|does not exist", str(err), re.IGNORECASE)
+
+
+def test_directory_instead_of_file(tmp_path):
+    err = load_error(tmp_path)
+    assert str(tmp_path) in str(err)
+
+
+def test_file_over_1_mib_is_rejected(tmp_path):
+    text = BASE + "#" + "x" * MIB + "\n"
+    path = write(tmp_path, text)
+    assert path.stat().st_size > MIB
+    err = load_error(path)
+    assert str(path) in str(err)
+    assert re.search(r"1048576|1 ?MiB", str(err)), str(err)
+    with pytest.raises(nc.PresetError):
+        nc.parse_preset(text.encode())
+
+
+def test_file_of_exactly_1_mib_is_accepted(tmp_path):
+    pad = MIB - len(BASE.encode()) - 2
+    path = write(tmp_path, BASE + "#" + "x" * pad + "\n")
+    assert path.stat().st_size == MIB
+    assert nc.load_preset(path).name == "Test quad"
+
+
+@pytest.mark.parametrize(
+    "data",
+    [
+        pytest.param(mutate("Test quad", "Test quad caf\xe9").encode("latin-1"), id="latin-1"),
+        pytest.param(BASE.encode("utf-16"), id="utf-16"),
+        pytest.param(b"name: \xff\xfe\x00\n", id="garbage-bytes"),
+    ],
+)
+def test_non_utf8_file_is_rejected(tmp_path, data):
+    path = write(tmp_path, data)
+    err = load_error(path)
+    assert str(path) in str(err)
+    assert re.search(r"utf-?8", str(err), re.IGNORECASE), str(err)
+    with pytest.raises(nc.PresetError):
+        nc.parse_preset(data)
+
+
+# --------------------------------------------------------- accepted inputs
+@pytest.mark.parametrize(
+    "old, new, get, expected",
+    [
+        pytest.param("  mass: 0.5", "  mass: 5e-1", lambda v: v.mass, 0.5, id="5e-1"),
+        pytest.param("  mass: 0.5", "  mass: 5E-1", lambda v: v.mass, 0.5, id="5E-1"),
+        pytest.param("  gravity: 9.81", "  gravity: 1e1", lambda v: v.gravity, 10.0, id="1e1"),
+        pytest.param("  gravity: 9.81", "  gravity: 1e+1", lambda v: v.gravity, 10.0, id="1e+1"),
+        pytest.param("  inertia: [0.004, 0.004, 0.007]", "  inertia: [4e-3, 4e-3, 7e-3]",
+                     lambda v: np.diag(v.inertia).tolist(), [0.004, 0.004, 0.007], id="inertia-4e-3"),
+        pytest.param("  motor_time_constant: 0.0", "  motor_time_constant: 2e-2",
+                     lambda v: v.motor_time_constant, 0.02, id="2e-2"),
+        pytest.param("      thrust_max: 4.0", "      thrust_max: 4e0", lambda v: v.rotors[0].thrust_max, 4.0,
+                     id="4e0"),
+        pytest.param(R3, R3.replace("c: 0.01", "c: 1e-2"), lambda v: v.rotors[3].c, 0.01, id="rotor-1e-2"),
+        pytest.param("  mass: 0.5", "  mass: 1.5e0", lambda v: v.mass, 1.5, id="1.5e0"),
+    ],
+)  # fmt: skip
+def test_exponent_floats_without_dot_parse_as_numbers(old, new, get, expected):
+    v = nc.parse_preset(mutate(old, new)).vehicle
+    assert get(v) == expected
+
+
+def test_optional_fields_default():
+    text = """\
+name: Minimal
+vehicle:
+  mass: 1.0
+  inertia: [0.01, 0.01, 0.018]
+  rotors:
+    - {x: 0.2, y: 0.0, c: 0.01, thrust_max: 5.0}
+    - {x: -0.2, y: 0.0, c: -0.01, thrust_max: 5.0}
+"""
+    p = nc.parse_preset(text)
+    v = p.vehicle
+    assert v.gravity == 9.81
+    assert tuple(v.cog_offset) == (0.0, 0.0)
+    assert tuple(v.body_drag) == (0.0, 0.0, 0.0)
+    assert v.motor_time_constant == 0.0
+    for r in v.rotors:
+        assert r.thrust_min == 0.0
+        assert r.efficiency == 1.0
+    assert p.version == 1
+    assert p.description == ""
+
+
+def test_inertia_forms():
+    principal = nc.parse_preset(BASE).vehicle.inertia
+    np.testing.assert_array_equal(principal, np.diag([0.004, 0.004, 0.007]))
+    J = [[0.004, 0.0005, -0.0002], [0.0005, 0.0045, 0.0001], [-0.0002, 0.0001, 0.007]]
+    text = mutate("  inertia: [0.004, 0.004, 0.007]", f"  inertia: {J}")
+    np.testing.assert_array_equal(nc.parse_preset(text).vehicle.inertia, np.array(J))
+
+
+def test_preset_fields(tmp_path):
+    p = nc.load_preset(write(tmp_path, BASE))
+    assert p.name == "Test quad"
+    assert p.description == "a valid quad, the base of the malformed cases"
+    v = p.vehicle
+    assert isinstance(v, nc.Vehicle)
+    assert [(r.x, r.y, r.c) for r in v.rotors] == [
+        (0.1, -0.1, -0.01), (-0.1, -0.1, 0.01), (-0.1, 0.1, -0.01), (0.1, 0.1, 0.01)
+    ]  # fmt: skip
+
+
+# ------------------------------------------------------------ shipped presets
+def test_presets_are_shipped():
+    assert len(SHIPPED) >= 4, SHIPPED
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_shipped_preset_validates_and_round_trips(path):
+    p = nc.load_preset(path)
+    assert isinstance(p.name, str) and p.name.strip()
+    v = p.vehicle
+    assert v.n_rotors >= 1
+    assert v.mass > 0
+    assert np.all(np.linalg.eigvalsh(v.inertia) > 0)
+    assert nc.parse_preset(nc.dump_preset(p)) == p
+
+
+# --------------------------------------------------------------- round trip
+def assert_round_trip(preset: nc.Preset) -> None:
+    text = nc.dump_preset(preset)
+    assert isinstance(yaml.safe_load(text), dict)  # plain YAML, no Python tags
+    back = nc.parse_preset(text)
+    assert back == preset
+    assert back.name == preset.name
+    assert back.description == preset.description
+    np.testing.assert_array_equal(back.vehicle.inertia, preset.vehicle.inertia)
+    assert back.vehicle.rotors == preset.vehicle.rotors
+
+
+def octo_vehicle() -> nc.Vehicle:
+    """A 6 kg octo-x, 0.5 m arms, spins alternating, 15 N per rotor (explicit numbers)."""
+    rotors = []
+    for k in range(8):
+        angle = math.radians(-22.5 + 45.0 * k)
+        rotors.append(nc.Rotor(x=0.5 * math.cos(angle), y=0.5 * math.sin(angle), c=0.02 * (-1) ** (k + 1),
+                               thrust_max=15.0))  # fmt: skip
+    return nc.Vehicle(mass=6.0, inertia=[0.2, 0.2, 0.36], rotors=tuple(rotors))
+
+
+def test_round_trip_non_diagonal_inertia_cog_offset_damaged_rotors():
+    v = octo_vehicle().replace(
+        inertia=[[0.2, 0.01, -0.003], [0.01, 0.21, 0.002], [-0.003, 0.002, 0.36]],
+        cog_offset=(0.012, -0.007),
+        body_drag=(0.1, 0.2, 0.3),
+        motor_time_constant=0.025,
+        gravity=9.80665,
+    )
+    # rotor 1 failed, rotor 4 at 70 % with a raised minimum thrust: an octo still hovers on the rest
+    v = v.with_rotor(0, efficiency=0.0).with_rotor(3, efficiency=0.7, thrust_min=0.3)
+    preset = nc.Preset(name="Damaged: rotor 1 off, rotor 4 at 70 %", vehicle=v, description="two\nlines")
+    assert_round_trip(preset)
+    back = nc.parse_preset(nc.dump_preset(preset)).vehicle
+    assert back.rotors[0].efficiency == 0.0
+    assert back.rotors[3].efficiency == 0.7
+    assert back.rotors[3].thrust_min == 0.3
+    assert tuple(back.cog_offset) == (0.012, -0.007)
+    assert back.inertia[0, 1] == back.inertia[1, 0] == 0.01
+    assert back.inertia[0, 2] == -0.003
+
+
+def finite(lo, hi, **kw):
+    return st.floats(min_value=lo, max_value=hi, allow_nan=False, allow_infinity=False, **kw)
+
+
+@st.composite
+def inertias(draw):
+    """Principal moments that form a rigid body (J1 + J2 > J3), as 3 values or rotated to a full 3x3."""
+    a = draw(finite(1e-6, 100.0))
+    b = draw(finite(0.2 * a, min(5.0 * a, 1000.0)))
+    lo, hi = abs(a - b), a + b
+    c = draw(finite(lo + 0.01 * (hi - lo), hi - 0.01 * (hi - lo)))
+    if draw(st.booleans()):
+        return [a, b, c]
+    q = np.array(draw(st.lists(finite(-1, 1), min_size=4, max_size=4)))
+    if np.linalg.norm(q) < 0.1:
+        q = np.array([1.0, 0.2, 0.3, 0.4])
+    w, x, y, z = q / np.linalg.norm(q)
+    R = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
+    J = R @ np.diag([a, b, c]) @ R.T
+    return (0.5 * (J + J.T)).tolist()
+
+
+@st.composite
+def hoverable_vehicles(draw):
+    """Random valid vehicles that can hover (a preset must be flyable).
+
+    Rotors come in groups of four about the CoG: (p, c), (-p, c), (q, -c), (-q, -c),
+    so equal produced thrusts ``f`` balance every torque; every rotor's limits
+    (scaled by its efficiency in [0.5, 1]) contain ``f``, and the mass is ``N f / g``.
+    The whole pattern is shifted by a random CoG offset.
+    """
+    g = draw(finite(1.0, 100.0))
+    f = draw(finite(1e-3, 50.0))
+    cog = (draw(finite(-10, 10)), draw(finite(-10, 10)))
+    rotors = []
+    for _ in range(draw(st.integers(1, 3))):
+        c = draw(finite(0.0, 1.0))
+        for sign_c in (1.0, -1.0):
+            px, py = draw(finite(-10, 10)), draw(finite(-10, 10))
+            for sign_p in (1.0, -1.0):
+                t_min = draw(st.one_of(st.just(0.0), finite(0.0, f)))
+                t_max = draw(finite(2.0 * f, 1.0e4))
+                eff = draw(st.one_of(st.just(1.0), finite(0.5, 1.0)))
+                rotors.append(nc.Rotor(x=cog[0] + sign_p * px, y=cog[1] + sign_p * py, c=sign_c * c,
+                                       thrust_min=t_min, thrust_max=t_max, efficiency=eff))  # fmt: skip
+    return nc.Vehicle(
+        mass=len(rotors) * f / g,
+        gravity=g,
+        inertia=draw(inertias()),
+        rotors=tuple(rotors),
+        cog_offset=cog,
+        body_drag=tuple(draw(st.lists(finite(0, 100), min_size=3, max_size=3))),
+        motor_time_constant=draw(finite(0.0, 1.0)),
+    )
+
+
+@st.composite
+def presets(draw):
+    name = draw(st.text(min_size=1, max_size=40).filter(lambda s: s.strip()))
+    description = draw(st.text(max_size=80))
+    return nc.Preset(name=name, vehicle=draw(hoverable_vehicles()), description=description)
+
+
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(presets())
+def test_round_trip_random_valid_vehicles(preset):
+    assert_round_trip(preset)
