@@ -53,11 +53,15 @@ DT = 1e-3
 
 CHILD = r"""
 import json, time
+from pathlib import Path
 t0 = time.perf_counter()
 import numpy as np
 import numba
 import nrotor_core as nc
 t1 = time.perf_counter()
+# plant-kernel index files in the cache folder before anything is compiled or loaded
+cache = Path(str(numba.config.CACHE_DIR))
+nbi = sum(1 for _ in cache.rglob("plant.*.nbi")) if cache.is_dir() else 0
 veh = nc.load_preset(PRESET).vehicle
 cmds = np.full((10, veh.n_rotors), veh.weight / veh.n_rotors)
 t2 = time.perf_counter()
@@ -69,25 +73,10 @@ from nrotor_core.kernels import plant as kp
 st = kp.integrate_plant.stats
 print(json.dumps(dict(
     import_s=t1 - t0, first_call_s=t3 - t2, second_call_s=t4 - t3,
-    cache_dir=str(numba.config.CACHE_DIR),
+    cache_dir=str(cache), nbi_before=nbi,
     hits=sum(st.cache_hits.values()), misses=sum(st.cache_misses.values()),
 )))
 """
-
-
-def default_cache_dir(env) -> Path:
-    """Where nrotor_core._numba_setup points Numba in ``env`` (same rule, without importing it)."""
-    if env.get("NUMBA_CACHE_DIR"):
-        return Path(env["NUMBA_CACHE_DIR"])
-    base = env.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "nrotor-lab" / "numba"
-
-
-def n_index_files(folder: Path) -> int:
-    try:
-        return sum(1 for _ in folder.rglob("*.nbi"))
-    except OSError:
-        return 0
 
 
 def run_child(env) -> dict:
@@ -111,22 +100,21 @@ def bench_startup():
     rows = []
     with tempfile.TemporaryDirectory(prefix="nrotor-numba-cache-") as tmp:
         env = dict(ORIGINAL_ENV, NUMBA_CACHE_DIR=tmp)
-        rows.append(("cold cache (new dir)", run_child(env), 0))
-        rows.append(("warm cache (same dir)", run_child(env), n_index_files(Path(tmp))))
-    user_dir = default_cache_dir(ORIGINAL_ENV)
-    before = n_index_files(user_dir)
-    rows.append(("default location, as is", run_child(ORIGINAL_ENV), before))
-    head = f"{'case':<26}{'import':>9}{'1st call':>10}{'imp+1st':>9}{'2nd call':>10}{'process':>9}  cache hit/miss  .nbi before"
+        rows.append(("cold cache (new dir)", run_child(env)))
+        rows.append(("warm cache (same dir)", run_child(env)))
+    rows.append(("default location, as is", run_child(ORIGINAL_ENV)))
+    head = f"{'case':<26}{'import':>9}{'1st call':>10}{'imp+1st':>9}{'2nd call':>10}{'process':>9}  cache hit/miss  plant .nbi before"
     print(head)
     print("-" * len(head))
-    for name, r, nbi in rows:
+    for name, r in rows:
         print(
             f"{name:<26}{r['import_s']:>8.3f}s{r['first_call_s']:>9.3f}s{r['import_s'] + r['first_call_s']:>8.3f}s"
-            f"{r['second_call_s'] * 1e3:>8.2f}ms{r['process_s']:>8.3f}s  {r['hits']:>5} / {r['misses']:<6}  {nbi:>6}"
+            f"{r['second_call_s'] * 1e3:>8.2f}ms{r['process_s']:>8.3f}s  {r['hits']:>5} / {r['misses']:<6}  {r['nbi_before']:>10}"
         )
     print(f"default location: {rows[2][1]['cache_dir']}")
     print("(1st call = Numba compile or cache load + 10 steps; 'process' includes interpreter start-up;")
-    print(" hit/miss = integrate_plant's Numba cache statistics in that process)")
+    print(" hit/miss = integrate_plant's Numba cache statistics in that process;")
+    print(" plant .nbi before = index files of kernels/plant.py in the cache folder before the first call)")
     print()
     return rows
 
@@ -174,8 +162,8 @@ def agreement(np, nc, kp, nplant):
     return ok
 
 
-def time_integrator(np, kp, integ, veh, n_steps, repeats):
-    """Steps per second of ``integ`` on ``n_steps`` steps, for each of ``repeats`` runs."""
+def make_runner(np, kp, integ, veh, n_steps):
+    """A function that integrates ``n_steps`` steps with ``integ`` and returns steps per second."""
     n = veh.n_rotors
     body, J, J_inv, rotors = veh.plant_arrays()
     hover = veh.weight / n
@@ -188,15 +176,30 @@ def time_integrator(np, kp, integ, veh, n_steps, repeats):
     S = np.zeros((n_steps + 1, 12))
     I = np.zeros((n_steps + 1, kp.N_X))
     M = np.zeros((n_steps + 1, n))
-    rates = []
-    for _ in range(repeats):
+
+    def run():
         x = x0.copy()
         motor = cmds[0].copy()
         t = time.perf_counter()
         integ(x, motor, cmds, DT, body, J, J_inv, rotors, S, I, M)
-        rates.append(n_steps / (time.perf_counter() - t))
-    if not np.all(np.isfinite(I)):
-        raise RuntimeError("trajectory is not finite")
+        rate = n_steps / (time.perf_counter() - t)
+        if not np.all(np.isfinite(I)):
+            raise RuntimeError("trajectory is not finite")
+        return rate
+
+    return run
+
+
+def time_interleaved(runners):
+    """Repeats of several runners, interleaved so that all of them see the same load on the machine.
+
+    ``runners`` maps a name to ``(run, repeats)``; returns name -> list of steps/s.
+    """
+    rates = {name: [] for name in runners}
+    for i in range(max(reps for _, reps in runners.values())):
+        for name, (run, reps) in runners.items():
+            if i < reps:
+                rates[name].append(run())
     return rates
 
 
@@ -239,9 +242,14 @@ def main(argv=None):
 
     veh = nc.load_preset(str(PRESET)).vehicle
     print(f"== plant-only throughput: {veh.n_rotors}-rotor Crazyflie, dt = {DT} s, RK4 + output per step ==")
-    time_integrator(np, kp, kp.integrate_plant, veh, 1000, 1)  # compile / load from cache
-    nb = time_integrator(np, kp, kp.integrate_plant, veh, numba_steps, numba_reps)
-    npy = time_integrator(np, kp, nplant.integrate_plant, veh, numpy_steps, numpy_reps)
+    make_runner(np, kp, kp.integrate_plant, veh, 1000)()  # compile / load from cache
+    rates = time_interleaved(
+        {
+            "numba": (make_runner(np, kp, kp.integrate_plant, veh, numba_steps), numba_reps),
+            "numpy": (make_runner(np, kp, nplant.integrate_plant, veh, numpy_steps), numpy_reps),
+        }
+    )
+    nb, npy = rates["numba"], rates["numpy"]
     # end-to-end wrapper, for reference: validation + allocation of fresh outputs each call
     cmds = np.full((numba_steps, veh.n_rotors), veh.weight / veh.n_rotors)
     e2e = []

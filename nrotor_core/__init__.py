@@ -19,12 +19,15 @@ from .linearisation import LinearModel, actuator_model, hover_linearisation, hov
 from .presets import Preset, dump_preset, load_preset, parse_preset, preset_from_dict, vehicle_from_dict
 from .rotation import euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv, rotation_matrix
 from .trim import FailureCase, TrimResult, equilibrium_thrusts, single_failure_report, torque_ranges, trim
+from .simulation import SimulationResult, simulate, simulate_batch
+from .analysis import Analysis, analyse
 from .vehicle import Rotor, Vehicle
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "ACTUATORS", "STATE_NAMES", "ActuationReport", "FailureCase", "LayoutError", "LinearModel",
+    "ACTUATORS", "STATE_NAMES", "ActuationReport", "Analysis", "SimulationResult", "analyse", "simulate",
+    "simulate_batch", "FailureCase", "LayoutError", "LinearModel",
     "NRotorError", "PlantTrajectory", "Preset", "PresetError", "Rotor", "SingularityError",
     "TrimError", "TrimResult", "Vehicle", "actuation_report", "actuator_model", "body_torques",
     "dump_preset", "equilibrium_thrusts", "euler_rate_matrix", "euler_rate_matrix_dot",

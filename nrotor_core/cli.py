@@ -158,6 +158,61 @@ def cmd_eom(args):
     _emit(args, {"state_dot": d.tolist()}, "state derivative (eq. 2.15):\n" + _table(["", "value"], zip(names, d)))
 
 
+def cmd_simulate(args):
+    from .simulation import simulate
+
+    p = presets.load_preset(args.preset)
+    result = simulate(p, args.duration)
+    if args.out:
+        try:
+            result.to_csv(args.out)
+        except OSError as err:
+            raise PresetError(f"cannot write {args.out}: {err.strerror}", "--out") from None
+    crash = result.crash
+    payload = {
+        "preset": p.name,
+        "duration": float(result.t[-1]) if len(result.t) else 0.0,
+        "crashed": crash is not None,
+        "crash": None if crash is None else {"time": crash.time, "reason": crash.reason},
+        "metrics": result.metrics(),
+    }
+    rows = []
+    for ch, m in payload["metrics"].items():
+        rows.append([ch, m.get("rise_time"), m.get("overshoot_percent"), m.get("settling_time"),
+                     m.get("steady_state_error"), m["rms_error"]])  # fmt: skip
+    text = [
+        f"{p.name}: {payload['duration']:.3f} s simulated with {p.controller.type.upper()}"
+        + (f" -- CRASH at t = {crash.time:.3f} s: {crash.reason}" if crash else ""),
+        _table(["channel", "rise [s]", "overshoot [%]", "settling 2% [s]", "steady err", "rms err"], rows),
+    ]
+    if args.out:
+        text.append(f"wrote {args.out}")
+    _emit(args, payload, "\n".join(text))
+    if crash and not args.json:
+        print(f"nrotor simulate: crash at t = {crash.time:.3f} s: {crash.reason}", file=sys.stderr)
+
+
+def cmd_analyse(args):
+    from .analysis import analyse
+
+    p = presets.load_preset(args.preset)
+    a = analyse(p)
+    payload = a.to_dict()
+    rows = []
+    for name, ch in a.channels.items():
+        eig = ", ".join(f"{e.real:.3g}{e.imag:+.3g}j" if abs(e.imag) > 1e-9 else f"{e.real:.3g}"
+                        for e in ch.eigenvalues)  # fmt: skip
+        rows.append([name, ch.stable, ch.gain_margin, ch.phase_margin_deg, eig])
+    text = [
+        f"{p.name}: {p.controller.type.upper()}, outer {a.outer_rate_hz:g} Hz, inner {a.inner_rate_hz:g} Hz",
+        f"full sampled loop: {'stable' if a.stable else 'UNSTABLE'} (spectral radius {a.spectral_radius:.4f})",
+        f"inner/outer separation ratio: {a.separation_ratio:.3g}"
+        + ("  -- WARNING: below 5, the cascade assumption of sec. 4.3.2 is weak" if a.separation_warning else ""),
+        _table(["channel", "stable", "gain margin", "phase margin [deg]", "eigenvalues [1/s]"], rows),
+    ]
+    _emit(args, payload, "\n".join(text))
+
+
 # ------------------------------------------------------------------ parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="nrotor", description=__doc__.splitlines()[0])
@@ -181,6 +236,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--state", type=float, nargs=12, required=True, metavar="S",
                    help="px py pz vx vy vz roll pitch yaw roll_rate pitch_rate yaw_rate")  # fmt: skip
     p.add_argument("--thrusts", type=float, nargs="+", required=True, metavar="F", help="produced thrust per rotor [N]")
+    p = add("simulate", cmd_simulate, "fly the preset's reference in closed loop; step metrics per channel")
+    p.add_argument("--duration", type=float, default=None, metavar="T", help="seconds (default: the preset's)")
+    p.add_argument("--out", metavar="CSV", help="write the run: t, 12-state, references, produced thrusts")
+    add("analyse", cmd_analyse, "eigenvalues, stability, margins and inner/outer separation of the closed loop")
     return parser
 
 
@@ -193,6 +252,9 @@ def main(argv=None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # output piped into head & co.
+        sys.stderr.close()
+        return EXIT_OK
     except Exception as err:  # a bug: say so briefly; NROTOR_DEBUG=1 shows the traceback
         if os.environ.get("NROTOR_DEBUG"):
             raise

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -192,7 +193,7 @@ def test_eom_free_fall_and_vertical_thrust(capsys):
 def test_eom_wrong_number_of_thrusts(capsys, count):
     err = run_bad(capsys, "eom", CRAZYFLIE, "--state", *floats(HOVER_STATE), "--thrusts", *["0.08"] * count)
     assert "thrusts" in err
-    assert "4" in err  # how many the Crazyflie needs
+    assert re.search(r"\b4\b", err.replace(str(CRAZYFLIE), "")), err  # how many the Crazyflie needs
 
 
 def test_eom_accepts_negative_numbers_in_exponent_notation(capsys):
@@ -383,7 +384,7 @@ def test_missing_file_is_bad_input(capsys, tmp_path, command):
         pytest.param("name: a\nvehicle:\n  mas: 1\n", ["vehicle.mas", "did you mean 'mass'"], id="did-you-mean"),
         pytest.param("name: !!python/object/apply:os.system ['true']\n", ["line 1"], id="python-tag"),
         pytest.param("", ["empty"], id="empty-file"),
-        pytest.param("version: 2\nname: a\n", ["version", "2"], id="version-2"),
+        pytest.param("version: 2\nname: a\n", ["version", "(line 1)"], id="version-2"),
     ],
 )
 def test_validate_bad_presets(capsys, tmp_path, text, words):

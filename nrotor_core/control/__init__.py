@@ -7,3 +7,9 @@ from .config import (
 )  # fmt: skip
 from .lqr import channel_gain, channel_models, design_gains, discretise
 from .pack import ControllerArrays, controller_arrays
+
+__all__ = [
+    "CONTINUOUS", "ControllerArrays", "ControllerConfig", "LQRConfig", "LQRWeights", "Limits", "PIDConfig",
+    "PIDGains", "allocate", "allocation_arrays", "channel_gain", "channel_models", "controller_arrays",
+    "controller_from_dict", "controller_vehicle", "decimation", "design_gains", "discretise", "rate_hz",
+]  # fmt: skip

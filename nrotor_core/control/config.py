@@ -120,11 +120,12 @@ class LQRConfig:
 
     x: LQRWeights = LQRWeights((1.0, 0.3, 0.1), 1.0)
     y: LQRWeights = LQRWeights((1.0, 0.3, 0.1), 1.0)
-    z: LQRWeights = LQRWeights((1.0, 0.03, 1.0), 1.0e-3, True)
-    yaw: LQRWeights = LQRWeights((1.0, 1.0), 0.003, True)
+    z: LQRWeights = LQRWeights((1.0, 0.03, 3.0), 0.03, True)
+    yaw: LQRWeights = LQRWeights((1.0, 1.0), 0.03, True)
+    # rate loops: R = 1 / (120 J_ii)^2 puts the proportional pole near 120 rad/s on the Crazyflie
     rate: dict = field(default_factory=lambda: {
-        "roll": LQRWeights((1.0, 100.0), 5.6e5, True), "pitch": LQRWeights((1.0, 100.0), 5.6e5, True),
-        "yaw": LQRWeights((1.0, 100.0), 3.2e5, True)})  # fmt: skip
+        "roll": LQRWeights((1.0, 1.0e4), 2.5e5, True), "pitch": LQRWeights((1.0, 1.0e4), 2.5e5, True),
+        "yaw": LQRWeights((1.0, 1.0e4), 8.1e4, True)})  # fmt: skip
 
     def weights(self, channel: str) -> LQRWeights:
         return getattr(self, channel)

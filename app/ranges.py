@@ -1,0 +1,100 @@
+"""Slider ranges and labels from the validation rules (:data:`nrotor_core.validation.LIMITS`).
+
+A control may never offer a value the validation would refuse, so every range is
+the field's :class:`~nrotor_core.validation.Limit` (open lower ends are moved in by
+one step). Where a Limit is far wider than anything useful on one vehicle (a mass
+of up to 1000 kg for a 32 g Crazyflie), the slider shows the part of it around the
+preset's value, ``[low, factor x value]``; loading another preset re-centres it.
+"""
+
+from __future__ import annotations
+
+import math
+
+from nrotor_core.validation import LIMITS, Limit
+
+__all__ = ["LIMITS", "Limit", "label", "nice_ceil", "span", "configure_slider", "add_slider", "add_number"]
+
+
+def nice_ceil(x: float) -> float:
+    """Smallest of 1, 2, 5 x 10^k that is >= ``x`` (``x > 0``)."""
+    if x <= 0 or not math.isfinite(x):
+        return 1.0
+    exp = math.floor(math.log10(x))
+    for m in (1.0, 2.0, 5.0, 10.0):
+        v = m * 10.0**exp
+        if v >= x * (1 - 1e-12):
+            return v
+    return 10.0 ** (exp + 1)
+
+
+def _nice_step(width: float, steps: int = 1000) -> float:
+    raw = width / steps
+    exp = math.floor(math.log10(raw))
+    return 10.0**exp
+
+
+def span(limit: Limit, nominal: float, *, fallback: float = 1.0, factor: float = 4.0,
+         full: bool = False) -> tuple[float, float, float]:  # fmt: skip
+    """``(low, high, step)`` of a slider for a field with ``limit`` whose usual value is ``nominal``.
+
+    ``full=True`` uses the whole Limit (for narrow ones such as an efficiency in [0, 1]).
+    Otherwise the upper end is ``nice_ceil(factor * |nominal|)`` (``fallback`` when the
+    nominal is 0), clipped to the Limit; a symmetric Limit gives a symmetric range.
+    """
+    if full:
+        hi = limit.high
+    else:
+        hi = min(limit.high, nice_ceil(max(abs(nominal) * factor, fallback)))
+    lo = limit.low if limit.low >= 0 or full else max(limit.low, -hi)
+    step = _nice_step(hi - lo)
+    if limit.low_open and lo <= limit.low:
+        lo = limit.low + step
+    hi = max(hi, lo + step)
+    return float(lo), float(hi), float(step)
+
+
+def label(name: str, unit: str) -> str:
+    """``"mass (kg)"``; a dimensionless field says ``(-)`` so that every control shows its unit."""
+    return f"{name} ({unit or '-'})"
+
+
+def _clip(value: float, lo: float, hi: float) -> float:
+    return min(max(float(value), lo), hi)
+
+
+def add_slider(gui, name: str, limit: Limit, value: float, *, unit: str | None = None, hint: str | None = None,
+               fallback: float = 1.0, factor: float = 4.0, full: bool = False):  # fmt: skip
+    """A slider labelled with its unit whose range comes from ``limit`` (see :func:`span`)."""
+    lo, hi, step = span(limit, value, fallback=fallback, factor=factor, full=full)
+    hi = max(hi, float(value)) if limit.contains(float(value)) else hi
+    handle = gui.add_slider(label(name, limit.unit if unit is None else unit), min=lo, max=hi, step=step,
+                            initial_value=_clip(value, lo, hi), hint=hint)  # fmt: skip
+    handle._nrotor_span = dict(limit=limit, fallback=fallback, factor=factor, full=full)
+    return handle
+
+
+def configure_slider(handle, value: float) -> None:
+    """Re-centre a slider made by :func:`add_slider` on a new nominal ``value`` and show it."""
+    opts = getattr(handle, "_nrotor_span", None)
+    if opts is None:
+        return
+    limit = opts["limit"]
+    lo, hi, step = span(limit, value, fallback=opts["fallback"], factor=opts["factor"], full=opts["full"])
+    if limit.contains(float(value)):
+        hi = max(hi, float(value))
+    if (handle.min, handle.max, handle.step) != (lo, hi, step):
+        handle.min, handle.max, handle.step = lo, hi, step
+    from .state import set_quietly
+
+    set_quietly(handle, _clip(value, lo, hi))
+
+
+def add_number(gui, name: str, limit: Limit, value: float, *, unit: str | None = None, hint: str | None = None,
+               step: float | None = None):  # fmt: skip
+    """A number input bounded by ``limit`` (for values over many decades, e.g. LQR weights)."""
+    lo = limit.low
+    if limit.low_open:
+        lo = limit.low + (step or 1e-12)
+    return gui.add_number(label(name, limit.unit if unit is None else unit), initial_value=_clip(value, lo, limit.high),
+                          min=lo, max=limit.high, step=step, hint=hint)  # fmt: skip

@@ -1,0 +1,236 @@
+"""The 3D scene: built from the vehicle's layout, posed from engine snapshots.
+
+Everything is sized from one length, the vehicle's radius ``L`` (the farthest rotor from
+the centre), so a 3 cm Crazyflie and a 1 m octo-rotor look alike and fill the view.
+The body frame ``/vehicle`` sits at the centre of gravity (sec. 2.1); its children
+(body, arms, rotor discs, thrust arrows, axes, labels) follow it. The reference marker,
+the trail and the ground grid live in the inertial frame (z up).
+
+No physics here: colours, arrow lengths and poses are read off the snapshot and the
+engine's current vehicle.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SPIN_COLOURS = {  # sign of c = spin direction (sec. 2.2)
+    -1: np.array([40, 120, 230]),  # c < 0
+    1: np.array([240, 140, 30]),  # c > 0
+}
+DAMAGED = np.array([220, 30, 30])
+FAILED = np.array([130, 130, 130])
+THRUST_OK = (60, 190, 90)
+THRUST_SATURATED = (230, 30, 30)
+REFERENCE_COLOUR = (250, 200, 0)
+TRAIL_COLOUR = (120, 60, 200)
+
+
+def _disc_mesh(segments: int = 32):
+    """A flat cylinder of radius 1 and height 1 centred at the origin (scaled per instance)."""
+    a = np.linspace(0, 2 * np.pi, segments, endpoint=False)
+    ring = np.column_stack([np.cos(a), np.sin(a)])
+    top = np.column_stack([ring, np.full(segments, 0.5)])
+    bot = np.column_stack([ring, np.full(segments, -0.5)])
+    verts = np.vstack([top, bot, [[0, 0, 0.5], [0, 0, -0.5]]]).astype(np.float32)
+    ct, cb = 2 * segments, 2 * segments + 1
+    faces = []
+    for i in range(segments):
+        j = (i + 1) % segments
+        faces += [[ct, i, j], [cb, segments + j, segments + i], [i, segments + i, segments + j], [i, segments + j, j]]
+    return verts, np.array(faces, dtype=np.uint32)
+
+
+def _box_mesh():
+    """Unit cube centred at the origin."""
+    v = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], dtype=np.float32)
+    f = [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+         [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]  # fmt: skip
+    return v, np.array(f, dtype=np.uint32)
+
+
+def _yaw_quat(angle: float):
+    return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
+
+
+def vehicle_scale(vehicle) -> float:
+    """``L``: distance of the farthest rotor from the geometric centre [m] (at least 1 cm)."""
+    return max(float(np.max(np.hypot(*vehicle.positions.T))), 0.01)
+
+
+def disc_radius(vehicle) -> float:
+    """Rotor disc radius: 42 % of the closest rotor spacing, at most 0.6 L."""
+    pos = vehicle.positions
+    L = vehicle_scale(vehicle)
+    if len(pos) < 2:
+        return 0.4 * L
+    d = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1))
+    d[d == 0] = np.inf
+    return float(min(0.42 * np.min(d), 0.6 * L))
+
+
+def layout_signature(vehicle) -> tuple:
+    """What the scene's geometry depends on (not efficiencies, mass, ...)."""
+    return tuple(np.round(np.column_stack([vehicle.positions, np.sign(vehicle.torque_ratios), vehicle.thrust_max]), 9).ravel()) + tuple(
+        np.round(vehicle.cog_offset, 9)
+    )
+
+
+def rotor_colours(vehicle) -> np.ndarray:
+    """(N, 3) uint8: spin colour, shading to red as efficiency drops, grey when failed."""
+    out = []
+    for r in vehicle.rotors:
+        base = SPIN_COLOURS[1 if r.c > 0 else -1]
+        if r.efficiency <= 0.0:
+            out.append(FAILED)
+        else:
+            damage = 1.0 - r.efficiency
+            out.append(base + (DAMAGED - base) * min(1.0, 0.25 + damage) if damage > 1e-9 else base)
+    return np.clip(np.array(out), 0, 255).astype(np.uint8)
+
+
+def rotor_label(i: int, rotor) -> str:
+    if rotor.efficiency <= 0.0:
+        return f"{i + 1} FAILED"
+    if rotor.efficiency < 1.0:
+        return f"{i + 1} damaged {rotor.efficiency:.0%}"
+    return f"{i + 1}"
+
+
+class VehicleScene:
+    """Scene nodes of one vehicle. ``build`` on a layout change, ``update`` at the frame rate."""
+
+    def __init__(self, server):
+        self.server = server
+        self.scene = server.scene
+        self.L = 0.1
+        self.signature = None
+        self._nodes = []
+        self._labels = []
+        self._label_text = []
+        self._colours = None
+        self.frame = None
+        self.ground = None
+        self.reference = None
+        self.trail = None
+        self.rotors = None
+        self.thrust = None
+        self._thrust_max = None
+        self._arrow_len = 1.0
+
+    # -------------------------------------------------------------- building
+    def build(self, vehicle) -> None:
+        """(Re)build every node from ``vehicle``'s layout."""
+        sc = self.scene
+        for node in self._nodes:
+            try:
+                node.remove()
+            except Exception:  # noqa: BLE001 - already gone
+                pass
+        self._nodes, self._labels, self._label_text = [], [], []
+        L = self.L = vehicle_scale(vehicle)
+        self.signature = layout_signature(vehicle)
+        cog = np.array([*vehicle.cog_offset, 0.0])
+        arms = vehicle.lever_arms  # rotor positions relative to the CoG (body origin)
+        n = vehicle.n_rotors
+        r_disc = disc_radius(vehicle)
+
+        cell = 10.0 ** round(math.log10(2 * L))
+        self.ground = sc.add_grid("/ground", width=200 * cell, height=200 * cell, plane="xy", cell_size=cell,
+                                  section_size=10 * cell, fade_distance=60 * cell)  # fmt: skip
+        self.frame = sc.add_frame("/vehicle", show_axes=True, axes_length=0.9 * L, axes_radius=0.03 * L,
+                                  origin_radius=0.06 * L)  # fmt: skip
+        body = sc.add_box("/vehicle/body", dimensions=(0.45 * L, 0.45 * L, 0.14 * L), color=(70, 70, 80),
+                          position=tuple(-cog))  # fmt: skip
+        # arms: one batched box per rotor from the geometric centre to the rotor
+        centre = -cog[:2]
+        vec = arms - centre
+        length = np.hypot(vec[:, 0], vec[:, 1])
+        mid = centre + 0.5 * vec
+        bv, bf = _box_mesh()
+        arm_nodes = sc.add_batched_meshes_simple(
+            "/vehicle/arms", bv, bf,
+            batched_wxyzs=np.array([_yaw_quat(math.atan2(v[1], v[0])) for v in vec]),
+            batched_positions=np.column_stack([mid, np.zeros(n)]),
+            batched_scales=np.column_stack([length, np.full(n, 0.07 * L), np.full(n, 0.05 * L)]),
+            batched_colors=(90, 90, 100),
+        )  # fmt: skip
+        dv, df = _disc_mesh()
+        rotor_pos = np.column_stack([arms, np.full(n, 0.09 * L)])
+        self._colours = rotor_colours(vehicle)
+        self.rotors = sc.add_batched_meshes_simple(
+            "/vehicle/rotors", dv, df,
+            batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
+            batched_positions=rotor_pos,
+            batched_scales=np.column_stack([np.full(n, r_disc), np.full(n, r_disc), np.full(n, 0.02 * L)]),
+            batched_colors=self._colours, opacity=0.85, side="double",
+        )  # fmt: skip
+        # thrust indicators: an arrow per rotor, full length 1.2 L at thrust_max
+        self._arrow_len = 1.2 * L
+        self._thrust_max = np.maximum(vehicle.thrust_max, 1e-12)
+        self._rotor_pos = rotor_pos
+        pts = np.stack([rotor_pos, rotor_pos + [0, 0, 1e-6]], axis=1)
+        self.thrust = sc.add_arrows("/vehicle/thrust", pts, colors=THRUST_OK, shaft_radius=0.03 * L,
+                                    head_radius=0.07 * L, head_length=0.12 * L)  # fmt: skip
+        for i, rotor in enumerate(vehicle.rotors):
+            text = rotor_label(i, rotor)
+            lab = sc.add_label(f"/vehicle/label_{i}", text, position=tuple(rotor_pos[i] + [0, 0, 0.15 * L]),
+                               anchor="bottom-center", font_screen_scale=0.8)  # fmt: skip
+            self._labels.append(lab)
+            self._label_text.append(text)
+        self.reference = sc.add_icosphere("/reference", radius=0.12 * L, color=REFERENCE_COLOUR, opacity=0.7)
+        self.trail = sc.add_line_segments("/trail", np.zeros((1, 2, 3)), colors=TRAIL_COLOUR, thickness=2.0,
+                                          thickness_units="screen")  # fmt: skip
+        self._nodes = [self.ground, self.frame, body, arm_nodes, self.rotors, self.thrust, *self._labels,
+                       self.reference, self.trail]  # fmt: skip
+
+    # -------------------------------------------------------------- updating
+    def update_vehicle(self, vehicle) -> None:
+        """Colours and labels after an efficiency change (the layout is unchanged)."""
+        colours = rotor_colours(vehicle)
+        if self._colours is None or not np.array_equal(colours, self._colours):
+            self._colours = colours
+            self.rotors.batched_colors = colours
+        for i, rotor in enumerate(vehicle.rotors):
+            text = rotor_label(i, rotor)
+            if i < len(self._labels) and text != self._label_text[i]:
+                self._labels[i].text = text
+                self._label_text[i] = text
+
+    @property
+    def colours(self) -> np.ndarray | None:
+        """The rotor colours last sent to the browsers, (N, 3) uint8."""
+        return None if self._colours is None else self._colours.copy()
+
+    def update_pose(self, snap) -> None:
+        """Vehicle pose, thrust arrows, reference marker from one snapshot."""
+        p = np.asarray(snap.state[:3], dtype=float)
+        thrusts = np.asarray(snap.thrusts, dtype=float)
+        if thrusts.shape[0] != self._rotor_pos.shape[0]:
+            return  # layout change in flight; the next build catches up
+        frac = np.clip(thrusts / self._thrust_max, 0.0, 1.0)
+        top = self._rotor_pos.copy()
+        top[:, 2] += np.maximum(frac * self._arrow_len, 1e-6)
+        sat = np.asarray(snap.saturated, dtype=bool)
+        colours = np.where(sat[:, None], THRUST_SATURATED, THRUST_OK).astype(np.uint8)
+        ref = np.asarray(snap.reference, dtype=float)
+        with self.server.atomic():
+            self.frame.position = p
+            self.frame.wxyz = np.asarray(snap.quaternion, dtype=float)
+            self.thrust.points = np.stack([self._rotor_pos, top], axis=1)
+            self.thrust.colors = colours
+            self.reference.position = ref[:3]
+
+    def update_trail(self, positions: np.ndarray) -> None:
+        """The path of the last seconds, (K, 3) inertial positions."""
+        if positions is None or len(positions) < 2:
+            return
+        pts = np.asarray(positions, dtype=np.float32)
+        self.trail.points = np.stack([pts[:-1], pts[1:]], axis=1)
+
+    def camera_pose(self, target) -> tuple[np.ndarray, np.ndarray]:
+        """A camera ``(position, look_at)`` that frames the vehicle at ``target``."""
+        target = np.asarray(target, dtype=float)
+        return target + np.array([-3.2, -4.2, 2.4]) * self.L, target

@@ -1,0 +1,339 @@
+"""Closed-loop simulation (sec. 3.1, 4.3) on the Crazyflie preset: step responses of both
+controllers, robustness to a wrong model, sample rates, ground contact and crashes,
+the CSV export and the parallel batch.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nrotor_core as nc
+from nrotor_core.kernels import closed_loop as kcl
+from nrotor_core.references import Signal, reference_from_dict
+from nrotor_core.simulation import simulate, simulate_batch
+
+PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
+
+TYPES = ["pid", "lqr"]
+STEPS = {
+    "x": Signal("step", {"initial": 0.0, "final": 1.0, "time": 1.0}),
+    "y": Signal("step", {"initial": 0.0, "final": 1.0, "time": 1.0}),
+    "z": Signal("step", {"initial": 1.0, "final": 2.0, "time": 1.0}),
+    "yaw": Signal("step", {"initial": 0.0, "final": math.pi / 2, "time": 1.0}),
+}
+RATES = {"continuous": ("continuous", "continuous"), "outer100_inner500": (100.0, 500.0)}
+
+
+@pytest.fixture(scope="module")
+def preset() -> nc.Preset:
+    return nc.load_preset(PRESETS_DIR / "crazyflie2.yaml")
+
+
+def controller(preset, kind, **changes):
+    return dataclasses.replace(preset.controller, type=kind, **changes)
+
+
+def assert_clean(result):
+    for name in ("t", "states", "references", "commands", "thrusts", "internals"):
+        assert np.all(np.isfinite(getattr(result, name))), name
+
+
+def hover_error(result):
+    return float(np.linalg.norm(result.states[-1, :3] - result.references[-1, :3]))
+
+
+# ------------------------------------------------------------------ steps
+@pytest.mark.parametrize("rates", list(RATES))
+@pytest.mark.parametrize("kind", TYPES)
+@pytest.mark.parametrize("channel", list(STEPS))
+def test_step_response_overshoot_and_settling(preset, kind, channel, rates):
+    outer, inner = RATES[rates]
+    ctrl = controller(preset, kind, outer_rate_hz=outer, inner_rate_hz=inner)
+    ref = preset.reference.replace_channel(channel, STEPS[channel])
+    r = simulate(preset, 10.0, controller=ctrl, reference=ref)
+    assert r.crash is None
+    assert_clean(r)
+    assert r.t[-1] == pytest.approx(10.0)
+    m = r.metrics()[channel]
+    assert m["step"] and m["step_time"] == pytest.approx(1.0)
+    assert m["step_size"] == pytest.approx(1.0 if channel != "yaw" else math.pi / 2)
+    assert m["overshoot_percent"] < 10.0
+    assert m["settling_time"] is not None and m["settling_time"] < 3.0
+    # the response really reaches the target (2 % band), not just stays still
+    col = {"x": 0, "y": 1, "z": 2, "yaw": 8}[channel]
+    assert abs(r.states[-1, col] - r.references[-1, list(STEPS).index(channel)]) < 0.02 * m["step_size"]
+    # the other position channels stay near their references
+    others = [c for c in range(3) if c != col]
+    assert np.max(np.abs(r.states[:, others] - r.references[:, others])) < 0.1
+
+
+@pytest.mark.parametrize("kind", TYPES)
+def test_x_step_at_yaw_90_deg_goes_along_inertial_x(preset, kind):
+    """The outer loop rotates the inertial error by the measured yaw (Fig. 4.3)."""
+    ref = preset.reference.replace_channel("x", STEPS["x"]).replace_channel(
+        "yaw", Signal("constant", {"value": math.pi / 2}))  # fmt: skip
+    sim = dataclasses.replace(preset.simulation, attitude=(0.0, 0.0, math.pi / 2))
+    r = simulate(preset, 10.0, controller=controller(preset, kind), reference=ref, simulation=sim)
+    assert r.crash is None
+    m = r.metrics()["x"]
+    assert m["overshoot_percent"] < 10.0 and m["settling_time"] < 3.0
+    assert np.max(np.abs(r.states[:, 1])) < 0.05  # no excursion in y
+    assert np.max(np.abs(r.states[:, 8] - math.pi / 2)) < 0.05
+
+
+# ------------------------------------------------------------------ wrong model
+@pytest.mark.parametrize("kind", TYPES)
+def test_true_mass_30_percent_above_the_model_is_rejected(preset, kind):
+    veh = preset.vehicle
+    heavy = veh.replace(mass=1.3 * veh.mass)
+    ctrl = controller(preset, kind, model={"mass": veh.mass})
+    r = simulate(preset, 15.0, vehicle=heavy, controller=ctrl)
+    assert r.crash is None
+    assert_clean(r)
+    # the feed-forward m_c g is 23 % short of the true weight, so the vehicle first sinks
+    assert r.states[:, 2].min() < 1.0 - 1e-3
+    assert hover_error(r) < 0.02
+    # and at the end the rotors carry the true weight
+    assert r.thrusts[-1].sum() == pytest.approx(heavy.weight, rel=1e-3)
+
+
+@pytest.mark.parametrize("kind", TYPES)
+def test_unknown_70_percent_rotor_is_rejected(preset, kind):
+    veh = preset.vehicle
+    damaged = veh.with_rotor(0, efficiency=0.7)
+    ctrl = controller(preset, kind, model={"efficiency": [1.0, 1.0, 1.0, 1.0]})
+    r = simulate(preset, 15.0, vehicle=damaged, controller=ctrl)
+    assert r.crash is None
+    assert_clean(r)
+    # the controller does not know: at first the vehicle tilts and drifts
+    assert np.max(np.abs(r.states[:, 6:8])) > 1e-3
+    assert hover_error(r) < 0.02
+    # at the end it hovers level with zero net torque from the produced thrusts (eq. 4.1)
+    w = nc.layout_matrix(damaged) @ r.thrusts[-1]
+    assert w[0] == pytest.approx(damaged.weight, rel=1e-3)
+    np.testing.assert_allclose(w[1:], 0.0, atol=1e-3 * damaged.weight * 0.0325)
+
+
+# ------------------------------------------------------------------ sample rates
+def test_pid_with_a_3_hz_outer_loop_crashes_cleanly(preset):
+    """The PID gains are continuous designs; held for 1/3 s they destabilise the 1 m x step.
+
+    (At 10 and 8 Hz the step is still flown; around 4-5 Hz it overshoots wildly;
+    at 3.5 Hz and below it crashes.)
+    """
+    ref = preset.reference.replace_channel("x", STEPS["x"])
+    ok = simulate(preset, 10.0, controller=controller(preset, "pid", outer_rate_hz=10.0), reference=ref)
+    assert ok.crash is None and ok.metrics()["x"]["overshoot_percent"] < 10.0
+    r = simulate(preset, 10.0, controller=controller(preset, "pid", outer_rate_hz=3.0), reference=ref)
+    assert r.crash is not None
+    assert 1.0 < r.crash.time < 10.0
+    assert r.t[-1] == pytest.approx(r.crash.time)
+    assert r.t[-1] < 10.0 - 1.0
+    assert_clean(r)
+    assert not np.isnan(r.saturated.astype(float)).any()
+    assert r.crash.reason
+
+
+def test_lqr_designed_at_a_3_hz_outer_loop_still_flies(preset):
+    """dlqr on the ZOH model at the loop's own rate accounts for the hold, where the PID does not."""
+    ref = preset.reference.replace_channel("x", STEPS["x"])
+    r = simulate(preset, 10.0, controller=controller(preset, "lqr", outer_rate_hz=3.0), reference=ref)
+    assert r.crash is None
+    assert abs(r.states[-1, 0] - 1.0) < 0.02
+
+
+def test_outer_loop_output_is_held_between_updates(preset):
+    """At 10 Hz outer / 1 kHz plant the omega_ref and f_total columns change only every 100 steps."""
+    ref = preset.reference.replace_channel("x", STEPS["x"])
+    r = simulate(preset, 3.0, controller=controller(preset, "pid", outer_rate_hz=10.0), reference=ref)
+    k = np.arange(len(r.t))
+    changes = np.flatnonzero(np.any(np.diff(r.internals[:, :4], axis=0) != 0.0, axis=1)) + 1
+    assert len(changes) > 5
+    assert np.all(k[changes] % 100 == 0)
+
+
+# ------------------------------------------------------------------ ground
+@pytest.mark.parametrize("kind", TYPES)
+def test_ground_start_takes_off_to_the_reference(preset, kind):
+    sim = dataclasses.replace(preset.simulation, start="ground")
+    r = simulate(preset, 10.0, controller=controller(preset, kind), simulation=sim)
+    assert r.crash is None
+    assert_clean(r)
+    assert r.states[0, 2] == 0.0 and np.all(r.thrusts[0] == 0.0)  # at rest, motors off
+    assert r.states[:, 2].min() >= 0.0  # the ground carries it: never below z = 0
+    assert abs(r.states[-1, 2] - 1.0) < 0.02
+    assert hover_error(r) < 0.02
+
+
+def test_free_fall_from_3_m_crashes_at_the_free_fall_speed(preset):
+    """A reference far below commands zero thrust: free fall, v = sqrt(2 g h) at t = sqrt(2 h / g)."""
+    h, g = 3.0, preset.vehicle.gravity
+    sim = dataclasses.replace(preset.simulation, position=(0.0, 0.0, h))
+    ref = preset.reference.replace_channel("z", Signal("constant", {"value": -50.0}))
+    r = simulate(preset, 5.0, reference=ref, simulation=sim)
+    assert np.all(r.thrusts == 0.0)
+    assert r.crash is not None and r.crash.code == kcl.CRASH_SPEED
+    v, t_hit = math.sqrt(2 * g * h), math.sqrt(2 * h / g)
+    dt = sim.dt
+    assert v <= r.crash.value <= v + 2 * g * dt
+    assert t_hit <= r.crash.time <= t_hit + 2 * dt
+    assert "hit the ground" in r.crash.reason and f"{r.crash.value:.3g}" in r.crash.reason
+    assert r.states[-1, 5] == pytest.approx(-r.crash.value)
+    assert r.states[-1, 2] < 0.0
+
+
+@pytest.mark.parametrize("kind", TYPES)
+def test_diving_at_15_m_s_from_3_m_crashes_even_at_full_thrust(preset, kind):
+    """Full thrust decelerates at most a = (sum thrust_max - m g) / m, so v^2 >= v0^2 - 2 a h at the ground."""
+    veh = preset.vehicle
+    h, v0 = 3.0, 15.0
+    a_max = (veh.thrust_max.sum() - veh.weight) / veh.mass
+    sim = dataclasses.replace(preset.simulation, position=(0.0, 0.0, h), velocity=(0.0, 0.0, -v0))
+    r = simulate(preset, 5.0, controller=controller(preset, kind), simulation=sim)
+    assert r.crash is not None and r.crash.code == kcl.CRASH_SPEED
+    # energy bound over the distance actually fallen (the crash is detected just below z = 0)
+    fallen = h - r.states[-1, 2]
+    v_min, v_free = math.sqrt(v0**2 - 2 * a_max * fallen), math.sqrt(v0**2 + 2 * veh.gravity * fallen)
+    assert v_min * (1 - 1e-9) <= r.crash.value <= v_free
+    # and it did brake: slower than free fall
+    assert r.crash.value < math.sqrt(v0**2 + 2 * veh.gravity * h) - 1.0
+    assert "hit the ground" in r.crash.reason
+    assert_clean(r)
+
+
+@pytest.mark.parametrize("kind", TYPES)
+def test_slow_landing_rests_on_the_ground(preset, kind):
+    """Below touchdown_speed the vehicle lands: no crash, z = 0, flat, at rest."""
+    sim = dataclasses.replace(preset.simulation, position=(0.0, 0.0, 0.2))
+    ref = preset.reference.replace_channel("z", Signal("constant", {"value": -0.05}))
+    r = simulate(preset, 5.0, controller=controller(preset, kind), reference=ref, simulation=sim)
+    assert r.crash is None
+    assert r.states[:, 2].min() == 0.0
+    assert np.max(-r.states[:, 5]) < sim.touchdown_speed
+    assert r.states[-1, 2] == 0.0
+    np.testing.assert_array_equal(r.states[-1, 3:6], 0.0)
+    assert abs(r.states[-1, 6]) < 1e-9 and abs(r.states[-1, 7]) < 1e-9
+
+
+def test_leaving_the_box_is_a_bounds_crash(preset):
+    sim = dataclasses.replace(preset.simulation, bounds=2.0)
+    ref = preset.reference.replace_channel("x", Signal("step", {"initial": 0.0, "final": 5.0, "time": 0.5}))
+    r = simulate(preset, 10.0, reference=ref, simulation=sim)
+    assert r.crash is not None and r.crash.code == kcl.CRASH_BOUNDS
+    assert abs(r.states[-1, 0]) > 2.0
+    assert_clean(r)
+
+
+# ------------------------------------------------------------------ CSV
+def test_csv_has_the_documented_columns_and_ends_in_the_crash_state(preset, tmp_path):
+    sim = dataclasses.replace(preset.simulation, position=(0.0, 0.0, 3.0), velocity=(0.0, 0.0, -5.0))
+    ref = preset.reference.replace_channel("z", Signal("constant", {"value": -50.0}))
+    r = simulate(preset, 5.0, reference=ref, simulation=sim)
+    assert r.crash is not None and r.crash.code == kcl.CRASH_SPEED
+    path = tmp_path / "run.csv"
+    r.to_csv(path)
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    assert header == [
+        "t", "px", "py", "pz", "vx", "vy", "vz", "roll", "pitch", "yaw",
+        "roll_rate", "pitch_rate", "yaw_rate", "ref_x", "ref_y", "ref_z", "ref_yaw", "f1", "f2", "f3", "f4",
+    ]  # fmt: skip
+    data = np.array(rows[1:], dtype=float)
+    assert data.shape == (len(r.t), 21)
+    last = data[-1]
+    assert last[0] == pytest.approx(r.crash.time, abs=1e-9)
+    assert last[3] < 0.0  # pz below the ground
+    assert -last[6] == pytest.approx(r.crash.value, rel=1e-8)  # vz: the touchdown speed
+    # hand check of the touchdown speed: v^2 = v0^2 + 2 g h with zero thrust
+    v = math.sqrt(5.0**2 + 2 * preset.vehicle.gravity * 3.0)
+    assert v <= -last[6] <= v + 2 * preset.vehicle.gravity * sim.dt
+    np.testing.assert_allclose(data[:, 0], r.t, atol=1e-9)
+    np.testing.assert_allclose(data[:, 1:13], r.states, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(data[:, 13:17], r.references, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(data[:, 17:], r.thrusts, rtol=1e-8, atol=1e-12)
+
+
+def test_references_in_the_result_follow_the_reference_signals(preset):
+    ref = preset.reference.replace_channel("x", Signal("sine", {"offset": 0.2, "amplitude": 0.3, "period": 4.0}))
+    ref = ref.replace_channel("z", Signal("sawtooth", {"offset": 1.0, "amplitude": 0.2, "period": 2.5}))
+    r = simulate(preset, 6.0, reference=ref)
+    t = r.t
+    np.testing.assert_allclose(r.references[:, 0], 0.2 + 0.3 * np.sin(2 * np.pi * t / 4.0), atol=1e-12)
+    phase = t / 2.5 - np.floor(t / 2.5)
+    np.testing.assert_allclose(r.references[:, 2], 1.0 + 0.2 * (2 * phase - 1), atol=1e-12)
+
+
+def test_record_every_keeps_every_nth_step(preset):
+    sim = dataclasses.replace(preset.simulation, record_every=10)
+    r = simulate(preset, 2.0, simulation=sim)
+    np.testing.assert_allclose(np.diff(r.t), 10 * sim.dt, rtol=1e-9)
+    assert r.t[0] == 0.0 and r.t[-1] == pytest.approx(2.0)
+
+
+# ------------------------------------------------------------------ batch
+def _variants(preset):
+    veh = preset.vehicle
+    return [
+        preset.replace(name="pid x step", reference=preset.reference.replace_channel("x", STEPS["x"])),
+        preset.replace(
+            name="lqr heavy yaw step",
+            vehicle=veh.replace(mass=1.2 * veh.mass),
+            controller=controller(preset, "lqr", model={"mass": veh.mass}),
+            reference=preset.reference.replace_channel("yaw", STEPS["yaw"]),
+            simulation=dataclasses.replace(preset.simulation, duration=6.0),
+        ),
+        preset.replace(
+            name="pid damaged rotor, 50 Hz",
+            vehicle=veh.with_rotor(2, efficiency=0.8),
+            controller=controller(preset, "pid", outer_rate_hz=50.0, model={"efficiency": [1, 1, 1, 1]}),
+            reference=preset.reference.replace_channel("z", STEPS["z"]),
+        ),
+    ]
+
+
+def assert_same_result(a, b):
+    assert len(a.t) == len(b.t)
+    for name in ("t", "states", "references", "commands", "thrusts", "internals"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-12, err_msg=name)
+    np.testing.assert_array_equal(a.saturated, b.saturated)
+    assert (a.crash is None) == (b.crash is None)
+    if a.crash is not None:
+        assert a.crash.code == b.crash.code and a.crash.time == pytest.approx(b.crash.time, abs=1e-12)
+
+
+def test_batch_equals_simulate_on_each(preset):
+    variants = _variants(preset)
+    batch = simulate_batch(variants, duration=8.0)
+    assert len(batch) == 3
+    for p, b in zip(variants, batch):
+        single = simulate(p, 8.0)
+        assert b.preset_name == p.name
+        assert_same_result(b, single)
+
+
+def test_batch_runs_each_preset_for_its_own_duration_and_crash(preset):
+    sim = dataclasses.replace(preset.simulation, position=(0.0, 0.0, 3.0), duration=4.0)
+    falling = preset.replace(name="fall", simulation=sim,
+                             reference=preset.reference.replace_channel("z", Signal("constant", {"value": -50.0})))  # fmt: skip
+    variants = _variants(preset) + [falling]
+    batch = simulate_batch(variants)
+    for p, b in zip(variants, batch):
+        assert_same_result(b, simulate(p))
+    assert batch[1].t[-1] == pytest.approx(6.0) and batch[0].t[-1] == pytest.approx(10.0)
+    assert batch[3].crash is not None and batch[3].crash.code == kcl.CRASH_SPEED
+
+
+def test_batch_mixing_waypoints_and_signals_equals_simulate(preset):
+    waypoints = reference_from_dict(
+        {"waypoints": [{"t": 0, "x": 0, "y": 0, "z": 1}, {"t": 2, "x": 0.5, "y": 0, "z": 1.5}]})  # fmt: skip
+    variants = [preset.replace(name="waypoints", reference=waypoints), *_variants(preset)[:2]]
+    batch = simulate_batch(variants, duration=5.0)
+    for p, b in zip(variants, batch):
+        assert_same_result(b, simulate(p, 5.0))
