@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 
 import numpy as np
@@ -214,12 +215,16 @@ def cmd_analyse(args):
 
 
 # ------------------------------------------------------------------ parser
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="nrotor", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def add(name, func, help_):
         p = sub.add_parser(name, help=help_, description=help_)
+        p._negative_number_matcher = _NEGATIVE_NUMBER  # "-1e-3" is a value, not an option
         p.add_argument("preset", metavar="PRESET", help="preset YAML file")
         p.add_argument("--json", action="store_true", help="machine-readable output")
         p.set_defaults(func=func)

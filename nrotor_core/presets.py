@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -126,11 +127,6 @@ def _construct_mapping(loader, node):
             hash(key)
         except TypeError:
             raise PresetError("a mapping key must be plain text", line=key_node.start_mark.line + 1) from None
-        if key in out:
-            raise PresetError(
-                f"duplicate key '{key}' (first given on line {out.lines[key]})",
-                line=key_node.start_mark.line + 1,
-            )
         out[key] = loader.construct_object(value_node, deep=True)
         out.lines[key] = key_node.start_mark.line + 1
     return out
@@ -151,6 +147,30 @@ _Loader.add_implicit_resolver(
 )
 
 
+def _check_duplicates(node, path=""):
+    """Reject a key given twice in one mapping, naming its field path (before anything is built)."""
+    stack = [(node, path)]
+    while stack:
+        node, path = stack.pop()
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key_node, value_node in node.value:
+                key = key_node.value if isinstance(key_node, yaml.ScalarNode) else None
+                where = f"{path}.{key}" if path else str(key)
+                mark = key_node.start_mark
+                if key is not None and key in seen:
+                    raise PresetError(
+                        f"duplicate key '{key}' (first given on line {seen[key].line + 1}, column "
+                        f"{seen[key].column + 1}; again at column {mark.column + 1})",
+                        where,
+                        mark.line + 1,
+                    )
+                seen[key] = mark
+                stack.append((value_node, where))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((child, f"{path}[{i}]") for i, child in enumerate(node.value))
+
+
 def parse_yaml(text: str | bytes):
     """Parse preset text safely; YAML errors become :class:`PresetError` with the line."""
     if isinstance(text, bytes):
@@ -163,7 +183,17 @@ def parse_yaml(text: str | bytes):
     if len(text) > MAX_PRESET_BYTES:
         raise PresetError(f"the text is {len(text)} characters; presets may be at most {MAX_PRESET_BYTES}")
     try:
-        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader derives from SafeLoader
+        loader = _Loader(text)
+        try:
+            node = loader.get_single_node()
+            if node is None:
+                return None
+            _check_duplicates(node)
+            return loader.construct_document(node)
+        finally:
+            loader.dispose()
+    except RecursionError:
+        raise PresetError(f"the YAML is nested too deeply (more than {sys.getrecursionlimit() // 4} levels)") from None
     except yaml.constructor.ConstructorError as err:
         line = err.problem_mark.line + 1 if err.problem_mark else None
         raise PresetError(f"YAML tags that construct objects are not allowed ({err.problem})", line=line) from None
@@ -214,7 +244,7 @@ def vehicle_from_dict(data, path: str = "vehicle") -> Vehicle:
     _require(data, VEHICLE_REQUIRED, path)
     rotors_data = data["rotors"]
     if not isinstance(rotors_data, list) or not rotors_data:
-        raise PresetError("must be a list of at least one rotor", f"{path}.rotors")
+        raise PresetError(f"must be a list of at least one rotor, got {rotors_data!r:.60}", f"{path}.rotors")
     rotors = []
     for i, r in enumerate(rotors_data):
         rpath = f"{path}.rotors[{i}]"
@@ -266,7 +296,7 @@ def _preset_from_dict(data, source):
     _require(data, ("name", "vehicle"), "")
     name = data["name"]
     if not isinstance(name, str) or not name.strip() or len(name) > 200:
-        raise PresetError("must be a non-empty text of at most 200 characters", "name")
+        raise PresetError(f"must be a non-empty text of at most 200 characters, got {name!r:.60}", "name")
     description = data.get("description", "")
     if not isinstance(description, str):
         raise PresetError("must be text", "description")

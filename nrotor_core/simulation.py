@@ -356,10 +356,8 @@ def simulate_batch(presets, duration: float | None = None) -> list[SimulationRes
     n_rec = n_steps // every + 2
     stack = lambda arrs: np.ascontiguousarray(np.stack(arrs))  # noqa: E731
     W = max(su.ref[1].shape[0] for su in setups)
-    wps = [np.vstack([su.ref[1], np.repeat(su.ref[1][-1:], W - su.ref[1].shape[0], axis=0)])
-           if su.ref[1].shape[0] else np.zeros((W, 5)) for su in setups]  # fmt: skip
-    if W == 0:
-        wps = [np.zeros((0, 5)) for _ in setups]
+    # pad every waypoint table to W rows; NaN times are ignored by the kernel
+    wps = [np.vstack([su.ref[1], np.full((W - su.ref[1].shape[0], 5), np.nan)]) for su in setups]
     rec = [np.zeros((B,) + a.shape) for a in _allocate_records(n_rec, n)]
     status = np.zeros((B, 3))
     rows = np.zeros(B, dtype=np.int64)

@@ -78,7 +78,10 @@ def check_number(value, path: str, limit: Limit | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         want = f"a number in {limit.describe()}" if limit else "a number"
         raise PresetError(f"must be {want}, got {_kind(value)}", path)
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:
+        raise PresetError(f"must be a finite number, got an integer of {int(value).bit_length()} bits", path) from None
     if not math.isfinite(v):
         raise PresetError(f"must be a finite number, got {value}", path)
     if limit is not None and not limit.contains(v):

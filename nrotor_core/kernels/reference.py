@@ -22,10 +22,15 @@ def _signal(row, t):
 
 @njit(**JIT)
 def reference_at(signals, waypoints, t, out):
-    """Write ``[x, y, z, yaw]`` at time ``t`` into ``out`` (Numba)."""
-    if waypoints.shape[0] > 0:
+    """Write ``[x, y, z, yaw]`` at time ``t`` into ``out`` (Numba).
+
+    ``waypoints`` (W, 5) rows ``[t, x, y, z, yaw]``; rows with a NaN time are
+    padding (a batch of presets shares one array shape), and with no valid
+    row the four channel ``signals`` apply.
+    """
+    if waypoints.shape[0] > 0 and not math.isnan(waypoints[0, 0]):
         k = 0
-        for j in range(waypoints.shape[0]):
+        for j in range(1, waypoints.shape[0]):
             if waypoints[j, 0] <= t:
                 k = j
         for c in range(4):
