@@ -35,7 +35,7 @@ from .control.config import ControllerConfig, controller_from_dict, controller_v
 from .errors import NRotorError, PresetError
 from .references import Reference, reference_from_dict
 from .simulation import SimulationConfig, simulation_from_dict
-from .validation import reject_unknown
+from .validation import describe_value, reject_unknown
 from .vehicle import Rotor, Vehicle
 
 FORMAT_VERSION = 1
@@ -227,7 +227,7 @@ def line_of(tree, path: str) -> int | None:
 # ---------------------------------------------------------- dict <-> objects
 def _require_mapping(value, path):
     if not isinstance(value, dict):
-        raise PresetError(f"must be a mapping of fields, got {type(value).__name__}", path or None)
+        raise PresetError(f"must be a mapping of fields, got {describe_value(value)}", path or None)
     return value
 
 

@@ -59,7 +59,8 @@ LIMITS: dict[str, Limit] = {
 MAX_ROTORS = 64
 
 
-def _kind(value) -> str:
+def describe_value(value) -> str:
+    """A short description of a value's kind for error messages."""
     if isinstance(value, bool):
         return "a boolean"
     if value is None:
@@ -77,7 +78,7 @@ def check_number(value, path: str, limit: Limit | None = None) -> float:
     """A finite real number within ``limit``, as float."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         want = f"a number in {limit.describe()}" if limit else "a number"
-        raise PresetError(f"must be {want}, got {_kind(value)}", path)
+        raise PresetError(f"must be {want}, got {describe_value(value)}", path)
     try:
         v = float(value)
     except OverflowError:
@@ -94,7 +95,7 @@ def check_vector(value, path: str, length: int, limit: Limit | None = None) -> t
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if not isinstance(value, (list, tuple)) or len(value) != length:
-        raise PresetError(f"must be a list of {length} numbers, got {_kind(value)}", path)
+        raise PresetError(f"must be a list of {length} numbers, got {describe_value(value)}", path)
     return tuple(check_number(v, f"{path}[{i}]", limit) for i, v in enumerate(value))
 
 
@@ -121,7 +122,7 @@ def check_inertia(value, path: str = "vehicle.inertia") -> np.ndarray:
         J = 0.5 * (J + J.T)
     else:
         raise PresetError(
-            f"must be 3 principal values [Jx, Jy, Jz] or a 3x3 matrix in kg m^2, got {_kind(value)}", path
+            f"must be 3 principal values [Jx, Jy, Jz] or a 3x3 matrix in kg m^2, got {describe_value(value)}", path
         )
     eig = np.linalg.eigvalsh(J)
     if eig[0] <= 1e-12 * max(eig[-1], 1e-300):

@@ -410,6 +410,7 @@ def test_usage_errors_exit_2(capsys, argv):
         cli.main(argv)
     assert info.value.code == 2
     out, err = capsys.readouterr()
+    assert out == ""
     assert err.strip() and "Traceback" not in err
 
 
@@ -417,7 +418,7 @@ def test_usage_errors_exit_2(capsys, argv):
 def nrotor(*args, cwd):
     exe = shutil.which("nrotor")
     assert exe is not None, "the nrotor console script is not installed (pip install -e .)"
-    return subprocess.run([exe, *map(str, args)], capture_output=True, text=True, timeout=60, cwd=cwd)
+    return subprocess.run([exe, *map(str, args)], check=False, capture_output=True, text=True, timeout=60, cwd=cwd)
 
 
 def test_console_script_trim_json(tmp_path):
