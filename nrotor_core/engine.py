@@ -319,15 +319,17 @@ class Ticket:
     """Handle of a request to the engine; :meth:`wait` until the engine applied it.
 
     Times are ``time.perf_counter()`` values: ``submitted`` (the request was
-    made), ``applied`` (the simulation thread applied it, at a step boundary)
-    and ``first_step`` (the first chunk after it started computing; ``None``
-    until then).
+    made), ``queued`` (validated and packed, put on the engine's inbox),
+    ``applied`` (the simulation thread applied it, at a step boundary) and
+    ``first_step`` (the first chunk after it started computing; ``None`` until
+    then).
     """
 
     def __init__(self, engine, what: str):
         self._engine = weakref.ref(engine)
         self.what = what
         self.submitted = time.perf_counter()
+        self.queued: float | None = None
         self.applied: float | None = None
         self.first_step: float | None = None
         self.result = None
@@ -700,7 +702,11 @@ class Engine:
             raise PresetError(f"a change must be a mapping in the preset format, got {type(changes).__name__}")
         with self._submit_lock:
             base = self._base
-            preset = self._validate(merge_change(base.to_dict(), changes), base)
+            data = merge_change(base.to_dict(), changes)
+            rotors = data.get("vehicle", {}).get("rotors") if isinstance(data.get("vehicle"), dict) else None
+            if isinstance(rotors, list) and len(rotors) != base.vehicle.n_rotors:
+                raise PresetError(self._rotor_count_message(base.vehicle.n_rotors, len(rotors)), "vehicle.rotors")
+            preset = self._validate(data, base)
             return self._queue_config(preset, t0, "change")
 
     def submit_preset(self, preset: Preset) -> Change:
@@ -861,6 +867,11 @@ class Engine:
         return preset_from_dict(preset.to_dict(), source=preset.source)
 
     @staticmethod
+    def _rotor_count_message(old: int, new: int) -> str:
+        return (f"a change cannot change the number of rotors ({old} -> {new}) during a flight; "
+                "load the preset instead (load_preset resets to its initial state)")  # fmt: skip
+
+    @staticmethod
     def _rotor_index(index, base: Preset) -> int:
         n = base.vehicle.n_rotors
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
@@ -888,11 +899,8 @@ class Engine:
     def _queue_config(self, preset, t0, what, *, reset=False, event=None) -> Change:
         """Pack and enqueue a validated configuration. The caller holds ``_submit_lock``."""
         if not reset and preset.vehicle.n_rotors != self._base.vehicle.n_rotors:
-            raise PresetError(
-                f"a change cannot change the number of rotors ({self._base.vehicle.n_rotors} -> "
-                f"{preset.vehicle.n_rotors}); load the preset instead (load_preset resets the flight)",
-                "vehicle.rotors",
-            )
+            raise PresetError(self._rotor_count_message(self._base.vehicle.n_rotors, preset.vehicle.n_rotors),
+                              "vehicle.rotors")  # fmt: skip
         version = self._next_version
         active = self._pack(preset, version)
         self._next_version += 1
@@ -903,6 +911,7 @@ class Engine:
         return change
 
     def _post(self, command) -> None:
+        command[1].queued = time.perf_counter()
         self._inbox.append(command)
         self._wake.set()
         if not self.alive and self._run_lock.acquire(blocking=False):

@@ -135,7 +135,7 @@ def _record(row, t, state, ref, cmd, motor, rotors, mem, rec_t, rec_state, rec_r
         rec_aux[row, a] = mem[kc.M_OMEGA_REF + a]
 
 
-@njit(parallel=True, nogil=True, cache=True)
+@njit(**dict(JIT, parallel=True))
 def closed_loop_batch(
     x, motor, cmd, mem, n_steps, dt,
     body, J, J_inv, rotors,

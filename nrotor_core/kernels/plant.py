@@ -31,8 +31,12 @@ import math
 import numpy as np
 from numba import njit
 
-#: every kernel: njit is nopython mode; nogil lets the UI thread run while it does; cached on disk
-JIT = dict(nogil=True, cache=True)
+#: every kernel: njit is nopython mode; nogil lets the UI thread run meanwhile; cached on disk.
+#: error_model="numpy" drops the ZeroDivisionError branches (every divisor here is validated or
+#: floored), which lets Numba remove reference counting in the fused step loop.
+JIT = dict(nogil=True, cache=True, error_model="numpy")
+#: small helpers of the step loop, inlined into it (about 2x faster, bit-identical results)
+INLINE = dict(JIT, inline="always")
 
 # body vector
 B_MASS, B_GRAVITY, B_DRAG_X, B_DRAG_Y, B_DRAG_Z, B_MOTOR_TAU = range(6)
@@ -47,7 +51,7 @@ N_X = 13
 COS_PITCH_FLOOR = 1e-12
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def saturate(command, rotors, out):
     """Clip each rotor command to its ``[thrust_min, thrust_max]``."""
     for i in range(rotors.shape[0]):
@@ -59,7 +63,7 @@ def saturate(command, rotors, out):
         out[i] = c
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def wrench(motor, decay, target, rotors):
     """Total thrust and body torques (eq. 2.16) from the motors' thrusts.
 
@@ -80,7 +84,7 @@ def wrench(motor, decay, target, rotors):
     return f_total, tau_x, tau_y, tau_z
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def rigid_body_derivative(x, f_total, tau_x, tau_y, tau_z, body, J, J_inv, dx):
     """Time derivative of the internal 13-state, written into ``dx``.
 
@@ -132,7 +136,7 @@ def rigid_body_derivative(x, f_total, tau_x, tau_y, tau_z, body, J, J_inv, dx):
     dx[12] = J_inv[2, 0] * mx + J_inv[2, 1] * my + J_inv[2, 2] * mz
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def rk4_step(x, motor, command, dt, body, J, J_inv, rotors, work, target):
     """Advance the internal state ``x`` and the motors' thrusts by one step.
 
@@ -190,7 +194,7 @@ def euler_to_quaternion(roll, pitch, yaw, q):
     q[3] = cr * cp * sy - sr * sp * cy
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def quaternion_to_euler(qw, qx, qy, qz):
     """Intrinsic z-y'-x'' angles ``(roll, pitch, yaw)`` read off (I)R(B) of eq. 2.3.
 
@@ -226,7 +230,7 @@ def internal_from_state(state, x):
     x[12] = -sg * dpitch + cg * cb * dyaw
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def state_from_internal(x, state):
     """The script's 12-state from the internal one: ``psi_dot = T^-1(psi) omega`` (eq. 2.13).
 

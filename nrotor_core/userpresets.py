@@ -1,0 +1,150 @@
+"""The user's own presets: where they live, listing them next to the shipped ones, saving safely.
+
+User presets are YAML files written by :func:`nrotor_core.presets.dump_preset` into
+:func:`user_preset_dir` (``$NROTOR_PRESET_DIR``, else ``~/.config/nrotor-lab/presets``).
+A preset's file name is its name plus ``.yaml``; names are checked so that a name can
+never point outside that folder, and a shipped preset is never overwritten.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import PresetError
+from .presets import dump_preset
+
+#: The presets shipped with nrotor-lab (``presets/`` next to the package in a source checkout).
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "presets"
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9 _.\-]{1,64}$")
+SUFFIX = ".yaml"
+
+
+@dataclass(frozen=True)
+class PresetEntry:
+    """One preset file: ``name`` (the file name without ``.yaml``), ``path``, and whether the user saved it."""
+
+    name: str
+    path: Path
+    user: bool
+
+    @property
+    def label(self) -> str:
+        """How a list shows it: shipped presets by name, the user's marked ``(saved)``."""
+        return f"{self.name} (saved)" if self.user else self.name
+
+
+def user_preset_dir() -> Path:
+    """Folder of the user's presets: ``$NROTOR_PRESET_DIR`` or ``~/.config/nrotor-lab/presets``."""
+    env = os.environ.get("NROTOR_PRESET_DIR")
+    if env:
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_CONFIG_HOME") or os.path.join(os.path.expanduser("~"), ".config")
+    return Path(base) / "nrotor-lab" / "presets"
+
+
+def check_name(name) -> str:
+    """``name`` if it is a valid preset name, else :class:`PresetError` saying why.
+
+    Valid: 1-64 characters from ``A-Z a-z 0-9 space _ . -``, no ``..``, not starting
+    with a dot or a space and not ending with a space or a dot (so no hidden files, no
+    path tricks, and the same name on every file system).
+    """
+    if not isinstance(name, str):
+        raise PresetError(f"a preset name must be text, got {type(name).__name__}")
+    if "/" in name or "\\" in name or os.sep in name:
+        raise PresetError(f"a preset name may not contain a path separator, got {name!r}")
+    if ".." in name:
+        raise PresetError(f"a preset name may not contain '..', got {name!r}")
+    if not NAME_PATTERN.match(name):
+        bad = sorted({ch for ch in name if not re.match(r"[A-Za-z0-9 _.\-]", ch)})
+        why = f"it contains {''.join(bad)!r}" if bad else f"it has {len(name)} characters"
+        raise PresetError(f"a preset name must be 1-64 characters from letters, digits, space, _ . - ({why})")
+    if name[0] in ". " or name[-1] in ". ":
+        raise PresetError(f"a preset name may not start with a dot or a space or end with one, got {name!r}")
+    return name
+
+
+def _entries(folder: Path, user: bool) -> list[PresetEntry]:
+    if not folder.is_dir():
+        return []
+    return [PresetEntry(p.stem, p, user) for p in sorted(folder.glob(f"*{SUFFIX}"), key=lambda p: p.stem.lower())
+            if p.is_file() and not p.name.startswith(".")]  # fmt: skip
+
+
+def list_presets(shipped_dir=SHIPPED_DIR) -> list[PresetEntry]:
+    """Shipped presets (sorted by name), then the user's; a user file named like a shipped one is left out."""
+    shipped = _entries(Path(shipped_dir), user=False)
+    taken = {e.name.lower() for e in shipped}
+    user = [e for e in _entries(user_preset_dir(), user=True) if e.name.lower() not in taken]
+    return shipped + user
+
+
+def save_user_preset(preset, name: str, overwrite: bool = False, *, shipped_dir=SHIPPED_DIR) -> Path:
+    """Write ``preset`` as the user preset ``name``; returns its path.
+
+    The file is written to a temporary file in the same folder, flushed to disk
+    (``fsync``) and then moved into place, so a crash never leaves half a preset.
+
+    Raises
+    ------
+    PresetError
+        The name is invalid, names a shipped preset, or exists and ``overwrite``
+        is false; or the folder cannot be written.
+    """
+    check_name(name)
+    shipped = {e.name.lower() for e in _entries(Path(shipped_dir), user=False)}
+    if name.lower() in shipped:
+        raise PresetError(f"'{name}' is a shipped preset and cannot be overwritten; choose another name")
+    folder = user_preset_dir()
+    try:
+        if Path(shipped_dir).resolve() == folder.resolve():
+            raise PresetError(f"the user preset folder {folder} is the shipped presets' folder; set NROTOR_PRESET_DIR")
+    except OSError:
+        pass
+    target = folder / f"{name}{SUFFIX}"
+    exists = any(p.stem.lower() == name.lower() for p in folder.glob(f"*{SUFFIX}")) if folder.is_dir() else False
+    if exists and not overwrite:
+        raise PresetError(f"a preset named '{name}' already exists; confirm to overwrite it")
+    if exists:  # keep the spelling already on disk (case-insensitive file systems)
+        target = next(p for p in folder.glob(f"*{SUFFIX}") if p.stem.lower() == name.lower())
+    text = dump_preset(preset)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=SUFFIX, dir=folder)
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+            if overwrite:
+                os.replace(tmp, target)
+            else:
+                # no-clobber: link fails if someone created the name meanwhile
+                try:
+                    os.link(tmp, target)
+                except FileExistsError:
+                    raise PresetError(f"a preset named '{name}' already exists; confirm to overwrite it") from None
+                except OSError:  # file systems without hard links
+                    if target.exists():
+                        raise PresetError(f"a preset named '{name}' already exists; confirm to overwrite it") from None
+                    os.replace(tmp, target)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        try:
+            dfd = os.open(folder, os.O_RDONLY)
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
+        except OSError:
+            pass
+    except PresetError:
+        raise
+    except OSError as err:
+        raise PresetError(f"cannot save the preset in {folder} ({err.strerror})") from None
+    return target
