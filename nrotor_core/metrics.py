@@ -35,8 +35,10 @@ def channel_metrics(t, y, r, *, angle=False) -> dict:
     t0, r0, r1 = t[k0], r[k0 - 1], r[k0]
     d = r1 - r0
     ts, ys = t[k0:] - t0, y[k0:]
-    if angle:
-        ys = r1 - _wrap(r1 - ys)  # unwrap around the target
+    if angle:  # the short way round, as the controller turns (its yaw error is wrapped)
+        d = float(_wrap(d))
+        r0 = r1 - d
+        ys = r1 - _wrap(r1 - ys)
     frac = (ys - r0) / d
     window = max(0.1 * ts[-1], 0.2)
     sse = float(np.mean(r1 - ys[ts >= ts[-1] - window]))

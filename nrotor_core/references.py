@@ -15,6 +15,7 @@ until the next (the first from t = 0). Positions in m, yaw in rad, times in s.
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,7 +60,9 @@ def signal_from_dict(data, path: str, channel: str) -> Signal:
         return Signal("constant", {"value": check_number(data, path, _value_limit(channel))})
     kind = data.get("type", "constant")
     if kind not in SIGNAL_TYPES:
-        reject_unknown({kind: None}, SIGNAL_TYPES, f"{path}.type")
+        close = difflib.get_close_matches(str(kind), list(SIGNAL_TYPES), n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        raise PresetError(f"unknown reference type {kind!r}{hint} (allowed: {', '.join(SIGNAL_TYPES)})", f"{path}.type")
     names = _SIGNAL_FIELDS[kind]
     reject_unknown(data, ("type",) + names, path)
     params = {}

@@ -15,7 +15,7 @@ import pytest
 
 import nrotor_core as nc
 from nrotor_core.kernels import closed_loop as kcl
-from nrotor_core.references import Signal, reference_from_dict
+from nrotor_core.references import Reference, Signal, reference_from_dict
 from nrotor_core.simulation import simulate, simulate_batch
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
@@ -27,6 +27,8 @@ STEPS = {
     "z": Signal("step", {"initial": 1.0, "final": 2.0, "time": 1.0}),
     "yaw": Signal("step", {"initial": 0.0, "final": math.pi / 2, "time": 1.0}),
 }
+#: hover at (0, 0, 1), yaw 0: the base of every reference here (the preset file has its own steps)
+HOVER = Reference()
 RATES = {"continuous": ("continuous", "continuous"), "outer100_inner500": (100.0, 500.0)}
 
 
@@ -55,7 +57,7 @@ def hover_error(result):
 def test_step_response_overshoot_and_settling(preset, kind, channel, rates):
     outer, inner = RATES[rates]
     ctrl = controller(preset, kind, outer_rate_hz=outer, inner_rate_hz=inner)
-    ref = preset.reference.replace_channel(channel, STEPS[channel])
+    ref = HOVER.replace_channel(channel, STEPS[channel])
     r = simulate(preset, 10.0, controller=ctrl, reference=ref)
     assert r.crash is None
     assert_clean(r)
@@ -76,7 +78,7 @@ def test_step_response_overshoot_and_settling(preset, kind, channel, rates):
 @pytest.mark.parametrize("kind", TYPES)
 def test_x_step_at_yaw_90_deg_goes_along_inertial_x(preset, kind):
     """The outer loop rotates the inertial error by the measured yaw (Fig. 4.3)."""
-    ref = preset.reference.replace_channel("x", STEPS["x"]).replace_channel(
+    ref = HOVER.replace_channel("x", STEPS["x"]).replace_channel(
         "yaw", Signal("constant", {"value": math.pi / 2}))  # fmt: skip
     sim = dataclasses.replace(preset.simulation, attitude=(0.0, 0.0, math.pi / 2))
     r = simulate(preset, 10.0, controller=controller(preset, kind), reference=ref, simulation=sim)
@@ -87,13 +89,26 @@ def test_x_step_at_yaw_90_deg_goes_along_inertial_x(preset, kind):
     assert np.max(np.abs(r.states[:, 8] - math.pi / 2)) < 0.05
 
 
+@pytest.mark.parametrize("kind", TYPES)
+def test_yaw_step_across_180_deg_turns_the_short_way(preset, kind):
+    """170 deg to -170 deg is a +20 deg turn through 180 deg, not -340 deg (wrapped yaw error)."""
+    a, b = math.radians(170.0), math.radians(-170.0)
+    ref = HOVER.replace_channel("yaw", Signal("step", {"initial": a, "final": b, "time": 1.0}))
+    sim = dataclasses.replace(preset.simulation, attitude=(0.0, 0.0, a))
+    r = simulate(preset, 6.0, controller=controller(preset, kind), reference=ref, simulation=sim)
+    assert r.crash is None
+    off_180 = np.abs(((r.states[:, 8] - math.pi) + math.pi) % (2 * math.pi) - math.pi)  # distance to 180 deg
+    assert np.max(off_180) <= math.radians(10.0) + 1e-9 + math.radians(2.0)  # at most a 10 % overshoot
+    assert abs(((r.states[-1, 8] - b) + math.pi) % (2 * math.pi) - math.pi) < math.radians(0.4)
+
+
 # ------------------------------------------------------------------ wrong model
 @pytest.mark.parametrize("kind", TYPES)
-def test_true_mass_30_percent_above_the_model_is_rejected(preset, kind):
+def test_true_mass_30_percent_above_the_model_is_compensated(preset, kind):
     veh = preset.vehicle
     heavy = veh.replace(mass=1.3 * veh.mass)
     ctrl = controller(preset, kind, model={"mass": veh.mass})
-    r = simulate(preset, 15.0, vehicle=heavy, controller=ctrl)
+    r = simulate(preset, 15.0, vehicle=heavy, controller=ctrl, reference=HOVER)
     assert r.crash is None
     assert_clean(r)
     # the feed-forward m_c g is 23 % short of the true weight, so the vehicle first sinks
@@ -104,11 +119,11 @@ def test_true_mass_30_percent_above_the_model_is_rejected(preset, kind):
 
 
 @pytest.mark.parametrize("kind", TYPES)
-def test_unknown_70_percent_rotor_is_rejected(preset, kind):
+def test_unknown_70_percent_rotor_is_compensated(preset, kind):
     veh = preset.vehicle
     damaged = veh.with_rotor(0, efficiency=0.7)
     ctrl = controller(preset, kind, model={"efficiency": [1.0, 1.0, 1.0, 1.0]})
-    r = simulate(preset, 15.0, vehicle=damaged, controller=ctrl)
+    r = simulate(preset, 15.0, vehicle=damaged, controller=ctrl, reference=HOVER)
     assert r.crash is None
     assert_clean(r)
     # the controller does not know: at first the vehicle tilts and drifts
@@ -121,28 +136,28 @@ def test_unknown_70_percent_rotor_is_rejected(preset, kind):
 
 
 # ------------------------------------------------------------------ sample rates
-def test_pid_with_a_3_hz_outer_loop_crashes_cleanly(preset):
+@pytest.mark.parametrize("low_rate", [3.0, 2.0])
+def test_pid_with_a_low_outer_rate_crashes_cleanly(preset, low_rate):
     """The PID gains are continuous designs; held for 1/3 s they destabilise the 1 m x step.
 
     (At 10 and 8 Hz the step is still flown; around 4-5 Hz it overshoots wildly;
     at 3.5 Hz and below it crashes.)
     """
-    ref = preset.reference.replace_channel("x", STEPS["x"])
+    ref = HOVER.replace_channel("x", STEPS["x"])
     ok = simulate(preset, 10.0, controller=controller(preset, "pid", outer_rate_hz=10.0), reference=ref)
     assert ok.crash is None and ok.metrics()["x"]["overshoot_percent"] < 10.0
-    r = simulate(preset, 10.0, controller=controller(preset, "pid", outer_rate_hz=3.0), reference=ref)
+    r = simulate(preset, 10.0, controller=controller(preset, "pid", outer_rate_hz=low_rate), reference=ref)
     assert r.crash is not None
     assert 1.0 < r.crash.time < 10.0
     assert r.t[-1] == pytest.approx(r.crash.time)
     assert r.t[-1] < 10.0 - 1.0
     assert_clean(r)
-    assert not np.isnan(r.saturated.astype(float)).any()
     assert r.crash.reason
 
 
 def test_lqr_designed_at_a_3_hz_outer_loop_still_flies(preset):
     """dlqr on the ZOH model at the loop's own rate accounts for the hold, where the PID does not."""
-    ref = preset.reference.replace_channel("x", STEPS["x"])
+    ref = HOVER.replace_channel("x", STEPS["x"])
     r = simulate(preset, 10.0, controller=controller(preset, "lqr", outer_rate_hz=3.0), reference=ref)
     assert r.crash is None
     assert abs(r.states[-1, 0] - 1.0) < 0.02
@@ -150,7 +165,7 @@ def test_lqr_designed_at_a_3_hz_outer_loop_still_flies(preset):
 
 def test_outer_loop_output_is_held_between_updates(preset):
     """At 10 Hz outer / 1 kHz plant the omega_ref and f_total columns change only every 100 steps."""
-    ref = preset.reference.replace_channel("x", STEPS["x"])
+    ref = HOVER.replace_channel("x", STEPS["x"])
     r = simulate(preset, 3.0, controller=controller(preset, "pid", outer_rate_hz=10.0), reference=ref)
     k = np.arange(len(r.t))
     changes = np.flatnonzero(np.any(np.diff(r.internals[:, :4], axis=0) != 0.0, axis=1)) + 1
@@ -162,7 +177,7 @@ def test_outer_loop_output_is_held_between_updates(preset):
 @pytest.mark.parametrize("kind", TYPES)
 def test_ground_start_takes_off_to_the_reference(preset, kind):
     sim = dataclasses.replace(preset.simulation, start="ground")
-    r = simulate(preset, 10.0, controller=controller(preset, kind), simulation=sim)
+    r = simulate(preset, 10.0, controller=controller(preset, kind), simulation=sim, reference=HOVER)
     assert r.crash is None
     assert_clean(r)
     assert r.states[0, 2] == 0.0 and np.all(r.thrusts[0] == 0.0)  # at rest, motors off
@@ -175,7 +190,7 @@ def test_free_fall_from_3_m_crashes_at_the_free_fall_speed(preset):
     """A reference far below commands zero thrust: free fall, v = sqrt(2 g h) at t = sqrt(2 h / g)."""
     h, g = 3.0, preset.vehicle.gravity
     sim = dataclasses.replace(preset.simulation, position=(0.0, 0.0, h))
-    ref = preset.reference.replace_channel("z", Signal("constant", {"value": -50.0}))
+    ref = HOVER.replace_channel("z", Signal("constant", {"value": -50.0}))
     r = simulate(preset, 5.0, reference=ref, simulation=sim)
     assert np.all(r.thrusts == 0.0)
     assert r.crash is not None and r.crash.code == kcl.CRASH_SPEED
@@ -195,7 +210,7 @@ def test_diving_at_15_m_s_from_3_m_crashes_even_at_full_thrust(preset, kind):
     h, v0 = 3.0, 15.0
     a_max = (veh.thrust_max.sum() - veh.weight) / veh.mass
     sim = dataclasses.replace(preset.simulation, position=(0.0, 0.0, h), velocity=(0.0, 0.0, -v0))
-    r = simulate(preset, 5.0, controller=controller(preset, kind), simulation=sim)
+    r = simulate(preset, 5.0, controller=controller(preset, kind), simulation=sim, reference=HOVER)
     assert r.crash is not None and r.crash.code == kcl.CRASH_SPEED
     # energy bound over the distance actually fallen (the crash is detected just below z = 0)
     fallen = h - r.states[-1, 2]
@@ -211,11 +226,14 @@ def test_diving_at_15_m_s_from_3_m_crashes_even_at_full_thrust(preset, kind):
 def test_slow_landing_rests_on_the_ground(preset, kind):
     """Below touchdown_speed the vehicle lands: no crash, z = 0, flat, at rest."""
     sim = dataclasses.replace(preset.simulation, position=(0.0, 0.0, 0.2))
-    ref = preset.reference.replace_channel("z", Signal("constant", {"value": -0.05}))
+    ref = HOVER.replace_channel("z", Signal("constant", {"value": -0.05}))
     r = simulate(preset, 5.0, controller=controller(preset, kind), reference=ref, simulation=sim)
     assert r.crash is None
-    assert r.states[:, 2].min() == 0.0
-    assert np.max(-r.states[:, 5]) < sim.touchdown_speed
+    first = np.flatnonzero(r.states[:, 2] == 0.0)[0]
+    assert 0.0 < -r.states[first - 1, 5] < sim.touchdown_speed  # the touchdown was slow enough
+    # it stays down: the braking thrust held until the next outer update may lift it by
+    # micrometres, but it does not take off again towards a reference below the ground
+    assert np.max(r.states[first:, 2]) < 1e-3
     assert r.states[-1, 2] == 0.0
     np.testing.assert_array_equal(r.states[-1, 3:6], 0.0)
     assert abs(r.states[-1, 6]) < 1e-9 and abs(r.states[-1, 7]) < 1e-9
@@ -223,7 +241,7 @@ def test_slow_landing_rests_on_the_ground(preset, kind):
 
 def test_leaving_the_box_is_a_bounds_crash(preset):
     sim = dataclasses.replace(preset.simulation, bounds=2.0)
-    ref = preset.reference.replace_channel("x", Signal("step", {"initial": 0.0, "final": 5.0, "time": 0.5}))
+    ref = HOVER.replace_channel("x", Signal("step", {"initial": 0.0, "final": 5.0, "time": 0.5}))
     r = simulate(preset, 10.0, reference=ref, simulation=sim)
     assert r.crash is not None and r.crash.code == kcl.CRASH_BOUNDS
     assert abs(r.states[-1, 0]) > 2.0
@@ -233,7 +251,7 @@ def test_leaving_the_box_is_a_bounds_crash(preset):
 # ------------------------------------------------------------------ CSV
 def test_csv_has_the_documented_columns_and_ends_in_the_crash_state(preset, tmp_path):
     sim = dataclasses.replace(preset.simulation, position=(0.0, 0.0, 3.0), velocity=(0.0, 0.0, -5.0))
-    ref = preset.reference.replace_channel("z", Signal("constant", {"value": -50.0}))
+    ref = HOVER.replace_channel("z", Signal("constant", {"value": -50.0}))
     r = simulate(preset, 5.0, reference=ref, simulation=sim)
     assert r.crash is not None and r.crash.code == kcl.CRASH_SPEED
     path = tmp_path / "run.csv"
@@ -261,7 +279,7 @@ def test_csv_has_the_documented_columns_and_ends_in_the_crash_state(preset, tmp_
 
 
 def test_references_in_the_result_follow_the_reference_signals(preset):
-    ref = preset.reference.replace_channel("x", Signal("sine", {"offset": 0.2, "amplitude": 0.3, "period": 4.0}))
+    ref = HOVER.replace_channel("x", Signal("sine", {"offset": 0.2, "amplitude": 0.3, "period": 4.0}))
     ref = ref.replace_channel("z", Signal("sawtooth", {"offset": 1.0, "amplitude": 0.2, "period": 2.5}))
     r = simulate(preset, 6.0, reference=ref)
     t = r.t
@@ -272,7 +290,7 @@ def test_references_in_the_result_follow_the_reference_signals(preset):
 
 def test_record_every_keeps_every_nth_step(preset):
     sim = dataclasses.replace(preset.simulation, record_every=10)
-    r = simulate(preset, 2.0, simulation=sim)
+    r = simulate(preset, 2.0, simulation=sim, reference=HOVER)
     np.testing.assert_allclose(np.diff(r.t), 10 * sim.dt, rtol=1e-9)
     assert r.t[0] == 0.0 and r.t[-1] == pytest.approx(2.0)
 
@@ -281,19 +299,19 @@ def test_record_every_keeps_every_nth_step(preset):
 def _variants(preset):
     veh = preset.vehicle
     return [
-        preset.replace(name="pid x step", reference=preset.reference.replace_channel("x", STEPS["x"])),
+        preset.replace(name="pid x step", reference=HOVER.replace_channel("x", STEPS["x"])),
         preset.replace(
             name="lqr heavy yaw step",
             vehicle=veh.replace(mass=1.2 * veh.mass),
             controller=controller(preset, "lqr", model={"mass": veh.mass}),
-            reference=preset.reference.replace_channel("yaw", STEPS["yaw"]),
+            reference=HOVER.replace_channel("yaw", STEPS["yaw"]),
             simulation=dataclasses.replace(preset.simulation, duration=6.0),
         ),
         preset.replace(
             name="pid damaged rotor, 50 Hz",
             vehicle=veh.with_rotor(2, efficiency=0.8),
             controller=controller(preset, "pid", outer_rate_hz=50.0, model={"efficiency": [1, 1, 1, 1]}),
-            reference=preset.reference.replace_channel("z", STEPS["z"]),
+            reference=HOVER.replace_channel("z", STEPS["z"]),
         ),
     ]
 
@@ -321,7 +339,7 @@ def test_batch_equals_simulate_on_each(preset):
 def test_batch_runs_each_preset_for_its_own_duration_and_crash(preset):
     sim = dataclasses.replace(preset.simulation, position=(0.0, 0.0, 3.0), duration=4.0)
     falling = preset.replace(name="fall", simulation=sim,
-                             reference=preset.reference.replace_channel("z", Signal("constant", {"value": -50.0})))  # fmt: skip
+                             reference=HOVER.replace_channel("z", Signal("constant", {"value": -50.0})))  # fmt: skip
     variants = _variants(preset) + [falling]
     batch = simulate_batch(variants)
     for p, b in zip(variants, batch):

@@ -16,8 +16,14 @@ import pytest
 
 import nrotor_core as nc
 from nrotor_core.control import (
-    ControllerConfig, LQRConfig, LQRWeights, allocate, controller_arrays, design_gains, discretise,
-)  # fmt: skip
+    ControllerConfig,
+    LQRConfig,
+    LQRWeights,
+    allocate,
+    controller_arrays,
+    design_gains,
+)
+from nrotor_core.control import discretise as zoh
 from nrotor_core.kernels import control as kc
 
 G = 9.81
@@ -171,7 +177,7 @@ def test_zoh_of_the_x_channel_matches_its_closed_form():
     """The triple-integrator chain p' = v, v' = g pitch, pitch' = u held over h."""
     h, g = 0.01, G
     A, B = x_channel(g)
-    Ad, Bd = discretise(A, B, h)
+    Ad, Bd = zoh(A, B, h)
     np.testing.assert_allclose(Ad, [[1, h, g * h * h / 2], [0, 1, g * h], [0, 0, 1]], atol=1e-14)
     np.testing.assert_allclose(Bd.ravel(), [g * h**3 / 6, g * h * h / 2, h], rtol=1e-12)
 
@@ -193,7 +199,7 @@ def test_designed_channels_are_stable_closed_loops(crazyflie, timing):
             eig = np.linalg.eigvals(Aa - Ba @ K[None, :])
             assert np.all(eig.real < 0)
         else:
-            Ad, Bd = discretise(A, B, h)
+            Ad, Bd = zoh(A, B, h)
             Aa, Ba = augment_discrete(Ad, Bd, h)
             eig = np.linalg.eigvals(Aa - Ba @ K[None, :])
             assert np.all(np.abs(eig) < 1)
