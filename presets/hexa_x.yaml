@@ -37,7 +37,7 @@ controller:
     # x, y, yaw are kinematic channels (inputs are body rates) and keep the Crazyflie's
     # weights; z and the rate loops are scaled so the closed-loop poles stay where they are:
     # z R = 0.03 (0.032 kg / m)^2, rate R = 1 / (120 J_ii)^2.
-    z: {Q: [1.0, 0.03, 3.0], R: 7.68e-06, integral: true}
+    z: {Q: [1.0, 0.03, 3.0], R: 3.07e-05, integral: true}   # 4x the scaled value: less overshoot
     rate:
       roll: {Q: [1.0, 1.0e4], R: 0.03429, integral: true}
       pitch: {Q: [1.0, 1.0e4], R: 0.03429, integral: true}
