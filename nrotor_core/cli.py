@@ -176,6 +176,7 @@ def cmd_simulate(args):
         "crashed": crash is not None,
         "crash": None if crash is None else {"time": crash.time, "reason": crash.reason},
         "metrics": result.metrics(),
+        "events": [{"time": t, "event": text} for t, text in result.events],
     }
     rows = []
     for ch, m in payload["metrics"].items():
@@ -186,6 +187,7 @@ def cmd_simulate(args):
         + (f" -- CRASH at t = {crash.time:.3f} s: {crash.reason}" if crash else ""),
         _table(["channel", "rise [s]", "overshoot [%]", "settling 2% [s]", "steady err", "rms err"], rows),
     ]
+    text += [f"t = {t:.3f} s: {what}" for t, what in result.events]
     if args.out:
         text.append(f"wrote {args.out}")
     _emit(args, payload, "\n".join(text))

@@ -482,6 +482,12 @@ def merge_change(base: dict, change: dict) -> dict:
     return out
 
 
+def _merge_fresh(base: dict, change: dict) -> dict:
+    """:func:`merge_change` into a ``base`` the caller owns (e.g. a fresh ``Preset.to_dict()``)."""
+    _merge_into(base, change, "")
+    return base
+
+
 def _merge_into(dst: dict, src: dict, path: str):
     for key, value in src.items():
         p = f"{path}.{key}" if path else str(key)
@@ -558,7 +564,7 @@ class Engine:
         # ---- shared between threads
         self._submit_lock = threading.Lock()  # newest submitted configuration and version counter
         self._run_lock = threading.Lock()  # held by whoever advances the simulation
-        self._ctl_lock = threading.Lock()  # start / stop
+        self._ctl_lock = threading.RLock()  # start / stop (re-entrant: a signal handler may stop inside start)
         self._inbox: collections.deque = collections.deque()
         self._wake = threading.Event()
         self._thread: threading.Thread | None = None
@@ -580,6 +586,7 @@ class Engine:
         self._crash_status = np.zeros(3)
         self._rec_buf = None
         self._in_chunk = False
+        self._due_now = False
         self._thread_ident = None
         self._cpu0 = 0.0
         self._cpu = 0.0
@@ -702,7 +709,7 @@ class Engine:
             raise PresetError(f"a change must be a mapping in the preset format, got {type(changes).__name__}")
         with self._submit_lock:
             base = self._base
-            data = merge_change(base.to_dict(), changes)
+            data = _merge_fresh(base.to_dict(), changes)
             rotors = data.get("vehicle", {}).get("rotors") if isinstance(data.get("vehicle"), dict) else None
             if isinstance(rotors, list) and len(rotors) != base.vehicle.n_rotors:
                 raise PresetError(self._rotor_count_message(base.vehicle.n_rotors, len(rotors)), "vehicle.rotors")
@@ -884,7 +891,7 @@ class Engine:
             setup = setup_loop(preset)
         except PresetError:
             raise
-        except Exception as err:  # TrimError, LayoutError, a failed LQR design...
+        except Exception as err:  # noqa: BLE001 - TrimError, LayoutError, a failed LQR design...
             raise PresetError(f"the configuration cannot be applied: {type(err).__name__}: {err}") from None
         body, _J, J_inv, rotors = setup.plant
         dt = float(setup.dt)
@@ -949,7 +956,7 @@ class Engine:
         """Apply the inbox in the calling thread (no simulation thread; run lock held)."""
         try:
             self._drain()
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - reported, never silenced
             self._fail(exc)
 
     # ---- simulation side (run-lock holder)
@@ -968,7 +975,7 @@ class Engine:
                 self._thread_ident = None
                 try:
                     self._publish()
-                except Exception:  # noqa: S110 - the state was reported by _fail already
+                except Exception:  # noqa: BLE001, S110 - the state was reported by _fail already
                     pass
 
     def _loop(self) -> None:
@@ -983,6 +990,12 @@ class Engine:
                     continue
                 a = self._active
                 n = self._chunk_steps(a, self._chunk_seconds * self._speed)
+                if self._due_now:  # a change or kick came in: run the steps already due with it now
+                    self._due_now = False
+                    elapsed = (time.perf_counter() - self._anchor_wall) * self._speed
+                    due = int(elapsed / a.dt + 1e-9) + self._anchor_k - self._k
+                    if due >= 1:
+                        n = min(n, due)
                 deadline = self._anchor_wall + (self._k + n - self._anchor_k) * a.dt / self._speed
                 now = time.perf_counter()
                 if now < deadline:
@@ -994,13 +1007,13 @@ class Engine:
                     self._anchor_wall = now - (n * a.dt / self._speed)
                     self._anchor_k = self._k
                 self._advance(n, deadline)  # lateness is measured against the deadline it missed
-            except Exception as exc:
+            except Exception as exc:  # noqa: BLE001 - reported, never silenced
                 self._fail(exc)
 
     def _chunk_steps(self, a: _Active, sim_seconds: float | None) -> int:
         """Steps of the next chunk: ``sim_seconds`` of simulated time (None: as many as fit the record buffer)."""
         most = (ROWS_PER_CHUNK - 2) * a.record_every
-        n = most if sim_seconds is None else max(1, int(round(sim_seconds / a.dt)))
+        n = most if sim_seconds is None else max(1, round(sim_seconds / a.dt))
         if self._kicks:
             shortest = min(k.duration for k in self._kicks)
             n = min(n, max(1, int(shortest / (KICK_PIECES * a.dt))))
@@ -1041,10 +1054,11 @@ class Engine:
         if active.ctrl_type != old.ctrl_type:  # pid <-> lqr: their integrators mean different things
             self._mem[kc.M_INT : kc.M_DER + 9] = 0.0
         if active.dt != old.dt:
-            self._k = int(round(self._k * old.dt / active.dt))
+            self._k = round(self._k * old.dt / active.dt)
             self._realign()
         if event:
             self._add_event(*event)
+        self._due_now = True
         return active.version
 
     def _do_reset(self, ticket, _arg):
@@ -1083,6 +1097,7 @@ class Engine:
     def _do_kick(self, ticket, kick: _Kick):
         kick.start = self._k * self._active.dt
         self._kicks.append(kick)
+        self._due_now = True
         f, tq = kick.force, kick.torque
         self._add_event(
             "kick",
@@ -1135,7 +1150,7 @@ class Engine:
         self._k = 0
         self._kicks = []
         self._rtf_window.clear()
-        keep = int(math.ceil(self._history_seconds * self._record_hz)) + 2
+        keep = math.ceil(self._history_seconds * self._record_hz) + 2
         self._ring = _Ring(keep, active.n_rotors)
 
     def _records(self, a: _Active, n: int):
@@ -1196,7 +1211,7 @@ class Engine:
         code = int(st[0])
         done = n
         if code != kcl.CRASH_NONE:
-            done = max(1, int(round(st[1] / dt)) - k0)
+            done = max(1, round(st[1] / dt) - k0)
             if code == kcl.CRASH_NONFINITE:  # show the last finite state, drop the non-finite row
                 self._x[:], self._motor[:], self._cmd[:], self._mem[:] = bx, bm, bc, bmem
                 rows -= 1
@@ -1302,7 +1317,7 @@ def stop_all(timeout: float = 2.0) -> None:
     for eng in list(_ENGINES):
         try:
             eng.stop(timeout)
-        except Exception:  # noqa: S112 - stopping the others matters more
+        except Exception:  # stopping the others matters more than this one
             log.exception("stopping engine %r failed", getattr(eng, "name", "?"))
 
 

@@ -192,6 +192,8 @@ class SimulationResult:
     saturated : (K, N) bool
         Whether each command was outside the rotor's ``[thrust_min, thrust_max]``.
     crash : Crash or None
+    events : tuple of (time, description)
+        Scenario events applied during the run.
     """
 
     t: np.ndarray
@@ -203,6 +205,7 @@ class SimulationResult:
     saturated: np.ndarray
     crash: Crash | None = None
     preset_name: str = ""
+    events: tuple = ()
 
     def metrics(self) -> dict:
         """Step-response metrics per channel (see :mod:`nrotor_core.metrics`)."""
@@ -299,27 +302,56 @@ def simulate(preset, duration: float | None = None, **overrides) -> SimulationRe
     Returns
     -------
     SimulationResult
-        Ends early, with ``crash`` set, on a crash; never contains NaN.
+        Ends early, with ``crash`` set, on a crash; never contains NaN. The
+        preset's scenario events (:mod:`nrotor_core.scenario`) are applied at
+        their times and listed in ``events``.
     """
+    from .scenario import apply_event, kick_impulse
+
     sim = overrides.get("simulation") or preset.simulation
     if duration is not None:
         sim = replace(sim, duration=check_number(duration, "duration", _LIMITS["duration"]))
         overrides["simulation"] = sim
-    setup = setup_loop(preset, **overrides)
+    current = preset.replace(**overrides) if overrides else preset
+    setup = setup_loop(current)
     n_steps = int(round(sim.duration / sim.dt))
     every = sim.record_every
-    n_rec = n_steps // every + 2
-    n = setup.motor0.size
-    rec = _allocate_records(n_rec, n)
+    rec = _allocate_records(n_steps // every + 2, setup.motor0.size)
     status = np.zeros(3)
     x, motor, cmd, mem = setup.x0.copy(), setup.motor0.copy(), setup.cmd0.copy(), setup.mem0.copy()
-    c = setup.ctrl
-    rows = kcl.closed_loop(
-        x, motor, cmd, mem, 0, n_steps + 1, sim.dt, *setup.plant,
-        c.cs, c.pid, c.lqr, c.Jc, c.alloc, c.n_inner, c.n_outer, c.h_inner, c.h_outer,
-        setup.ref[0], setup.ref[1], setup.ground, every, *rec, status,
-    )  # fmt: skip
-    return _result(rec, rows, status, sim, setup.plant[3], preset.name)
+    events = [e for e in current.scenario if e.t <= sim.duration]
+    log = []
+    k, rows = 0, 0
+    for event in events + [None]:
+        k_end = n_steps + 1 if event is None else min(int(round(event.t / sim.dt)), n_steps + 1)
+        c = setup.ctrl
+        rows += kcl.closed_loop(
+            x, motor, cmd, mem, k, k_end - k, sim.dt, *setup.plant,
+            c.cs, c.pid, c.lqr, c.Jc, c.alloc, c.n_inner, c.n_outer, c.h_inner, c.h_outer,
+            setup.ref[0], setup.ref[1], setup.ground, every, *(a[rows:] for a in rec), status,
+        )  # fmt: skip
+        k = k_end
+        if status[0] != kcl.CRASH_NONE or event is None:
+            break
+        log.append((k * sim.dt, event.describe()))
+        if event.kind == "kick":
+            dv, dw = kick_impulse(current.vehicle, event)
+            x[3:6] += dv
+            x[10:13] += dw
+            continue
+        previous_type = current.controller.type
+        current = apply_event(current, event)
+        setup = setup_loop(current)
+        if current.controller.type != previous_type:
+            reset_controller_memory(mem)
+    result = _result(rec, rows, status, sim, setup.plant[3], preset.name)
+    return replace(result, events=tuple(log))
+
+
+def reset_controller_memory(mem: np.ndarray) -> None:
+    """Zero the integrators and derivative filters (on a switch between PID and LQR)."""
+    mem[kc.M_INT : kc.M_INT + 9] = 0.0
+    mem[kc.M_DER : kc.M_DER + 9] = 0.0
 
 
 def _allocate_records(n_rec, n):

@@ -1,0 +1,77 @@
+"""Changing a configuration: one merge rule and one validator for every caller.
+
+The engine (live changes), scenarios (timed events) and the dashboard all
+describe a change as a nested dict in the preset format, e.g.
+``{"controller": {"pid": {"position": {"x": {"kp": 8.0}}}}}``. It is merged
+into the current configuration (mappings merge key by key, anything else
+replaces) and the result is validated by
+:func:`nrotor_core.presets.preset_from_dict` - exactly the rules a preset
+file obeys.
+
+Changes of the **true** vehicle (a payload, a damaged propeller) must not
+tell the controller: while ``controller.model`` is empty the controller's
+belief is a copy of the true vehicle, so :func:`true_vehicle_change` first
+writes the fields being changed, at their old values, into the model.
+"""
+
+from __future__ import annotations
+
+import copy
+
+from .errors import PresetError
+from .presets import Preset, preset_from_dict
+
+
+def deep_merge(base: dict, change: dict) -> dict:
+    """``base`` with ``change`` merged in: mappings recursively, other values replaced."""
+    out = copy.deepcopy(base)
+    for key, value in change.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def apply_change(preset: Preset, change: dict) -> Preset:
+    """The validated configuration after ``change``.
+
+    Raises
+    ------
+    PresetError
+        Naming the field path; ``preset`` itself is never modified.
+    """
+    if not isinstance(change, dict):
+        raise PresetError(f"a change must be a mapping in the preset format, got {type(change).__name__}")
+    merged = deep_merge(preset.to_dict(), change)
+    return preset_from_dict(merged, source=preset.source)
+
+
+def true_vehicle_change(preset: Preset, vehicle_change: dict) -> dict:
+    """A change of the true vehicle's fields that leaves the controller's belief as it was."""
+    model = dict(preset.controller.model)
+    old = preset.vehicle.to_dict()
+    for key in vehicle_change:
+        if key not in model:
+            model[key] = old[key]
+    change = {"vehicle": vehicle_change}
+    if model != preset.controller.model:
+        change["controller"] = {"model": model}
+    return change
+
+
+def rotor_efficiency_change(preset: Preset, rotor: int, value: float) -> dict:
+    """Change for rotor ``rotor`` (0-based) of the true vehicle to ``value`` efficiency."""
+    n = preset.vehicle.n_rotors
+    if isinstance(rotor, bool) or not isinstance(rotor, int) or not 0 <= rotor < n:
+        raise PresetError(f"rotor index must be in [0, {n - 1}], got {rotor!r}", "rotor")
+    rotors = preset.vehicle.to_dict()["rotors"]
+    rotors[rotor]["efficiency"] = value
+    return true_vehicle_change(preset, {"rotors": rotors})
+
+
+def add_mass_change(preset: Preset, dm: float) -> dict:
+    """Change adding ``dm`` kg (a payload; negative drops it) to the true vehicle."""
+    if isinstance(dm, bool) or not isinstance(dm, (int, float)):
+        raise PresetError(f"must be a number of kg, got {dm!r}", "add_mass")
+    return true_vehicle_change(preset, {"mass": preset.vehicle.mass + float(dm)})
