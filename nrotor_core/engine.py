@@ -69,38 +69,40 @@ no thread runs (before :meth:`Engine.start`, after :meth:`Engine.stop`) the
 calling thread applies the inbox itself, so an engine can also be stepped
 without a clock (tests, scripts).
 
-**Configuration changes** are merged into the newest *submitted*
-configuration under a lock (so concurrent submitters never lose each other's
-changes), validated with :func:`~nrotor_core.presets.preset_from_dict` and
-packed with :func:`~nrotor_core.simulation.setup_loop` in the caller's thread;
-the result is an immutable object (preset + kernel arrays + version) that the
-simulation thread swaps in by reference. Readers (:attr:`Engine.preset`,
-:attr:`Engine.configuration`, snapshots) only ever see such whole objects.
-Merge rules: dicts merge, lists and scalars replace, a ``None`` value removes
-the key (back to its default, e.g. ``{"controller": {"model": {"mass":
-None}}}``); in ``reference``, giving ``waypoints`` replaces the channel
-signals and giving a channel drops the waypoints, and a channel signal with a
-different ``type`` replaces the old signal instead of merging into it. A
-change may not change the number of rotors (use :meth:`Engine.load_preset`).
-``simulation.start`` and ``simulation.initial_state`` take effect at the next
-reset; ``simulation.duration`` and ``record_every`` are not used by the engine
-(it runs until stopped and records at ``record_hz``); a new ``dt`` keeps the
-simulated time (``k`` is rescaled to it). A change of controller type (pid <->
-lqr) zeroes the integrator and derivative-filter slots of the controller
-memory; every other change keeps the memory (bumpless).
+**Configuration changes** follow the one rule of :mod:`nrotor_core.changes`
+(also used by scenarios and the dashboard): the change is merged into the
+newest *submitted* configuration with :func:`~nrotor_core.changes.deep_merge`
+(mappings merge key by key, anything else - lists included - replaces) and
+validated with :func:`~nrotor_core.presets.preset_from_dict`, then packed with
+:func:`~nrotor_core.simulation.setup_loop`, all in the caller's thread and
+under one lock (so concurrent submitters never lose each other's changes; a
+second submitter waits while the first is packed, an LQR design takes about
+0.2 s). The result is an immutable object (preset + kernel arrays + version)
+that the simulation thread swaps in by reference. Readers
+(:attr:`Engine.preset`, :attr:`Engine.configuration`, snapshots) only ever
+see such whole objects. A change may not change the number of rotors (use
+:meth:`Engine.load_preset`). ``simulation.start`` and
+``simulation.initial_state`` take effect at the next reset;
+``simulation.duration``, ``record_every`` and the preset's ``scenario`` are
+not used by the engine (it runs until stopped, records at ``record_hz``, and
+timed events are injected live); a new ``dt`` keeps the simulated time (``k``
+is rescaled to it). A change of controller type (pid <-> lqr) zeroes the
+integrator and derivative-filter slots of the controller memory
+(:func:`~nrotor_core.simulation.reset_controller_memory`, as ``simulate``
+does); every other change keeps the memory (bumpless).
 
 **Events on the true vehicle** (:meth:`~Engine.set_rotor_efficiency`,
 :meth:`~Engine.fail_rotor`, :meth:`~Engine.repair_rotor`,
-:meth:`~Engine.add_mass`) are configuration changes of ``vehicle``. An empty
-``controller.model`` means "the controller believes the true vehicle", so
-before changing a field of the true vehicle the engine freezes the
-controller's belief of that field: it writes the current values into
-``controller.model`` (``efficiency`` unless the model has its own
-``efficiency`` or ``rotors``; ``mass`` unless the model has its own ``mass``).
-The controller therefore does not learn of the damage or the payload. The
-payload is a point mass at the centre of gravity (inertia and CoG unchanged).
-Rotor indices are 0-based. Each event is logged with the simulated time at
-which it was applied.
+:meth:`~Engine.add_mass`) are the configuration changes of
+:func:`~nrotor_core.changes.rotor_efficiency_change` and
+:func:`~nrotor_core.changes.add_mass_change`: an empty ``controller.model``
+means "the controller believes the true vehicle", so the fields being changed
+are first written into the model at their old values
+(:func:`~nrotor_core.changes.true_vehicle_change`) and the controller does not
+learn of the damage or the payload. The payload is a point mass at the centre
+of gravity (inertia and CoG unchanged). Rotor indices are 0-based here (the
+scenario format numbers rotors from 1). Each event is logged with the
+simulated time at which it was applied.
 
 **Kicks.** ``closed_loop`` and the plant are not changed for them: the engine
 applies the impulse to the state from Python at chunk boundaries. A force
@@ -109,7 +111,8 @@ and a torque ``tau`` (body frame) the body rates by ``J^-1 tau d`` (true mass
 and inertia); each chunk overlapping ``[t0, t0 + duration]`` receives, at its
 start, the share of its overlap ``d``, so the total impulse is exact and its
 time resolution is the chunk length, which the engine shortens to a tenth of
-the kick's duration (at least one step) while a kick is active.
+the kick's duration (at least one step) while a kick is active. (A scenario
+kick in ``simulate`` applies the same total impulse at its start time.)
 
 **Telemetry.** After every chunk (and after every applied command) the thread
 builds an immutable :class:`Snapshot` and publishes it by one reference
@@ -139,6 +142,18 @@ microseconds to a millisecond, so this is prompt). The thread is a daemon;
 running engines are also stopped at interpreter exit (``atexit``), and
 :func:`install_signal_handlers` makes SIGINT/SIGTERM stop every engine first.
 
+**Beyond the contract** (additions, nothing of it changed):
+``Engine(..., record_hz=200, chunk_seconds=0.005, max_lag=0.25,
+switch_interval=0.001, priority=None)``; ``start(paused=False)``;
+``pause()``/``resume()`` return whether they took effect; ``step`` returns the
+steps done; ``kick`` returns a :class:`Ticket`; :attr:`Engine.configuration`
+(version and preset read together), :attr:`Engine.crash`, :attr:`Engine.error`,
+:attr:`Engine.error_traceback`, :attr:`Engine.alive`, :attr:`Engine.speed`,
+:meth:`Engine.reset_counters`; :class:`Snapshot` also has ``k``, ``error``,
+``wall``; :class:`Counters` also has ``realigned``, ``cpu_seconds``,
+``cpu_fraction``, ``changes_applied``, ``sim_time``, ``lateness_max``;
+:func:`stop_all`.
+
 Testing hook: ``Engine._inject_exception(exc)`` makes the simulation thread
 raise ``exc`` at the next step boundary.
 
@@ -156,9 +171,9 @@ from __future__ import annotations
 
 import atexit
 import collections
-import copy
 import logging
 import math
+import os
 import signal
 import sys
 import threading
@@ -169,17 +184,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .changes import add_mass_change, apply_change, deep_merge, rotor_efficiency_change
 from .errors import PresetError
 from .kernels import closed_loop as kcl
 from .kernels import control as kc
 from .kernels import plant as kp
 from .kernels.reference import reference_at
 from .presets import Preset, preset_from_dict
-from .simulation import Crash, LoopSetup, crash_from_status, setup_loop
+from .simulation import (
+    Crash,
+    LoopSetup,
+    crash_from_status,
+    reset_controller_memory,
+    setup_loop,
+)
 from .validation import Limit, check_number, check_vector
 
 __all__ = [
-    "Change", "Counters", "Engine", "Event", "Snapshot", "Ticket",
+    "Change", "Configuration", "Counters", "Engine", "Event", "Snapshot", "Ticket",
     "install_signal_handlers", "stop_all",
 ]  # fmt: skip
 
@@ -469,54 +491,6 @@ class _Ring:
         return out
 
 
-# --------------------------------------------------------------- merge rules
-_CHANNELS = ("x", "y", "z", "yaw")
-
-
-def merge_change(base: dict, change: dict) -> dict:
-    """``base`` (preset-format dict) with ``change`` deep-merged in (see the module notes)."""
-    if not isinstance(change, dict):
-        raise PresetError(f"a change must be a mapping in the preset format, got {type(change).__name__}")
-    out = copy.deepcopy(base)
-    _merge_into(out, change, "")
-    return out
-
-
-def _merge_fresh(base: dict, change: dict) -> dict:
-    """:func:`merge_change` into a ``base`` the caller owns (e.g. a fresh ``Preset.to_dict()``)."""
-    _merge_into(base, change, "")
-    return base
-
-
-def _merge_into(dst: dict, src: dict, path: str):
-    for key, value in src.items():
-        p = f"{path}.{key}" if path else str(key)
-        if value is None:
-            dst.pop(key, None)
-            continue
-        old = dst.get(key)
-        if isinstance(value, dict) and isinstance(old, dict) and not _replaces(p, value, old):
-            if p == "reference":
-                if "waypoints" in value:
-                    for c in _CHANNELS:
-                        old.pop(c, None)
-                elif any(c in value for c in _CHANNELS):
-                    old.pop("waypoints", None)
-            _merge_into(old, value, p)
-        else:
-            dst[key] = copy.deepcopy(value)
-
-
-def _replaces(path: str, new: dict, old: dict) -> bool:
-    """A reference signal of another type replaces the old one instead of merging into it."""
-    return (
-        path.startswith("reference.")
-        and path.count(".") == 1
-        and "type" in new
-        and new.get("type") != old.get("type", "constant")
-    )
-
-
 # -------------------------------------------------------------------- engine
 class Engine:
     """The closed loop of a preset, run in real time in its own thread (see the module notes).
@@ -536,6 +510,11 @@ class Engine:
         backlog and re-anchors its clock.
     switch_interval : float or None, default 0.001
         GIL switch interval set (if lower than the current one) on start; None leaves it.
+    priority : int or None, default None
+        Nice value for the simulation thread (Linux; lower runs first, below
+        0 needs privileges; a refusal is logged and ignored). On a machine
+        whose cores are busy with other programs, a negative value keeps the
+        deadlines; None leaves the thread as it is.
     """
 
     def __init__(
@@ -547,6 +526,7 @@ class Engine:
         chunk_seconds: float = 0.005,
         max_lag: float = 0.25,
         switch_interval: float | None = 0.001,
+        priority: int | None = None,
         name: str | None = None,
     ):
         if isinstance(preset, dict):
@@ -558,6 +538,9 @@ class Engine:
         self._chunk_seconds = check_number(chunk_seconds, "chunk_seconds", CHUNK_LIMIT)
         self._max_lag = check_number(max_lag, "max_lag", LAG_LIMIT)
         self._switch_interval = switch_interval
+        if priority is not None and (isinstance(priority, bool) or not isinstance(priority, int) or not -20 <= priority <= 19):
+            raise PresetError(f"must be an integer nice value in [-20, 19], got {priority!r}", "priority")
+        self._priority = priority
         self.name = name or preset.name
         preset = self._revalidate(preset)
         active = self._pack(preset, 0)
@@ -697,7 +680,7 @@ class Engine:
 
     # ------------------------------------------------------ configuration
     def submit(self, changes: dict) -> Change:
-        """Deep-merge ``changes`` (preset format) into the configuration; see the module notes.
+        """Merge ``changes`` (preset format) into the configuration (:func:`nrotor_core.changes.deep_merge`).
 
         Raises
         ------
@@ -709,7 +692,7 @@ class Engine:
             raise PresetError(f"a change must be a mapping in the preset format, got {type(changes).__name__}")
         with self._submit_lock:
             base = self._base
-            data = _merge_fresh(base.to_dict(), changes)
+            data = deep_merge(base.to_dict(), changes)
             rotors = data.get("vehicle", {}).get("rotors") if isinstance(data.get("vehicle"), dict) else None
             if isinstance(rotors, list) and len(rotors) != base.vehicle.n_rotors:
                 raise PresetError(self._rotor_count_message(base.vehicle.n_rotors, len(rotors)), "vehicle.rotors")
@@ -760,19 +743,13 @@ class Engine:
     def set_rotor_efficiency(self, index: int, value: float, *, _kind: str = "rotor_efficiency") -> Change:
         """Efficiency of rotor ``index`` (0-based) of the true vehicle; the controller's belief stays."""
         t0 = time.perf_counter()
+        v = check_number(value, "rotor efficiency", Limit(0.0, 1.0, ""))
         with self._submit_lock:
             base = self._base
-            i = self._rotor_index(index, base)
-            v = check_number(value, f"vehicle.rotors[{i}].efficiency", Limit(0.0, 1.0, ""))
-            data = base.to_dict()
-            model = data["controller"]["model"]
-            if "efficiency" not in model and "rotors" not in model:
-                model["efficiency"] = [float(e) for e in base.vehicle_for_controller.efficiency]
-            old = data["vehicle"]["rotors"][i]["efficiency"]
-            data["vehicle"]["rotors"][i]["efficiency"] = v
-            preset = self._validate(data, base)
+            preset = apply_change(base, rotor_efficiency_change(base, index, v))
+            old = base.vehicle.rotors[index].efficiency
             words = {"rotor_failure": "failed", "rotor_repair": "repaired"}.get(_kind, "efficiency")
-            text = f"rotor {i} {words}: efficiency {old:g} -> {v:g}"
+            text = f"rotor {index} {words}: efficiency {old:g} -> {v:g}"
             return self._queue_config(preset, t0, _kind, event=(_kind, text))
 
     def fail_rotor(self, index: int) -> Change:
@@ -789,12 +766,7 @@ class Engine:
         dm = check_number(dm, "payload", PAYLOAD)
         with self._submit_lock:
             base = self._base
-            data = base.to_dict()
-            model = data["controller"]["model"]
-            if "mass" not in model:
-                model["mass"] = base.vehicle.mass
-            data["vehicle"]["mass"] = base.vehicle.mass + dm
-            preset = self._validate(data, base)
+            preset = apply_change(base, add_mass_change(base, dm))
             text = f"payload {dm:+g} kg: mass {base.vehicle.mass:g} -> {preset.vehicle.mass:g} kg"
             return self._queue_config(preset, t0, "payload", event=("payload", text))
 
@@ -878,13 +850,6 @@ class Engine:
         return (f"a change cannot change the number of rotors ({old} -> {new}) during a flight; "
                 "load the preset instead (load_preset resets to its initial state)")  # fmt: skip
 
-    @staticmethod
-    def _rotor_index(index, base: Preset) -> int:
-        n = base.vehicle.n_rotors
-        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
-            raise PresetError(f"rotor index must be an integer in [0, {n - 1}], got {index!r}", "vehicle.rotors")
-        return int(index)
-
     def _pack(self, preset: Preset, version: int) -> _Active:
         """Trim, LQR design, allocation, plant arrays: everything the kernel needs (caller's thread)."""
         try:
@@ -963,6 +928,11 @@ class Engine:
     def _run(self) -> None:
         with self._run_lock:
             self._thread_ident = threading.get_ident()
+            if self._priority is not None:
+                try:
+                    os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self._priority)
+                except (OSError, AttributeError) as err:
+                    log.warning("nrotor engine %r: cannot set the thread's nice value to %d (%s)", self.name, self._priority, err)
             self._cpu0 = time.thread_time()
             self._realign()
             try:
@@ -990,12 +960,11 @@ class Engine:
                     continue
                 a = self._active
                 n = self._chunk_steps(a, self._chunk_seconds * self._speed)
-                if self._due_now:  # a change or kick came in: run the steps already due with it now
+                if self._due_now:  # a change or kick came in: run the steps already due (at least one) now
                     self._due_now = False
                     elapsed = (time.perf_counter() - self._anchor_wall) * self._speed
                     due = int(elapsed / a.dt + 1e-9) + self._anchor_k - self._k
-                    if due >= 1:
-                        n = min(n, due)
+                    n = min(n, max(1, due))
                 deadline = self._anchor_wall + (self._k + n - self._anchor_k) * a.dt / self._speed
                 now = time.perf_counter()
                 if now < deadline:
@@ -1052,7 +1021,7 @@ class Engine:
             self._reset_state(active, *(event or ("reset", "reset to the initial state")))
             return active.version
         if active.ctrl_type != old.ctrl_type:  # pid <-> lqr: their integrators mean different things
-            self._mem[kc.M_INT : kc.M_DER + 9] = 0.0
+            reset_controller_memory(self._mem)
         if active.dt != old.dt:
             self._k = round(self._k * old.dt / active.dt)
             self._realign()
