@@ -21,12 +21,13 @@ from .rotation import euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matri
 from .trim import FailureCase, TrimResult, equilibrium_thrusts, single_failure_report, torque_ranges, trim
 from .simulation import SimulationResult, simulate, simulate_batch
 from .analysis import Analysis, analyse
+from .engine import Engine
 from .vehicle import Rotor, Vehicle
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "ACTUATORS", "STATE_NAMES", "ActuationReport", "Analysis", "SimulationResult", "analyse", "simulate",
+    "ACTUATORS", "STATE_NAMES", "ActuationReport", "Analysis", "Engine", "SimulationResult", "analyse", "simulate",
     "simulate_batch", "FailureCase", "LayoutError", "LinearModel",
     "NRotorError", "PlantTrajectory", "Preset", "PresetError", "Rotor", "SingularityError",
     "TrimError", "TrimResult", "Vehicle", "actuation_report", "actuator_model", "body_torques",

@@ -3,8 +3,11 @@
 The engine (live changes), scenarios (timed events) and the dashboard all
 describe a change as a nested dict in the preset format, e.g.
 ``{"controller": {"pid": {"position": {"x": {"kp": 8.0}}}}}``. It is merged
-into the current configuration (mappings merge key by key, anything else
-replaces) and the result is validated by
+into the current configuration - mappings merge key by key, except that a
+mapping whose ``type`` differs from the current one (a reference channel
+going from ``step`` to ``sine``) replaces it whole; ``None`` deletes a key;
+reference ``waypoints`` and channel signals replace each other; anything
+else replaces - and the result is validated by
 :func:`nrotor_core.presets.preset_from_dict` - exactly the rules a preset
 file obeys.
 
@@ -23,14 +26,25 @@ from .presets import Preset, preset_from_dict
 
 
 def deep_merge(base: dict, change: dict) -> dict:
-    """``base`` with ``change`` merged in: mappings recursively, other values replaced."""
+    """``base`` with ``change`` merged in (the rules of the module docstring)."""
     out = copy.deepcopy(base)
     for key, value in change.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = deep_merge(out[key], value)
+        old = out.get(key)
+        if value is None:
+            out.pop(key, None)
+        elif isinstance(value, dict) and isinstance(old, dict) and value.get("type", old.get("type")) == old.get("type"):
+            out[key] = deep_merge(old, value)
         else:
             out[key] = copy.deepcopy(value)
     return out
+
+
+def _merge_reference(base: dict, change: dict) -> dict:
+    if "waypoints" in change:
+        base = {}
+    elif "waypoints" in base and any(k in change for k in ("x", "y", "z", "yaw")):
+        base = {}
+    return deep_merge(base, change)
 
 
 def apply_change(preset: Preset, change: dict) -> Preset:
@@ -43,7 +57,12 @@ def apply_change(preset: Preset, change: dict) -> Preset:
     """
     if not isinstance(change, dict):
         raise PresetError(f"a change must be a mapping in the preset format, got {type(change).__name__}")
-    merged = deep_merge(preset.to_dict(), change)
+    current = preset.to_dict()
+    merged = deep_merge(current, {k: v for k, v in change.items() if k != "reference"})
+    if isinstance(change.get("reference"), dict):
+        merged["reference"] = _merge_reference(current["reference"], change["reference"])
+    elif "reference" in change:
+        merged["reference"] = change["reference"]
     return preset_from_dict(merged, source=preset.source)
 
 

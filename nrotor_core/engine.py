@@ -50,7 +50,10 @@ the GIL released. Chunk ``j`` has the absolute deadline ``anchor_wall + (k_end
 - anchor_k) dt / speed`` (``time.perf_counter``), the wall time at which the
 simulated time of its end is due; the thread sleeps until that deadline, then
 computes the chunk, so the published state is never ahead of the clock and
-rounding never accumulates (no drift). The anchor moves only on start, resume,
+rounding never accumulates (no drift). A change or kick that arrives while it
+waits is applied at once, and the steps already due (at least one) run with
+it right away, so it reaches the plant within about a plant step instead of a
+chunk. The anchor moves only on start, resume,
 speed or ``dt`` changes, reset, and when the engine is more than ``max_lag``
 behind (then the lost time is dropped instead of raced through, counted in
 ``Counters.realigned``). *Lateness* of a chunk is the time its state was

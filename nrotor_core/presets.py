@@ -144,11 +144,15 @@ def _construct_sequence(loader, node):
 
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"),
-)
+_EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789"))
+
+
+class _Dumper(yaml.SafeDumper):
+    """Safe dumper that knows ``1e-5`` is a float too, so it quotes text such as ``'0E0'``."""
+
+
+_Dumper.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789"))
 
 
 def _check_duplicates(node, path=""):
@@ -357,4 +361,4 @@ def load_preset(path) -> Preset:
 
 def dump_preset(preset: Preset) -> str:
     """YAML text of a preset; :func:`parse_preset` reads it back to an equal preset."""
-    return yaml.safe_dump(preset.to_dict(), sort_keys=False, default_flow_style=None, width=100)
+    return yaml.dump(preset.to_dict(), Dumper=_Dumper, sort_keys=False, default_flow_style=None, width=100)

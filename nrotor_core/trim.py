@@ -54,6 +54,10 @@ def _bounds(vehicle: Vehicle):
 def trim(vehicle: Vehicle) -> TrimResult:
     """Equilibrium thrusts of eq. 4.1 with the largest margin to the thrust limits.
 
+    Results are cached by the fields trim depends on (mass, gravity, CoG
+    offset, rotors), so re-validating a configuration after a gain change
+    costs no linear programme.
+
     Raises
     ------
     TrimError
@@ -61,6 +65,26 @@ def trim(vehicle: Vehicle) -> TrimResult:
         (or too light for the minimum thrusts), or the torques cannot be
         balanced. The message gives the numbers.
     """
+    key = (vehicle.mass, vehicle.gravity, vehicle.cog_offset, vehicle.rotors)
+    result = _trim_cached(key, vehicle)
+    return TrimResult(result.thrusts.copy(), result.commands.copy(), result.margin, result.limiting)
+
+
+_TRIM_CACHE: dict = {}
+_TRIM_CACHE_SIZE = 256
+
+
+def _trim_cached(key, vehicle):
+    hit = _TRIM_CACHE.get(key)
+    if hit is None:
+        hit = _solve_trim(vehicle)  # raises TrimError, which is not cached
+        if len(_TRIM_CACHE) >= _TRIM_CACHE_SIZE:
+            _TRIM_CACHE.pop(next(iter(_TRIM_CACHE)))
+        _TRIM_CACHE[key] = hit
+    return hit
+
+
+def _solve_trim(vehicle: Vehicle) -> TrimResult:
     M = layout_matrix(vehicle)
     n = vehicle.n_rotors
     w = np.array([vehicle.weight, 0.0, 0.0, 0.0])
