@@ -1,10 +1,169 @@
-"""``nrotor-lab``: the browser dashboard (being built; see the project's issues)."""
+"""``nrotor-lab [PRESET] [--host 127.0.0.1] [--port 8080]``: the browser dashboard.
 
+Starts the viser server at once (the page shows 'preparing'), loads the Numba kernels
+(compiled on the first start, from the on-disk cache afterwards) with progress in the
+terminal, then starts the engine on PRESET (default: the Crazyflie) flying its reference
+and builds the dashboard. Ctrl-C stops cleanly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
 import sys
+import threading
+import time
+from pathlib import Path
+
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "presets"
+DEFAULT_PRESET = "crazyflie2"
+LOOPBACK = {"127.0.0.1", "localhost", "::1"}
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="nrotor-lab",
+        description="Tune the PID/LQR controller of an N-rotor vehicle while it flies, in your browser.",
+    )
+    ap.add_argument("preset", nargs="?", default=DEFAULT_PRESET,
+                    help="a preset file, or the name of a shipped or saved preset (default: crazyflie2)")  # fmt: skip
+    ap.add_argument("--host", default="127.0.0.1",
+                    help="address to listen on (default 127.0.0.1: this computer only; 0.0.0.0 exposes it "
+                         "to your network)")  # fmt: skip
+    ap.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if taken)")
+    return ap
+
+
+def resolve_preset(arg: str) -> Path:
+    """A file path, or a shipped / saved preset name (with or without ``.yaml``)."""
+    from nrotor_core.userpresets import list_presets
+
+    p = Path(arg).expanduser()
+    if p.is_file():
+        return p
+    stem = arg.removesuffix(".yaml")
+    for entry in list_presets(SHIPPED_DIR):
+        if entry.name == stem or entry.label == arg:
+            return entry.path
+    names = ", ".join(e.name for e in list_presets(SHIPPED_DIR))
+    raise FileNotFoundError(f"no preset file or preset named '{arg}' (known: {names})")
+
+
+class _Ticker:
+    """Elapsed seconds on one terminal line while a slow stage runs."""
+
+    def __init__(self, label: str, stream=sys.stdout):
+        self.label, self.stream = label, stream
+        self._stop = threading.Event()
+        self._tty = stream.isatty()
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+        if self._tty:
+            self.stream.write(f"  {self.label} ...")
+            self.stream.flush()
+            self._thread = threading.Thread(target=self._run, daemon=True)
+            self._thread.start()
+        return self
+
+    def _run(self):
+        while not self._stop.wait(0.5):
+            self.stream.write(f"\r  {self.label} ... {time.perf_counter() - self.t0:4.0f} s")
+            self.stream.flush()
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self.elapsed = time.perf_counter() - self.t0
+        self.stream.write(f"{chr(13) if self._tty else ''}  {self.label} ... {self.elapsed:.1f} s\n")
+        self.stream.flush()
+        return False
+
+
+def prepare_kernels(preset, say=print) -> float:
+    """Compile (first start) or load (cached) the closed-loop kernels; returns seconds taken."""
+    from nrotor_core import _numba_setup
+    from nrotor_core.simulation import setup_loop, simulate
+
+    cache = _numba_setup.cache_dir()
+    cached = cache.is_dir() and any(cache.rglob("*.nbi"))
+    say("Loading the simulation kernels from the cache" if cached
+        else f"Compiling the simulation kernels (first start only, 10-60 s; cached in {cache})")  # fmt: skip
+    t0 = time.perf_counter()
+    with _Ticker("[1/2] reference, controller and allocation kernels"):
+        setup_loop(preset)
+    with _Ticker("[2/2] closed-loop kernel"):
+        simulate(preset, duration=2 * preset.simulation.dt)
+    return time.perf_counter() - t0
 
 
 def main(argv=None) -> int:
-    print("nrotor-lab: the dashboard is not built yet; meanwhile try `nrotor trim presets/crazyflie2.yaml`.")
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="nrotor-lab: %(levelname)s: %(message)s")
+    t_start = time.perf_counter()
+    print("nrotor-lab: starting")
+    import nrotor_core as nc
+
+    try:
+        path = resolve_preset(args.preset)
+        preset = nc.load_preset(path)
+    except (FileNotFoundError, nc.PresetError) as err:
+        print(f"nrotor-lab: {err}", file=sys.stderr)
+        return 2
+
+    from .server import Dashboard, make_server, show_preparing, stop_server
+
+    if args.host not in LOOPBACK:
+        print(f"nrotor-lab: WARNING: listening on {args.host}, not only on this computer: anyone who can reach "
+              f"this address on your network can open the dashboard and change the simulation.")  # fmt: skip
+    try:
+        server = make_server(args.host, args.port)
+    except OSError as err:
+        print(f"nrotor-lab: cannot listen on {args.host}:{args.port} ({err})", file=sys.stderr)
+        return 2
+    port = server.get_port()
+    shown_host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+    url = f"http://{shown_host}:{port}/"
+    if port != args.port:
+        print(f"nrotor-lab: port {args.port} is taken, using {port}")
+    print(f"nrotor-lab: open {url}   ({preset.name}; Ctrl-C to stop)")
+
+    stop = threading.Event()
+
+    def on_signal(signum, _frame):
+        if stop.is_set() or not ready.is_set():  # a second Ctrl-C, or one while preparing: leave now
+            raise KeyboardInterrupt
+        stop.set()
+
+    ready = threading.Event()
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    engine = dashboard = None
+    try:
+        layout = show_preparing(server, "loading the simulation kernels (the first start compiles them, "
+                                        "10-60 s)")  # fmt: skip
+        prepare_kernels(preset)
+        from nrotor_core.engine import Engine
+
+        engine = Engine(preset, history_seconds=30.0)
+        engine.start()
+        dashboard = Dashboard(server, engine, SHIPPED_DIR, layout=layout)
+        dashboard.start()
+        ready.set()
+        print(f"nrotor-lab: ready in {time.perf_counter() - t_start:.1f} s, flying {preset.name}")
+        while not stop.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        print("\nnrotor-lab: stopping")
+        if dashboard is not None:
+            dashboard.stop()
+        if engine is not None:
+            engine.stop()
+        stop_server(server)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    print("nrotor-lab: stopped")
     return 0
 
 

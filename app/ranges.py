@@ -13,7 +13,7 @@ import math
 
 from nrotor_core.validation import LIMITS, Limit
 
-__all__ = ["LIMITS", "Limit", "label", "nice_ceil", "span", "configure_slider", "add_slider", "add_number"]
+__all__ = ["LIMITS", "Limit", "add_number", "add_slider", "configure_slider", "label", "nice_ceil", "span"]
 
 
 def nice_ceil(x: float) -> float:
@@ -39,13 +39,14 @@ def span(limit: Limit, nominal: float, *, fallback: float = 1.0, factor: float =
     """``(low, high, step)`` of a slider for a field with ``limit`` whose usual value is ``nominal``.
 
     ``full=True`` uses the whole Limit (for narrow ones such as an efficiency in [0, 1]).
-    Otherwise the upper end is ``nice_ceil(factor * |nominal|)`` (``fallback`` when the
-    nominal is 0), clipped to the Limit; a symmetric Limit gives a symmetric range.
+    Otherwise the upper end is ``nice_ceil(factor * |nominal|)`` (``nice_ceil(fallback)`` when
+    the nominal is 0), clipped to the Limit; a Limit reaching below zero gives a symmetric range.
     """
     if full:
         hi = limit.high
     else:
-        hi = min(limit.high, nice_ceil(max(abs(nominal) * factor, fallback)))
+        basis = abs(nominal) * factor if nominal != 0 else fallback
+        hi = min(limit.high, nice_ceil(basis))
     lo = limit.low if limit.low >= 0 or full else max(limit.low, -hi)
     step = _nice_step(hi - lo)
     if limit.low_open and lo <= limit.low:
@@ -70,7 +71,7 @@ def add_slider(gui, name: str, limit: Limit, value: float, *, unit: str | None =
     hi = max(hi, float(value)) if limit.contains(float(value)) else hi
     handle = gui.add_slider(label(name, limit.unit if unit is None else unit), min=lo, max=hi, step=step,
                             initial_value=_clip(value, lo, hi), hint=hint)  # fmt: skip
-    handle._nrotor_span = dict(limit=limit, fallback=fallback, factor=factor, full=full)
+    handle._nrotor_span = {"limit": limit, "fallback": fallback, "factor": factor, "full": full}
     return handle
 
 

@@ -12,9 +12,12 @@ engine's current vehicle.
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
+
+log = logging.getLogger("nrotor-lab")
 
 SPIN_COLOURS = {  # sign of c = spin direction (sec. 2.2)
     -1: np.array([40, 120, 230]),  # c < 0
@@ -26,6 +29,8 @@ THRUST_OK = (60, 190, 90)
 THRUST_SATURATED = (230, 30, 30)
 REFERENCE_COLOUR = (250, 200, 0)
 TRAIL_COLOUR = (120, 60, 200)
+#: ground grid size in cells (a cell is about the vehicle's diameter)
+GRID_CELLS = 60
 
 
 def _disc_mesh(segments: int = 32):
@@ -71,11 +76,19 @@ def disc_radius(vehicle) -> float:
     return float(min(0.42 * np.min(d), 0.6 * L))
 
 
+def stack_heights(vehicle) -> np.ndarray:
+    """(N,) 0, 1, 2... for rotors that share a position (co-axial pairs are drawn stacked)."""
+    pos = np.round(vehicle.positions, 6)
+    out = np.zeros(len(pos))
+    for i in range(len(pos)):
+        out[i] = sum(1 for j in range(i) if np.array_equal(pos[j], pos[i]))
+    return out
+
+
 def layout_signature(vehicle) -> tuple:
     """What the scene's geometry depends on (not efficiencies, mass, ...)."""
-    return tuple(np.round(np.column_stack([vehicle.positions, np.sign(vehicle.torque_ratios), vehicle.thrust_max]), 9).ravel()) + tuple(
-        np.round(vehicle.cog_offset, 9)
-    )
+    table = np.column_stack([vehicle.positions, np.sign(vehicle.torque_ratios), vehicle.thrust_max])
+    return tuple(np.round(table, 9).ravel()) + tuple(np.round(vehicle.cog_offset, 9))
 
 
 def rotor_colours(vehicle) -> np.ndarray:
@@ -127,8 +140,8 @@ class VehicleScene:
         for node in self._nodes:
             try:
                 node.remove()
-            except Exception:  # noqa: BLE001 - already gone
-                pass
+            except Exception:
+                log.debug("scene node already removed", exc_info=True)
         self._nodes, self._labels, self._label_text = [], [], []
         L = self.L = vehicle_scale(vehicle)
         self.signature = layout_signature(vehicle)
@@ -138,34 +151,36 @@ class VehicleScene:
         r_disc = disc_radius(vehicle)
 
         cell = 10.0 ** round(math.log10(2 * L))
-        self.ground = sc.add_grid("/ground", width=200 * cell, height=200 * cell, plane="xy", cell_size=cell,
-                                  section_size=10 * cell, fade_distance=60 * cell)  # fmt: skip
+        # a modest grid without shadows: software WebGL pays for every pixel it covers
+        self.ground = sc.add_grid("/ground", width=GRID_CELLS * cell, height=GRID_CELLS * cell, plane="xy",
+                                  cell_size=cell, section_size=10 * cell, fade_distance=30 * cell,
+                                  shadow_opacity=0.0)  # fmt: skip
         self.frame = sc.add_frame("/vehicle", show_axes=True, axes_length=0.9 * L, axes_radius=0.03 * L,
                                   origin_radius=0.06 * L)  # fmt: skip
-        body = sc.add_box("/vehicle/body", dimensions=(0.45 * L, 0.45 * L, 0.14 * L), color=(70, 70, 80),
-                          position=tuple(-cog))  # fmt: skip
+        sc.add_box("/vehicle/body", dimensions=(0.45 * L, 0.45 * L, 0.14 * L), color=(70, 70, 80),
+                          position=tuple(-cog), cast_shadow=False, receive_shadow=False)  # fmt: skip
         # arms: one batched box per rotor from the geometric centre to the rotor
         centre = -cog[:2]
         vec = arms - centre
         length = np.hypot(vec[:, 0], vec[:, 1])
         mid = centre + 0.5 * vec
         bv, bf = _box_mesh()
-        arm_nodes = sc.add_batched_meshes_simple(
+        sc.add_batched_meshes_simple(
             "/vehicle/arms", bv, bf,
             batched_wxyzs=np.array([_yaw_quat(math.atan2(v[1], v[0])) for v in vec]),
             batched_positions=np.column_stack([mid, np.zeros(n)]),
             batched_scales=np.column_stack([length, np.full(n, 0.07 * L), np.full(n, 0.05 * L)]),
-            batched_colors=(90, 90, 100),
+            batched_colors=(90, 90, 100), cast_shadow=False, receive_shadow=False,
         )  # fmt: skip
         dv, df = _disc_mesh()
-        rotor_pos = np.column_stack([arms, np.full(n, 0.09 * L)])
+        rotor_pos = np.column_stack([arms, 0.09 * L + stack_heights(vehicle) * 0.12 * L])
         self._colours = rotor_colours(vehicle)
         self.rotors = sc.add_batched_meshes_simple(
             "/vehicle/rotors", dv, df,
             batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
             batched_positions=rotor_pos,
             batched_scales=np.column_stack([np.full(n, r_disc), np.full(n, r_disc), np.full(n, 0.02 * L)]),
-            batched_colors=self._colours, opacity=0.85, side="double",
+            batched_colors=self._colours, side="double", cast_shadow=False, receive_shadow=False,
         )  # fmt: skip
         # thrust indicators: an arrow per rotor, full length 1.2 L at thrust_max
         self._arrow_len = 1.2 * L
@@ -180,11 +195,12 @@ class VehicleScene:
                                anchor="bottom-center", font_screen_scale=0.8)  # fmt: skip
             self._labels.append(lab)
             self._label_text.append(text)
-        self.reference = sc.add_icosphere("/reference", radius=0.12 * L, color=REFERENCE_COLOUR, opacity=0.7)
+        self.reference = sc.add_icosphere("/reference", radius=0.12 * L, color=REFERENCE_COLOUR, opacity=0.7,
+                                          cast_shadow=False, receive_shadow=False)  # fmt: skip
         self.trail = sc.add_line_segments("/trail", np.zeros((1, 2, 3)), colors=TRAIL_COLOUR, thickness=2.0,
                                           thickness_units="screen")  # fmt: skip
-        self._nodes = [self.ground, self.frame, body, arm_nodes, self.rotors, self.thrust, *self._labels,
-                       self.reference, self.trail]  # fmt: skip
+        # removing /vehicle removes its children (body, arms, rotors, arrows, labels) too
+        self._nodes = [self.ground, self.frame, self.reference, self.trail]
 
     # -------------------------------------------------------------- updating
     def update_vehicle(self, vehicle) -> None:

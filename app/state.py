@@ -9,13 +9,18 @@ the latest value, never a queue of stale ones.
 
 Three kinds of request:
 
-* ``patch(dict)``: a nested dict in the preset format, deep-merged into the pending
-  patch (later values win, lists replace) and sent with ``Engine.submit``.
-* ``replace(path, value)``: set a whole subtree, e.g. a reference channel whose type
-  changes (a merge would keep the old type's fields). A batch that holds one is
-  built on ``engine.preset.to_dict()`` and sent with ``Engine.submit_preset``.
+* ``patch(dict)``: a nested dict in the preset format, merged into the pending patch
+  (:func:`deep_merge`: mappings merge, anything else replaces) and sent with
+  ``Engine.submit``. No ``type`` keys and no ``None`` values: the engine's merge gives
+  those special meanings (use ``replace``).
+* ``replace(path, value)``: a whole subtree replaced, e.g. a reference signal whose type
+  changes (a merge would keep the old type's fields) or ``controller.model`` emptied. Built
+  on ``engine.preset.to_dict()`` and sent with ``Engine.submit_preset``.
 * ``call(key, fn)``: any other engine action (``set_rotor_efficiency``, ``pause``, a
-  preset load...). Only the latest ``fn`` per ``key`` runs.
+  preset load...).
+
+Only the latest request per key (a replaced path, a call's key) waits to be sent; requests
+reach the engine in the order they were made.
 """
 
 from __future__ import annotations
@@ -25,8 +30,9 @@ import logging
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
-from typing import Any, Callable
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import nrotor_core as nc
 
@@ -34,7 +40,12 @@ log = logging.getLogger("nrotor-lab")
 
 
 def deep_merge(base: dict, patch: dict) -> dict:
-    """``base`` with ``patch`` merged in: dicts merge recursively, everything else replaces."""
+    """Two pending patches as one: mappings merge key by key, anything else replaces.
+
+    Deliberately plainer than :func:`nrotor_core.changes.deep_merge` (which the engine applies
+    to what it receives): combining requests must not lose any of them, so no ``type`` or
+    ``None`` rules here. Requests that replace a subtree use :meth:`Submitter.replace`.
+    """
     out = dict(base)
     for key, value in patch.items():
         if isinstance(value, dict) and isinstance(out.get(key), dict):
@@ -44,57 +55,25 @@ def deep_merge(base: dict, patch: dict) -> dict:
     return out
 
 
-def nested(path: tuple, value) -> dict:
-    """``("a", "b"), v`` -> ``{"a": {"b": v}}``."""
-    out = value
-    for key in reversed(path):
-        out = {key: out}
-    return out
-
-
-def set_path(tree: dict, path: tuple, value) -> None:
-    """Set ``tree[path[0]][path[1]]... = value`` in place, creating dicts on the way."""
+def set_path(tree: dict, path: tuple, value) -> dict:
+    """``tree`` with ``tree[path[0]][path[1]]... = value`` (dicts made on the way)."""
     node = tree
     for key in path[:-1]:
         if not isinstance(node.get(key), dict):
             node[key] = {}
         node = node[key]
     node[path[-1]] = copy.deepcopy(value)
+    return tree
 
 
 @dataclass
-class _Config:
-    """A pending configuration change: merges and whole-subtree replacements, in order."""
-
-    ops: list = field(default_factory=list)  # ("merge", dict) | ("set", path, value)
-
-    def merge(self, patch: dict) -> None:
-        if self.ops and self.ops[-1][0] == "merge":
-            self.ops[-1] = ("merge", deep_merge(self.ops[-1][1], patch))
-        else:
-            self.ops.append(("merge", copy.deepcopy(patch)))
-
-    def set(self, path: tuple, value) -> None:
-        # a replacement makes earlier edits inside that subtree moot
-        self.ops.append(("set", tuple(path), copy.deepcopy(value)))
+class _Replace:
+    path: tuple
+    value: Any
 
     @property
-    def needs_full_preset(self) -> bool:
-        return any(op[0] == "set" for op in self.ops)
-
-    def merged_patch(self) -> dict:
-        out: dict = {}
-        for op in self.ops:
-            out = deep_merge(out, op[1])
-        return out
-
-    def apply_to(self, tree: dict) -> dict:
-        for op in self.ops:
-            if op[0] == "merge":
-                tree = deep_merge(tree, op[1])
-            else:
-                set_path(tree, op[1], op[2])
-        return tree
+    def key(self):
+        return ("replace", self.path)
 
 
 @dataclass
@@ -128,6 +107,7 @@ class Submitter:
         self._stopping = False
         #: seconds from the first GUI event of a batch to the engine applying it
         self.latencies: deque = deque(maxlen=500)
+        self.last_latency: tuple[float, float] | None = None  # (first event, applied), perf_counter
         self.events_in = 0  # requests received
         self.changes_out = 0  # engine.submit / submit_preset calls made
         self._thread = threading.Thread(target=self._run, name="nrotor-lab-submitter", daemon=True)
@@ -137,20 +117,24 @@ class Submitter:
     def patch(self, patch: dict) -> None:
         """Deep-merge ``patch`` (preset format) into the pending change."""
         with self._cond:
-            self._config().merge(patch)
+            if self._items and isinstance(self._items[-1], dict):
+                self._items[-1] = deep_merge(self._items[-1], patch)
+            else:
+                self._items.append(copy.deepcopy(patch))
             self._wake()
 
     def replace(self, path: tuple, value) -> None:
         """Replace the subtree at ``path`` (e.g. ``("reference", "x")``) with ``value``."""
-        with self._cond:
-            self._config().set(path, value)
-            self._wake()
+        self._add(_Replace(tuple(path), copy.deepcopy(value)))
 
     def call(self, key, fn: Callable[[], Any]) -> None:
         """Run ``fn()`` in the worker; a pending call with the same ``key`` is dropped."""
+        self._add(_Call(key, fn))
+
+    def _add(self, item) -> None:
         with self._cond:
-            self._items = [it for it in self._items if not (isinstance(it, _Call) and it.key == key)]
-            self._items.append(_Call(key, fn))
+            self._items = [it for it in self._items if isinstance(it, dict) or it.key != item.key]
+            self._items.append(item)
             self._wake()
 
     def flush(self, timeout: float = 5.0) -> bool:
@@ -171,13 +155,6 @@ class Submitter:
         self._thread.join(2.0)
 
     # ------------------------------------------------------------ internals
-    def _config(self) -> _Config:
-        if self._items and isinstance(self._items[-1], _Config):
-            return self._items[-1]
-        cfg = _Config()
-        self._items.append(cfg)
-        return cfg
-
     def _wake(self) -> None:
         self.events_in += 1
         if self._t_first is None:
@@ -195,38 +172,41 @@ class Submitter:
                 t_first, self._t_first = self._t_first, None
                 self._busy = True
             try:
-                applied = False
+                t_applied = None
                 for item in items:
-                    applied |= self._handle(item)
-                if applied and t_first is not None:
-                    self.latencies.append(time.perf_counter() - t_first)
+                    t = self._handle(item)
+                    t_applied = t if t is not None else t_applied
+                if t_applied is not None and t_first is not None:
+                    self.latencies.append(t_applied - t_first)
+                    self.last_latency = (t_first, t_applied)
             finally:
                 with self._cond:
                     self._busy = False
                     self._cond.notify_all()
 
-    def _handle(self, item) -> bool:
+    def _handle(self, item) -> float | None:
+        """Hand one request to the engine; ``perf_counter`` time it was applied, None if refused."""
         try:
             if isinstance(item, _Call):
-                item.fn()
-                return True
-            if item.needs_full_preset:
-                tree = item.apply_to(self._engine.preset.to_dict())
-                preset = nc.preset_from_dict(tree)
-                change = self._engine.submit_preset(preset)
+                change = item.fn()
+            elif isinstance(item, _Replace):
+                tree = set_path(self._engine.preset.to_dict(), item.path, item.value)
+                change = self._engine.submit_preset(nc.preset_from_dict(tree))
+                self.changes_out += 1
             else:
-                change = self._engine.submit(item.merged_patch())
-            self.changes_out += 1
-            wait = getattr(change, "wait", None)
+                change = self._engine.submit(item)
+                self.changes_out += 1
+            wait = getattr(change, "wait", None)  # a Change/Ticket: wait until the sim thread has it
             if wait is not None:
                 wait(self.APPLY_WAIT_S)
-            return True
+            applied = getattr(change, "applied", None)
+            return applied if applied is not None else time.perf_counter()
         except nc.NRotorError as err:
             self._on_error(err, "change refused")
-        except Exception as err:  # noqa: BLE001 - keep the worker alive, tell the user
+        except Exception as err:
             log.exception("engine request failed")
             self._on_error(err, "engine request failed")
-        return False
+        return None
 
 
 def on_user_change(handle, fn: Callable[[Any], None]) -> None:
@@ -251,5 +231,5 @@ def set_quietly(handle, value) -> None:
     try:
         if handle.value != value:
             handle.value = value
-    except Exception:  # noqa: BLE001 - a handle removed while a preset loads
+    except Exception:
         log.debug("could not set %r", handle, exc_info=True)

@@ -3,11 +3,11 @@
 The engine (live changes), scenarios (timed events) and the dashboard all
 describe a change as a nested dict in the preset format, e.g.
 ``{"controller": {"pid": {"position": {"x": {"kp": 8.0}}}}}``. It is merged
-into the current configuration - mappings merge key by key, except that a
-mapping whose ``type`` differs from the current one (a reference channel
-going from ``step`` to ``sine``) replaces it whole; ``None`` deletes a key;
-reference ``waypoints`` and channel signals replace each other; anything
-else replaces - and the result is validated by
+into the current configuration - mappings merge key by key, ``None``
+deletes a key, anything else replaces; in ``reference`` a channel signal of
+another ``type`` (``step`` to ``sine``) replaces the old one whole, and
+``waypoints`` and channel signals replace each other - and the result is
+validated by
 :func:`nrotor_core.presets.preset_from_dict` - exactly the rules a preset
 file obeys.
 
@@ -32,7 +32,7 @@ def deep_merge(base: dict, change: dict) -> dict:
         old = out.get(key)
         if value is None:
             out.pop(key, None)
-        elif isinstance(value, dict) and isinstance(old, dict) and value.get("type", old.get("type")) == old.get("type"):
+        elif isinstance(value, dict) and isinstance(old, dict):
             out[key] = deep_merge(old, value)
         else:
             out[key] = copy.deepcopy(value)
@@ -40,10 +40,14 @@ def deep_merge(base: dict, change: dict) -> dict:
 
 
 def _merge_reference(base: dict, change: dict) -> dict:
-    if "waypoints" in change:
+    channels = ("x", "y", "z", "yaw")
+    if "waypoints" in change or ("waypoints" in base and any(k in change for k in channels)):
         base = {}
-    elif "waypoints" in base and any(k in change for k in ("x", "y", "z", "yaw")):
-        base = {}
+    base = dict(base)
+    for c in channels:  # a signal of another type starts from scratch
+        new, old = change.get(c), base.get(c)
+        if isinstance(new, dict) and isinstance(old, dict) and new.get("type", old.get("type")) != old.get("type"):
+            base.pop(c)
     return deep_merge(base, change)
 
 

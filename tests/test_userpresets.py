@@ -1,0 +1,108 @@
+"""The user's presets (nrotor_core.userpresets): names, listing, atomic saving."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import nrotor_core as nc
+from nrotor_core import userpresets as up
+
+PRESETS = Path(__file__).resolve().parent.parent / "presets"
+
+
+@pytest.fixture
+def user_dir(tmp_path, monkeypatch):
+    folder = tmp_path / "mine"
+    monkeypatch.setenv("NROTOR_PRESET_DIR", str(folder))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def cf():
+    return nc.load_preset(PRESETS / "crazyflie2.yaml")
+
+
+def test_user_preset_dir_default_and_override(monkeypatch, tmp_path):
+    monkeypatch.delenv("NROTOR_PRESET_DIR", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.delenv("XDG_CONFIG_HOME", raising=False)
+    assert up.user_preset_dir() == tmp_path / ".config" / "nrotor-lab" / "presets"
+    monkeypatch.setenv("NROTOR_PRESET_DIR", str(tmp_path / "x"))
+    assert up.user_preset_dir() == tmp_path / "x"
+
+
+@pytest.mark.parametrize("name", ["a", "my tune", "cf_2.1-fast", "A" * 64])
+def test_valid_names(name):
+    assert up.check_name(name) == name
+
+
+@pytest.mark.parametrize(
+    ("name", "why"),
+    [("", "1-64"), ("a/b", "path separator"), ("a\\b", "path separator"), ("..", "'..'"), ("a..b", "'..'"),
+     ("x" * 65, "65 characters"), ("bad*name", "'*'"), ("é", "'é'"), (".hidden", "dot"), ("trailing ", "space"),
+     (" lead", "space"), ("end.", "dot"), (3, "text")],
+)  # fmt: skip
+def test_invalid_names_say_why(name, why):
+    with pytest.raises(nc.PresetError, match=why):
+        up.check_name(name)
+
+
+def test_save_list_and_load_round_trip(user_dir, cf):
+    path = up.save_user_preset(cf.replace(name="fast"), "fast", shipped_dir=PRESETS)
+    assert path == user_dir / "fast.yaml"
+    assert nc.load_preset(path) == cf.replace(name="fast")
+    entries = up.list_presets(PRESETS)
+    shipped = [e for e in entries if not e.user]
+    assert [e.name for e in shipped] == sorted(p.stem for p in PRESETS.glob("*.yaml"))
+    assert entries[-1] == up.PresetEntry("fast", path, True)
+    assert entries[-1].label == "fast (saved)"
+    assert not [p for p in user_dir.iterdir() if p.name.startswith(".tmp-")]  # no temp file left
+
+
+def test_existing_name_needs_overwrite(user_dir, cf):
+    up.save_user_preset(cf, "mine", shipped_dir=PRESETS)
+    with pytest.raises(nc.PresetError, match="already exists"):
+        up.save_user_preset(cf, "mine", shipped_dir=PRESETS)
+    with pytest.raises(nc.PresetError, match="already exists"):
+        up.save_user_preset(cf, "MINE", shipped_dir=PRESETS)  # one name, whatever the case
+    heavier = cf.replace(vehicle=cf.vehicle.replace(mass=0.04))
+    up.save_user_preset(heavier, "mine", overwrite=True, shipped_dir=PRESETS)
+    assert nc.load_preset(user_dir / "mine.yaml").vehicle.mass == 0.04
+
+
+def test_never_over_a_shipped_preset(user_dir, cf):
+    for name in ("crazyflie2", "Crazyflie2"):
+        with pytest.raises(nc.PresetError, match="shipped preset"):
+            up.save_user_preset(cf, name, overwrite=True, shipped_dir=PRESETS)
+    assert not user_dir.exists() or not list(user_dir.iterdir())
+
+
+def test_user_file_named_like_a_shipped_one_is_not_listed(user_dir, cf):
+    user_dir.mkdir()
+    (user_dir / "hexa_x.yaml").write_text(nc.dump_preset(cf))
+    names = [(e.name, e.user) for e in up.list_presets(PRESETS)]
+    assert ("hexa_x", True) not in names and ("hexa_x", False) in names
+
+
+def test_unwritable_folder_is_a_preset_error(user_dir, cf, monkeypatch):
+    """A folder the user may not write to (simulated: root may write anywhere) is a PresetError,
+    and nothing is left behind."""
+    user_dir.mkdir()
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(up.tempfile, "mkstemp", refuse)
+    with pytest.raises(nc.PresetError, match="cannot save"):
+        up.save_user_preset(cf, "x", shipped_dir=PRESETS)
+    assert not list(user_dir.iterdir())
+
+
+def test_folder_that_is_a_file_is_a_preset_error(tmp_path, monkeypatch, cf):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv("NROTOR_PRESET_DIR", str(blocker / "presets"))
+    with pytest.raises(nc.PresetError, match="cannot save"):
+        up.save_user_preset(cf, "x", shipped_dir=PRESETS)
