@@ -20,7 +20,7 @@ PRESETS = Path(__file__).resolve().parent.parent / "presets"
 PRESET_FILES = sorted(PRESETS.glob("*.yaml"))
 
 
-def wait_until(predicate, timeout=10.0):
+def wait_until(predicate, timeout=30.0):  # generous: CI shares two cores
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if predicate():
