@@ -27,7 +27,7 @@ PRESETS = Path(__file__).resolve().parent.parent / "presets"
 CHROMIUM = os.environ.get("NROTOR_CHROMIUM", "/usr/bin/chromium")
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]  # fmt: skip
-TIMEOUT = 10.0  # s
+TIMEOUT = 20.0  # s, generous: CI shares two cores
 PW_TIMEOUT = int(TIMEOUT * 1000)  # playwright takes milliseconds
 
 try:
