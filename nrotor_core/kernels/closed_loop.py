@@ -126,8 +126,10 @@ def closed_loop(
 @njit(**JIT)
 def _record(row, t, state, ref, cmd, motor, rotors, mem, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux):
     rec_t[row] = t
-    rec_state[row, :] = state
-    rec_ref[row, :] = ref
+    for j in range(12):  # element loops: slice copies cost views and reference counting per step
+        rec_state[row, j] = state[j]
+    for j in range(4):
+        rec_ref[row, j] = ref[j]
     for i in range(rotors.shape[0]):
         rec_cmd[row, i] = cmd[i]
         rec_thrust[row, i] = motor[i] * rotors[i, 5]
