@@ -21,10 +21,31 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba.extending import intrinsic
 
 from . import control as kc
-from .plant import JIT, N_X, quaternion_to_euler, rk4_step, state_from_internal
+from .plant import INLINE, JIT, N_X, quaternion_to_euler, rk4_step, state_from_internal
 from .reference import reference_at
+
+@intrinsic
+def _borrow(typingctx, arr):
+    """The same array without a reference-count owner, so passing it on costs no atomics.
+
+    Every call of a helper kernel increments and decrements the reference count of
+    each array it is given; in this loop that was about 60 % of a step. The
+    arguments of :func:`closed_loop` are owned by its caller for the whole call,
+    so inside it they may be borrowed. Never return a borrowed array or keep it.
+    """
+
+    def codegen(context, builder, signature, args):
+        src = context.make_array(arr)(context, builder, value=args[0])
+        dst = context.make_array(arr)(context, builder)
+        context.populate_array(dst, data=src.data, shape=src.shape, strides=src.strides,
+                               itemsize=src.itemsize, meminfo=None)  # fmt: skip
+        return dst._getvalue()
+
+    return arr(arr), codegen
+
 
 CRASH_NONE, CRASH_NONFINITE, CRASH_BOUNDS, CRASH_SPEED, CRASH_TILT = range(5)
 G_ENABLED, G_SPEED, G_TILT, G_BOUND = range(4)
@@ -32,7 +53,7 @@ G_ENABLED, G_SPEED, G_TILT, G_BOUND = range(4)
 N_AUX = 7
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def measure(x, state, meas):
     """Ideal measurements ``[p, p_dot, psi, psi_dot, omega]`` from the internal state."""
     state_from_internal(x, state)
@@ -91,6 +112,12 @@ def closed_loop(
     crash. Returns the number of rows written; ``status`` (3,) gets
     ``[crash code, time, value]`` (code 0: none).
     """
+    x, motor, cmd, mem = _borrow(x), _borrow(motor), _borrow(cmd), _borrow(mem)
+    body, J, J_inv, rotors = _borrow(body), _borrow(J), _borrow(J_inv), _borrow(rotors)
+    cs, pid, lqr, Jc, alloc = _borrow(cs), _borrow(pid), _borrow(lqr), _borrow(Jc), _borrow(alloc)
+    ref_signals, ref_waypoints, ground = _borrow(ref_signals), _borrow(ref_waypoints), _borrow(ground)
+    rec_t, rec_state, rec_ref = _borrow(rec_t), _borrow(rec_state), _borrow(rec_ref)
+    rec_cmd, rec_thrust, rec_aux, status = _borrow(rec_cmd), _borrow(rec_thrust), _borrow(rec_aux), _borrow(status)
     n = rotors.shape[0]
     work = np.empty((5, N_X))
     target = np.empty(n)
@@ -123,7 +150,7 @@ def closed_loop(
     return rows
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _record(row, t, state, ref, cmd, motor, rotors, mem, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux):
     rec_t[row] = t
     for j in range(12):  # element loops: slice copies cost views and reference counting per step

@@ -31,7 +31,7 @@ import math
 
 from numba import njit
 
-from .plant import JIT
+from .plant import INLINE, JIT
 
 # cs indices
 C_TYPE, C_MASS, C_G, C_MAX_TILT, C_MAX_RATE, C_MAX_YAW_RATE, C_FMIN, C_FMAX = range(8)
@@ -57,18 +57,18 @@ N_MEAS = 15
 BIG = 1.0e300
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def clamp(v, lo, hi):
     return lo if v < lo else hi if v > hi else v
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def wrap_angle(a):
     """``a`` wrapped into [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def pid_channel(pid, row, mem, e, d_meas, h, lo, hi):
     """One PID update; returns the output, saturated to ``[lo, hi]``.
 
@@ -92,7 +92,7 @@ def pid_channel(pid, row, mem, e, d_meas, h, lo, hi):
     return u
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _integrate_error(mem, row, err, h, u_free, lo, hi):
     """LQR integral state ``int(p - r)``, frozen while ``u = -K x`` saturates further."""
     if not ((u_free > hi and err < 0.0) or (u_free < lo and err > 0.0)):

@@ -4,10 +4,10 @@ import math
 
 from numba import njit
 
-from .plant import JIT
+from .plant import INLINE, JIT
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _signal(row, t):
     kind = int(row[0])
     if kind == 0:
