@@ -12,6 +12,8 @@ import contextlib
 import numpy as np
 import viser
 
+from nrotor_core.rotation import body_rates_from_euler_rates
+
 MAX_POINTS = 240
 WINDOWS = ("5 s", "10 s", "20 s", "30 s")
 XYZ = ("#d62728", "#2ca02c", "#1f77b4")
@@ -25,21 +27,6 @@ def _pick(hist: dict, *names):
         if name in hist and hist[name] is not None:
             return np.asarray(hist[name])
     return None
-
-
-def body_rates_from_euler(attitude: np.ndarray, euler_rates: np.ndarray) -> np.ndarray:
-    """``omega = T(psi) psi_dot`` (eq. 2.10, ``T`` of eq. 2.11), row by row, for display.
-
-    The same matrix as :func:`nrotor_core.rotation.euler_rate_matrix`, vectorised over the
-    rows: ``Engine.history()`` has the 12-state (Euler-angle rates) but no body rates.
-    """
-    g, b = attitude[:, 0], attitude[:, 1]
-    dg, db, da = euler_rates[:, 0], euler_rates[:, 1], euler_rates[:, 2]
-    return np.column_stack([
-        dg - np.sin(b) * da,
-        np.cos(g) * db + np.sin(g) * np.cos(b) * da,
-        -np.sin(g) * db + np.cos(g) * np.cos(b) * da,
-    ])  # fmt: skip
 
 
 def history_view(hist: dict) -> dict | None:
@@ -58,7 +45,7 @@ def history_view(hist: dict) -> dict | None:
         "t": t,
         "position": states[:, 0:3],
         "attitude": states[:, 6:9],
-        "body_rates": rates if rates is not None else body_rates_from_euler(states[:, 6:9], states[:, 9:12]),
+        "body_rates": rates if rates is not None else body_rates_from_euler_rates(states[:, 6:9], states[:, 9:12]),
         "reference": refs if refs is not None else np.full((n, 4), np.nan),
         "rate_reference": internals[:, 0:3] if internals is not None else np.full((n, 3), np.nan),
         "thrusts": thrusts,

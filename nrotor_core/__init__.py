@@ -17,7 +17,7 @@ from .errors import LayoutError, NRotorError, PresetError, SingularityError, Tri
 from .layouts import evenly_spaced, hexa, octo, quad_plus, quad_x, smiley_octo
 from .linearisation import LinearModel, actuator_model, hover_linearisation, hover_model, inner_model, outer_model
 from .presets import Preset, dump_preset, load_preset, parse_preset, preset_from_dict, vehicle_from_dict
-from .rotation import euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv, rotation_matrix
+from .rotation import body_rates_from_euler_rates, euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv, rotation_matrix
 from .trim import FailureCase, TrimResult, equilibrium_thrusts, single_failure_report, torque_ranges, trim
 from .simulation import SimulationResult, simulate, simulate_batch
 from .analysis import Analysis, analyse
@@ -27,7 +27,7 @@ from .vehicle import Rotor, Vehicle
 __version__ = "0.1.0"
 
 __all__ = [
-    "ACTUATORS", "STATE_NAMES", "ActuationReport", "Analysis", "Engine", "SimulationResult", "analyse", "simulate",
+    "ACTUATORS", "STATE_NAMES", "body_rates_from_euler_rates", "ActuationReport", "Analysis", "Engine", "SimulationResult", "analyse", "simulate",
     "simulate_batch", "FailureCase", "LayoutError", "LinearModel",
     "NRotorError", "PlantTrajectory", "Preset", "PresetError", "Rotor", "SingularityError",
     "TrimError", "TrimResult", "Vehicle", "actuation_report", "actuator_model", "body_torques",

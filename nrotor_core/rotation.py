@@ -79,6 +79,18 @@ def euler_rate_matrix_dot(psi, psi_dot) -> np.ndarray:
     )
 
 
+def body_rates_from_euler_rates(psi, psi_dot) -> np.ndarray:
+    """``omega = T(psi) psi_dot`` (eq. 2.10 with ``T`` of eq. 2.11), row by row for (K, 3) arrays."""
+    psi, psi_dot = np.atleast_2d(psi), np.atleast_2d(psi_dot)
+    g, b = psi[:, 0], psi[:, 1]
+    dg, db, da = psi_dot[:, 0], psi_dot[:, 1], psi_dot[:, 2]
+    return np.column_stack([
+        dg - np.sin(b) * da,
+        np.cos(g) * db + np.sin(g) * np.cos(b) * da,
+        -np.sin(g) * db + np.cos(g) * np.cos(b) * da,
+    ])  # fmt: skip
+
+
 def quaternion_to_rotation(q) -> np.ndarray:
     """Rotation matrix (body to inertial) of a unit quaternion ``(w, x, y, z)``."""
     w, x, y, z = q

@@ -157,7 +157,7 @@ def test_body_rates_from_euler_rates_match_eq_2_10():
     rng = np.random.default_rng(1)
     att = rng.uniform(-1.0, 1.0, (20, 3))
     rates = rng.normal(size=(20, 3))
-    got = plots.body_rates_from_euler(att, rates)
+    got = nc.body_rates_from_euler_rates(att, rates)
     want = np.array([nc.euler_rate_matrix(a) @ r for a, r in zip(att, rates)])
     np.testing.assert_allclose(got, want, atol=1e-12)
 
