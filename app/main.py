@@ -16,7 +16,8 @@ import threading
 import time
 from pathlib import Path
 
-SHIPPED_DIR = Path(__file__).resolve().parent.parent / "presets"
+from nrotor_core.userpresets import SHIPPED_DIR
+
 DEFAULT_PRESET = "crazyflie2"
 LOOPBACK = {"127.0.0.1", "localhost", "::1"}
 

@@ -22,6 +22,8 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from nrotor_core.userpresets import SHIPPED_DIR
+
 from .background import Background
 from .context import Context
 from .panels.analysis import AnalysisPanel
@@ -44,7 +46,6 @@ TRAIL_HZ = 10.0
 STATUS_HZ = 4.0
 CAMERA_HZ = 15.0
 
-SHIPPED_DIR = Path(__file__).resolve().parent.parent / "presets"
 
 
 def make_server(host: str = "127.0.0.1", port: int = 8080) -> viser.ViserServer:

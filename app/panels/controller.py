@@ -178,12 +178,8 @@ class ControllerPanel:
         self.ctx.submitter.patch({"controller": controller_patch})
 
     def _set_type(self, kind: str) -> None:
-        """PID <-> LQR, every other setting kept.
-
-        Sent as a whole configuration: ``nrotor_core.changes.deep_merge`` replaces a mapping
-        whose ``type`` differs, so ``{"controller": {"type": "lqr"}}`` would reset the gains.
-        """
-        self.ctx.submitter.replace(("controller", "type"), kind)
+        """PID <-> LQR; the merge keeps every other setting (gains of both stay tuned)."""
+        self._patch({"type": kind})
 
     def _send_rate(self, key):
         num, cont = self.rates[key]
