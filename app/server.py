@@ -31,6 +31,7 @@ from .panels.controller import ControllerPanel
 from .panels.presets import PresetsPanel
 from .panels.reference import ReferencePanel
 from .panels.rotors import RotorsPanel
+from .panels.scenario import ScenarioPanel
 from .panels.simulation import SimulationPanel
 from .panels.vehicle import VehiclePanel
 from .plots import LivePlots, history_view
@@ -45,6 +46,7 @@ PLOT_HZ = 20.0
 TRAIL_HZ = 10.0
 STATUS_HZ = 4.0
 CAMERA_HZ = 15.0
+SCENARIO_HZ = 10.0  # the next event's countdown
 
 
 
@@ -150,6 +152,8 @@ class Dashboard:
             self.reference = ReferencePanel(ctx)
         with tabs.add_tab("Sim", viser.Icon.PLAYER_PLAY):
             self.simulation = SimulationPanel(ctx)
+        with tabs.add_tab("Scenario", viser.Icon.TIMELINE):
+            self.scenario = ScenarioPanel(ctx)
         with tabs.add_tab("Analysis", viser.Icon.CHART_DOTS):
             self.analysis = AnalysisPanel(ctx)
         with tabs.add_tab("Presets", viser.Icon.FILE):
@@ -220,8 +224,9 @@ class Dashboard:
 
     def _render_loop(self) -> None:
         period = 1.0 / POSE_HZ
-        due = {"plot": 0.0, "trail": 0.0, "status": 0.0, "camera": 0.0}
-        every = {"plot": 1 / PLOT_HZ, "trail": 1 / TRAIL_HZ, "status": 1 / STATUS_HZ, "camera": 1 / CAMERA_HZ}
+        due = {"plot": 0.0, "trail": 0.0, "status": 0.0, "camera": 0.0, "scenario": 0.0}
+        every = {"plot": 1 / PLOT_HZ, "trail": 1 / TRAIL_HZ, "status": 1 / STATUS_HZ, "camera": 1 / CAMERA_HZ,
+                 "scenario": 1 / SCENARIO_HZ}  # fmt: skip
         next_frame = time.perf_counter()
         cpu0 = time.thread_time()
         last_version = None
@@ -284,6 +289,11 @@ class Dashboard:
     def _tick_status(self, snap) -> None:
         self.simulation.tick(snap, getattr(self.engine, "counters", None))
         self.controller.tick(self.engine.preset)
+
+    def _tick_scenario(self, snap) -> None:
+        status = getattr(self.engine, "scenario_status", None)
+        if status is not None:
+            self.scenario.tick(status())
 
     def _tick_camera(self, snap) -> None:
         if not self.simulation.follow.value:

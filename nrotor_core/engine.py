@@ -17,7 +17,8 @@ INTERFACE CONTRACT (issue 4); the dashboard (app/) and tests rely on it.
                                    # swapped in whole at the next step boundary.
                                    # Returns a Change: .version (int), .wait(timeout) -> bool
     eng.submit_preset(preset)      # replace the whole configuration (keeps the flight state)
-    eng.load_preset(preset)        # replace configuration and reset to its initial state
+    eng.load_preset(preset)        # replace configuration and reset to its initial state;
+                                   # a preset with a scenario starts playing it (see Scenarios)
     eng.kick(force=(fx, fy, fz), torque=(tx, ty, tz), duration=0.05)   # N, N m (body frame for
                                    # torque, inertial for force), applied from the next step
     eng.set_rotor_efficiency(i, value)  # true vehicle only (the controller does not know)
@@ -31,6 +32,14 @@ INTERFACE CONTRACT (issue 4); the dashboard (app/) and tests rely on it.
     eng.config_version             # int, increments with every applied change
     eng.status                     # "running" | "paused" | "crashed" | "stopped" | "error"
     eng.stop(timeout=2.0)          # join the thread
+
+    eng.play_scenario()            # rewind: the configuration the scenario starts from, the
+                                   # initial state, events armed; they fire at their t (simulated
+                                   # s since this rewind). PresetError if there is no scenario.
+                                   # Returns a Change (the rewind); the mode (running/paused) stays
+    eng.stop_scenario()            # disarm (the configuration stays as it is); False if none armed
+    st = eng.scenario_status()     # ScenarioStatus: events, armed, playing, t, next_index, next_t,
+                                   # next_text, time_to_next, fired (FiredEvent(index, t, text)...)
 
 Snapshot fields: t, state (12,), quaternion (4,), body_rates (3,), reference (4,),
 commands (N,), thrusts (N,) produced, saturated (N,) bool, internals (7,)
@@ -86,9 +95,9 @@ that the simulation thread swaps in by reference. Readers
 see such whole objects. A change may not change the number of rotors (use
 :meth:`Engine.load_preset`). ``simulation.start`` and
 ``simulation.initial_state`` take effect at the next reset;
-``simulation.duration``, ``record_every`` and the preset's ``scenario`` are
-not used by the engine (it runs until stopped, records at ``record_hz``, and
-timed events are injected live); a new ``dt`` keeps the simulated time (``k``
+``simulation.duration`` and ``record_every`` are not used by the engine (it
+runs until stopped and records at ``record_hz``); the ``scenario`` is played
+as described under *Scenarios*; a new ``dt`` keeps the simulated time (``k``
 is rescaled to it). A change of controller type (pid <-> lqr) zeroes the
 integrator and derivative-filter slots of the controller memory
 (:func:`~nrotor_core.simulation.reset_controller_memory`, as ``simulate``
@@ -116,6 +125,44 @@ start, the share of its overlap ``d``, so the total impulse is exact and its
 time resolution is the chunk length, which the engine shortens to a tenth of
 the kick's duration (at least one step) while a kick is active. (A scenario
 kick in ``simulate`` applies the same total impulse at its start time.)
+
+**Scenarios** (:mod:`nrotor_core.scenario_player`). The engine keeps the
+scenario's *origin*: the configuration as given to ``Engine(...)`` or
+:meth:`~Engine.load_preset` (or a configuration whose change replaced the
+``scenario`` list itself), before any scenario event changed it. A *run* is
+armed by :meth:`~Engine.play_scenario`, by ``load_preset`` and ``Engine(...)``
+of a preset with a scenario (a demo preset starts its demo), and by
+:meth:`~Engine.reset` while a run is armed (a reset replays the scenario from
+the start; with ``start=`` that start also goes into the origin). Arming
+rewinds: the origin configuration (user changes made since are dropped) and
+its initial state, ``t = 0``. Event ``i`` fires at the step boundary
+``k = round(t_i / dt)`` (:func:`~nrotor_core.scenario.event_step`; late only if
+a ``dt`` change jumped past it): the thread ends a chunk exactly there (chunks
+are shortened to it, as for kicks), so a run without kicks is step for step
+:func:`~nrotor_core.simulation.simulate` of the same preset. Configuration
+events are never packed in the simulation thread: arming derives and packs the
+configuration after every event in the caller's thread
+(:func:`~nrotor_core.scenario_player.derive_chain`, with
+:func:`~nrotor_core.scenario.apply_event`, the rule of
+:mod:`nrotor_core.changes`), and the thread swaps them in by reference (a
+change of controller type zeroes the controller memory, as for any change).
+Kicks go the way of :meth:`~Engine.kick` (spread over their duration; in
+``simulate`` the same total impulse at once). Each fired event is logged as
+kind ``"scenario"``, text ``"t = <t> s: <Event.describe()>"``.
+*A live change while a run is armed* (submit, submit_preset, rotor events,
+payload) is merged into the configuration after the events fired so far, and
+the configurations of the remaining events are derived again on top of it,
+in the submitting thread, so the user's change stays and every later event
+still applies (if an event fires between the submit and the thread applying
+it, the thread takes the configuration that includes that event; the
+change's ``version``/``preset`` become the ones applied). So a change during
+a run costs one packing per remaining configuration event (an LQR design
+each), and a change after which a remaining event cannot be applied is
+refused (PresetError naming the event). :meth:`~Engine.stop_scenario` waits
+until the thread has disarmed the run; the configuration stays as the fired
+events left it. A crash or error
+pauses the engine as always; the run stays where it was (reset replays it).
+``load_preset`` of a preset without a scenario disarms any run.
 
 **Telemetry.** After every chunk (and after every applied command) the thread
 builds an immutable :class:`Snapshot` and publishes it by one reference
@@ -152,8 +199,8 @@ switch_interval=0.001, priority=None)``; ``start(paused=False)``;
 steps done; ``kick`` returns a :class:`Ticket`; :attr:`Engine.configuration`
 (version and preset read together), :attr:`Engine.crash`, :attr:`Engine.error`,
 :attr:`Engine.error_traceback`, :attr:`Engine.alive`, :attr:`Engine.speed`,
-:meth:`Engine.reset_counters`; :class:`Snapshot` also has ``k``, ``error``,
-``wall``; :class:`Counters` also has ``realigned``, ``cpu_seconds``,
+:meth:`Engine.reset_counters`; :attr:`Engine.scenario_origin`; :class:`Snapshot`
+also has ``k``, ``error``, ``wall``; :class:`Counters` also has ``realigned``, ``cpu_seconds``,
 ``cpu_fraction``, ``changes_applied``, ``sim_time``, ``lateness_max``;
 :func:`stop_all`.
 
@@ -194,6 +241,15 @@ from .kernels import control as kc
 from .kernels import plant as kp
 from .kernels.reference import reference_at
 from .presets import Preset, preset_from_dict
+from .scenario import event_step
+from .scenario_player import (
+    FiredEvent,
+    Plan,
+    PlayState,
+    ScenarioStatus,
+    derive_chain,
+    scenario_status,
+)
 from .simulation import (
     Crash,
     LoopSetup,
@@ -204,7 +260,7 @@ from .simulation import (
 from .validation import Limit, check_number, check_vector
 
 __all__ = [
-    "Change", "Configuration", "Counters", "Engine", "Event", "Snapshot", "Ticket",
+    "Change", "Configuration", "Counters", "Engine", "Event", "FiredEvent", "ScenarioStatus", "Snapshot", "Ticket",
     "install_signal_handlers", "stop_all",
 ]  # fmt: skip
 
@@ -520,6 +576,9 @@ class Engine:
         deadlines; None leaves the thread as it is.
     """
 
+    #: newest posted scenario plan while a run is armed (the submit-lock holder's view; None: none armed)
+    _sc_posted: Plan | None = None
+
     def __init__(
         self,
         preset,
@@ -584,6 +643,7 @@ class Engine:
         self._reset_counters()
         self._load_state(active)
         self._publish()
+        self._init_scenario(preset, active)
 
     # ------------------------------------------------------------ lifecycle
     def start(self, paused: bool = False) -> None:
@@ -656,12 +716,16 @@ class Engine:
 
         ``start`` ("hover" or "ground") also sets ``simulation.start`` of the
         configuration. Clears a crash or error (status becomes "paused" then),
-        pending kicks and the history; keeps running if it was.
+        pending kicks and the history; keeps running if it was. While a scenario
+        run is armed, a reset replays it from the start (:meth:`play_scenario`).
         """
         if start is not None and start not in ("hover", "ground"):
             raise PresetError(f"must be 'hover' or 'ground', got {start!r}", "simulation.start")
         with self._submit_lock:
-            if start is not None and start != self._base.simulation.start:
+            if self._sc_posted is not None:  # a scenario run is armed: replay it from the start
+                ticket = self._queue_play(self._origin_with_start(start), time.perf_counter(), "reset",
+                                          event=("reset", "reset: the scenario plays from the start"))  # fmt: skip
+            elif start is not None and start != self._base.simulation.start:
                 data = self._base.to_dict()
                 data["simulation"]["start"] = start
                 preset = self._validate(data, self._base)
@@ -714,7 +778,7 @@ class Engine:
         t0 = time.perf_counter()
         preset = self._revalidate(preset)
         with self._submit_lock:
-            change = self._queue_config(preset, t0, "load", reset=True, event=("preset", f"loaded preset {preset.name!r}"))
+            change = self._queue_play(preset, t0, "load", event=("preset", f"loaded preset {preset.name!r}"))
         self._service(change, timeout)
         return change
 
@@ -772,6 +836,56 @@ class Engine:
             preset = apply_change(base, add_mass_change(base, dm))
             text = f"payload {dm:+g} kg: mass {base.vehicle.mass:g} -> {preset.vehicle.mass:g} kg"
             return self._queue_config(preset, t0, "payload", event=("payload", text))
+
+    # ------------------------------------------------------------ scenario
+    def play_scenario(self, timeout: float | None = 10.0) -> Change:
+        """Play the scenario from the start (see the module notes, *Scenarios*).
+
+        Restores :attr:`scenario_origin` (the configuration before any scenario event),
+        resets to its initial state (t = 0) and arms every event; packs the configuration
+        after each event in this thread first. Keeps running or paused as it was.
+
+        Raises
+        ------
+        PresetError
+            The configuration has no scenario, or an event cannot be applied (nothing changes).
+        """
+        t0 = time.perf_counter()
+        with self._submit_lock:
+            origin = self._sc_origin
+            if not origin.scenario:
+                raise PresetError("this configuration has no scenario (a 'scenario:' list of timed events, "
+                                  "see presets/README.md)", "scenario")  # fmt: skip
+            change = self._queue_play(origin, t0, "scenario",
+                                      event=("scenario", f"scenario: play from the start ({len(origin.scenario)} events)"))  # fmt: skip
+        self._service(change, timeout)
+        return change
+
+    def stop_scenario(self, timeout: float | None = 5.0) -> bool:
+        """Disarm the scenario run: no further event fires; the configuration stays as it is.
+
+        Returns once the simulation thread has disarmed it; False if no run was armed.
+        """
+        with self._submit_lock:
+            plan = self._sc_posted
+            if plan is None:
+                return False
+            ticket = Ticket(self, "scenario_stop")
+            self._post(("scenario_stop", ticket, None))
+            self._service(ticket, timeout)  # the simulation thread never takes the submit lock
+            n = ticket.result if ticket.done and ticket.error is None else self._sc.fired_in(plan)
+            self._base = plan.after(n).preset
+            self._sc_posted = None
+        return True
+
+    def scenario_status(self) -> ScenarioStatus:
+        """Where the scenario is: timeline, armed/playing, next event and time to it, events fired."""
+        return scenario_status(self._sc, self._sc_origin.scenario, self._snap.t)
+
+    @property
+    def scenario_origin(self) -> Preset:
+        """The configuration the scenario starts from (what :meth:`play_scenario` restores)."""
+        return self._sc_origin
 
     # ------------------------------------------------------------ telemetry
     def snapshot(self) -> Snapshot:
@@ -876,6 +990,10 @@ class Engine:
         if not reset and preset.vehicle.n_rotors != self._base.vehicle.n_rotors:
             raise PresetError(self._rotor_count_message(self._base.vehicle.n_rotors, preset.vehicle.n_rotors),
                               "vehicle.rotors")  # fmt: skip
+        if not reset and preset.scenario != self._base.scenario:
+            self._sc_origin = preset  # a new timeline starts from the configuration that brought it
+        if not reset and self._sc_posted is not None:  # a scenario run is armed: later events go on top
+            return self._queue_continuation(preset, t0, what, event)
         version = self._next_version
         active = self._pack(preset, version)
         self._next_version += 1
@@ -883,6 +1001,76 @@ class Engine:
         change = Change(self, what, version, preset)
         change.submitted = t0
         self._post(("config", change, (active, reset, event)))
+        return change
+
+    # ---- scenario, caller side (submit-lock holder; see the module notes)
+    @property
+    def _base(self) -> Preset:
+        """The newest submitted configuration, which the next change is merged into; while a
+        scenario run is armed, the run's configuration after the events fired so far."""
+        plan = self._sc_posted
+        if plan is None:
+            return self._base_cfg
+        return plan.after(self._sc.fired_in(plan)).preset
+
+    @_base.setter
+    def _base(self, preset: Preset) -> None:
+        self._base_cfg = preset
+
+    def _pack_next(self, preset: Preset) -> _Active:
+        """:meth:`_pack` with the next version number (the caller holds ``_submit_lock``)."""
+        active = self._pack(preset, self._next_version)
+        self._next_version += 1
+        return active
+
+    def _init_scenario(self, preset: Preset, active: _Active) -> None:
+        """``__init__``: the origin is the preset given; its scenario (if any) is armed at t = 0."""
+        self._sc_origin = preset
+        self._sc_runs = 0
+        self._sc = PlayState()
+        if preset.scenario:
+            self._sc_runs = 1
+            plan = Plan(1, preset.scenario, 0, derive_chain(preset, preset.scenario, 0, self._pack_next, active))
+            self._sc_posted = plan
+            self._sc = PlayState(plan, True)
+            self._scenario_fire()  # events at t = 0
+
+    def _origin_with_start(self, start: str | None) -> Preset:
+        origin = self._sc_origin
+        if start is None or start == origin.simulation.start:
+            return origin
+        data = origin.to_dict()
+        data["simulation"]["start"] = start
+        return self._validate(data, origin)
+
+    def _queue_play(self, origin: Preset, t0: float, what: str, *, event) -> Change:
+        """Rewind to ``origin`` and arm its scenario (disarm if it has none): pack the whole
+        chain here, then enqueue it. The caller holds ``_submit_lock``."""
+        events = origin.scenario
+        if events:
+            plan = Plan(self._sc_runs + 1, events, 0, derive_chain(origin, events, 0, self._pack_next))
+            active = plan.chain[0]
+        else:
+            plan, active = None, self._pack_next(origin)
+        self._sc_runs += 1
+        self._sc_origin = origin
+        self._base = origin
+        self._sc_posted = plan
+        change = Change(self, what, active.version, origin)
+        change.submitted = t0
+        self._post(("play", change, (plan, active, event)))
+        return change
+
+    def _queue_continuation(self, preset: Preset, t0: float, what: str, event) -> Change:
+        """A live change while a run is armed: ``preset`` (the change applied to the
+        configuration after the events fired so far) and the remaining events derived on top."""
+        plan = self._sc_posted
+        first = self._sc.fired_in(plan)
+        new = Plan(plan.run, plan.events, first, derive_chain(preset, plan.events, first, self._pack_next))
+        self._sc_posted = new
+        change = Change(self, what, new.chain[0].version, preset)
+        change.submitted = t0
+        self._post(("plan", change, (new, event)))
         return change
 
     def _post(self, command) -> None:
@@ -979,6 +1167,7 @@ class Engine:
                     self._anchor_wall = now - (n * a.dt / self._speed)
                     self._anchor_k = self._k
                 self._advance(n, deadline)  # lateness is measured against the deadline it missed
+                self._scenario_fire()
             except Exception as exc:  # noqa: BLE001 - reported, never silenced
                 self._fail(exc)
 
@@ -989,6 +1178,9 @@ class Engine:
         if self._kicks:
             shortest = min(k.duration for k in self._kicks)
             n = min(n, max(1, int(shortest / (KICK_PIECES * a.dt))))
+        k_event = self._sc.next_step(a.dt)
+        if k_event is not None and k_event > self._k:  # end the chunk exactly at the next scenario event
+            n = min(n, k_event - self._k)
         return min(n, most)
 
     def _drain(self) -> None:
@@ -1032,6 +1224,61 @@ class Engine:
             self._add_event(*event)
         self._due_now = True
         return active.version
+
+    # ---- scenario, simulation side (run-lock holder)
+    def _do_play(self, change: Change, arg):
+        plan, active, event = arg
+        self._sc = PlayState(plan, plan is not None)
+        version = self._do_config(change, (active, True, event))
+        self._scenario_fire()  # events at t = 0
+        return version
+
+    def _do_plan(self, change: Change, arg):
+        plan, event = arg
+        st = self._sc
+        n = st.fired_in(plan)
+        same = st.plan is not None and st.plan.run == plan.run
+        self._sc = PlayState(plan, st.armed if same else True, n, st.fired if same else ())
+        active = plan.after(n)  # includes the events that fired since the change was made
+        change.version, change.preset = active.version, active.preset
+        return self._do_config(change, (active, False, event))
+
+    def _do_scenario_stop(self, ticket, _arg):
+        st = self._sc
+        if st.armed:
+            self._sc = PlayState(st.plan, False, st.n, st.fired)
+            self._add_event("scenario", f"scenario stopped after {st.n} of {len(st.plan.events)} events")
+        return st.n
+
+    def _scenario_fire(self) -> None:
+        """Apply the armed events whose step has come (at a step boundary; only swaps references)."""
+        st = self._sc
+        if not st.armed or self._halt:
+            return
+        plan, n, fired = st.plan, st.n, st.fired
+        while n < len(plan.events) and not self._halt:
+            e = plan.events[n]
+            a = self._active
+            if self._k < event_step(e.t, a.dt):
+                break
+            t = self._k * a.dt
+            n += 1
+            fired += (FiredEvent(n - 1, t, e.describe()),)
+            self._sc = PlayState(plan, True, n, fired)
+            text = f"t = {e.t:g} s: {e.describe()}"
+            if e.kind == "kick":  # the path of kick(): spread over its duration from this step
+                v = e.value
+                self._kicks.append(_Kick(np.array(v["force"], dtype=float), np.array(v["torque"], dtype=float),
+                                         float(v["duration"]), start=t))  # fmt: skip
+                self._due_now = True
+                self._add_event("scenario", text)
+            else:
+                active = plan.after(n)
+                change = Change(self, "scenario", active.version, active.preset)
+                self._do_config(change, (active, False, ("scenario", text)))
+                change._finish(active.version)
+        if n != st.n:
+            self._publish()
 
     def _do_reset(self, ticket, _arg):
         self._reset_state(self._active, "reset", "reset to the initial state")
@@ -1087,6 +1334,7 @@ class Engine:
         while done < n and not self._halt and not (in_thread and self._stop_flag):
             m = min(self._chunk_steps(self._active, None), n - done)
             done += self._advance(m, None)
+            self._scenario_fire()
         return done
 
     def _do_reset_counters(self, ticket, _arg):

@@ -141,6 +141,12 @@ def apply_event(preset, event: Event):
     return apply_change(preset, change)
 
 
+def event_step(t: float, dt: float) -> int:
+    """The plant step at which an event at ``t`` [s] applies with plant step ``dt``: the
+    nearest one, ``round(t / dt)`` (as in :func:`nrotor_core.simulation.simulate` and the engine)."""
+    return round(t / dt)
+
+
 def kick_impulse(vehicle, event: Event):
     """``(delta_v inertial, delta_omega body)`` of a kick event on ``vehicle``."""
     v = event.value
