@@ -54,6 +54,9 @@ def _merge_reference(base: dict, change: dict) -> dict:
 def apply_change(preset: Preset, change: dict) -> Preset:
     """The validated configuration after ``change``.
 
+    The scenario's events are not re-applied here (the engine checks the events still to
+    come when it re-derives a playing scenario, :mod:`nrotor_core.scenario_player`).
+
     Raises
     ------
     PresetError
@@ -67,7 +70,7 @@ def apply_change(preset: Preset, change: dict) -> Preset:
         merged["reference"] = _merge_reference(current["reference"], change["reference"])
     elif "reference" in change:
         merged["reference"] = change["reference"]
-    return preset_from_dict(merged, source=preset.source)
+    return preset_from_dict(merged, source=preset.source, check_scenario=False)
 
 
 def true_vehicle_change(preset: Preset, vehicle_change: dict) -> dict:

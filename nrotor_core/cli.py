@@ -64,7 +64,8 @@ def cmd_validate(args):
 
 
 def cmd_layout(args):
-    v = presets.load_preset(args.preset).vehicle
+    # a layout that cannot hover or actuate every torque is what this command explains
+    v = presets.load_preset(args.preset, flyable=False).vehicle
     rep = actuators.actuation_report(v)
     ranges = torque_ranges(v)
     failures = single_failure_report(v)

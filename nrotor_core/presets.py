@@ -155,28 +155,80 @@ class _Dumper(yaml.SafeDumper):
 _Dumper.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789"))
 
 
-def _check_duplicates(node, path=""):
-    """Reject a key given twice in one mapping, naming its field path (before anything is built)."""
-    stack = [(node, path)]
+#: most YAML nodes a preset may expand to, counting every alias at each use (a shipped
+#: preset has a few hundred): refuses "billion laughs" alias bombs in linear time
+MAX_EXPANDED_NODES = 100_000
+#: longest number literal [characters]; Python refuses ints over 4300 digits with ValueError
+MAX_NUMBER_CHARS = 100
+_SURROGATE = re.compile("[\ud800-\udfff]")
+
+
+def _check_nodes(root, path=""):
+    """Check the composed YAML before anything is built (errors name the field path and line).
+
+    Rejects a key given twice in one mapping, a number literal longer than
+    :data:`MAX_NUMBER_CHARS`, text with lone UTF-16 surrogates (not encodable: a dashboard
+    could not send it to a browser), and documents whose aliases expand to more than
+    :data:`MAX_EXPANDED_NODES` nodes. Each node is visited once, however often it is aliased.
+    """
+    size = {}  # id(node) -> nodes it expands to
+    stack = [(root, path, False)]
     while stack:
-        node, path = stack.pop()
+        node, path, done = stack.pop()
+        key = id(node)
+        if done:
+            children = _children(node)
+            size[key] = 1 + sum(size[id(c)] for c, _ in children)
+            if size[key] > MAX_EXPANDED_NODES:
+                raise PresetError(f"the YAML expands to more than {MAX_EXPANDED_NODES} values (aliases used "
+                                  "inside aliases?)", line=node.start_mark.line + 1)  # fmt: skip
+            continue
+        if key in size:
+            continue
+        size[key] = 0  # visiting; an alias cycle counts as 0 here and is refused by the constructor
+        if isinstance(node, yaml.ScalarNode):
+            _check_scalar(node, path)
+            size[key] = 1
+            continue
         if isinstance(node, yaml.MappingNode):
             seen = {}
-            for key_node, value_node in node.value:
-                key = key_node.value if isinstance(key_node, yaml.ScalarNode) else None
-                where = f"{path}.{key}" if path else str(key)
+            for key_node, _value in node.value:
+                k = key_node.value if isinstance(key_node, yaml.ScalarNode) else None
                 mark = key_node.start_mark
-                if key is not None and key in seen:
+                if k is not None and k in seen:
                     raise PresetError(
-                        f"duplicate key '{key}' (first given on line {seen[key].line + 1}, column "
-                        f"{seen[key].column + 1}; again at column {mark.column + 1})",
-                        where,
+                        f"duplicate key '{k}' (first given on line {seen[k].line + 1}, column "
+                        f"{seen[k].column + 1}; again at column {mark.column + 1})",
+                        f"{path}.{k}" if path else str(k),
                         mark.line + 1,
                     )
-                seen[key] = mark
-                stack.append((value_node, where))
-        elif isinstance(node, yaml.SequenceNode):
-            stack.extend((child, f"{path}[{i}]") for i, child in enumerate(node.value))
+                seen[k] = mark
+        stack.append((node, path, True))
+        stack.extend((c, p) + (False,) for c, p in _children(node, path) if id(c) not in size)
+
+
+def _children(node, path=""):
+    if isinstance(node, yaml.MappingNode):
+        out = []
+        for key_node, value_node in node.value:
+            k = key_node.value if isinstance(key_node, yaml.ScalarNode) else None
+            where = f"{path}.{k}" if path else str(k)
+            out += [(key_node, where), (value_node, where)]
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [(child, f"{path}[{i}]") for i, child in enumerate(node.value)]
+    return []
+
+
+def _check_scalar(node, path):
+    line = node.start_mark.line + 1
+    if node.tag.endswith((":int", ":float")) and len(node.value) > MAX_NUMBER_CHARS:
+        raise PresetError(f"a number of {len(node.value)} characters; at most {MAX_NUMBER_CHARS} are accepted",
+                          path or None, line)  # fmt: skip
+    bad = _SURROGATE.search(node.value)
+    if bad:
+        raise PresetError(f"the text contains the lone surrogate U+{ord(bad.group()):04X}, which is not a "
+                          "character; use the character itself (UTF-8)", path or None, line)  # fmt: skip
 
 
 def parse_yaml(text: str | bytes):
@@ -196,7 +248,7 @@ def parse_yaml(text: str | bytes):
             node = loader.get_single_node()
             if node is None:
                 return None
-            _check_duplicates(node)
+            _check_nodes(node)
             return loader.construct_document(node)
         finally:
             loader.dispose()
@@ -269,8 +321,15 @@ def vehicle_from_dict(data, path: str = "vehicle") -> Vehicle:
         raise
 
 
-def preset_from_dict(data, *, source: str | None = None) -> Preset:
+def preset_from_dict(data, *, source: str | None = None, flyable: bool = True, check_scenario: bool = True) -> Preset:
     """Validate plain data (as parsed from YAML) into a :class:`Preset`.
+
+    With ``check_scenario`` each scenario event is applied, in time order, to the
+    configuration the previous ones left (:func:`check_scenario_chain`), so an event that
+    would be refused when it fires is reported now, with its path and line.
+
+    ``flyable=False`` skips :func:`check_flyable` (hover and full actuation), for tools
+    that analyse why a layout cannot fly (``nrotor layout``); nothing may fly such a preset.
 
     Raises
     ------
@@ -279,14 +338,17 @@ def preset_from_dict(data, *, source: str | None = None) -> Preset:
         :func:`parse_yaml`.
     """
     try:
-        return _preset_from_dict(data, source)
+        preset = _preset_from_dict(data, source, flyable)
+        if check_scenario and flyable:
+            check_scenario_chain(preset, data.get("scenario"))
+        return preset
     except PresetError as err:
         if err.line is None and err.path:
             raise PresetError(err.detail, err.path, line_of(data, err.path)) from None
         raise
 
 
-def _preset_from_dict(data, source):
+def _preset_from_dict(data, source, flyable=True):
     if data is None:
         raise PresetError("the preset is empty")
     data = _require_mapping(data, "")
@@ -315,12 +377,36 @@ def _preset_from_dict(data, source):
     scenario = scenario_from_dict(data.get("scenario"), n_rotors=vehicle.n_rotors)
     preset = Preset(name=name, vehicle=vehicle, description=description, version=version, source=source,
                     controller=controller, reference=reference, simulation=simulation, scenario=scenario)  # fmt: skip
-    check_flyable(preset)
+    if flyable:
+        check_flyable(preset)
     return preset
 
 
+def check_scenario_chain(preset: Preset, raw_events=None) -> None:
+    """Apply every scenario event in time order; a refused one raises with its path
+    ``scenario[i].<action>...`` (``i`` its position in the file, from ``raw_events``)."""
+    from .scenario import apply_event
+
+    order = sorted(range(len(raw_events)), key=lambda i: raw_events[i]["t"]) if raw_events else []
+    current = preset
+    for j, event in enumerate(preset.scenario):
+        where = f"scenario[{order[j] if j < len(order) else j}].{event.kind}"
+        try:
+            current = apply_event(current, event)
+        except PresetError as err:
+            sub = err.path or ""
+            suffix = sub[len(event.kind):] if event.kind in ("controller", "vehicle", "reference", "estimation") and \
+                sub.startswith(event.kind) else ""
+            raise PresetError(f"this event (t = {event.t:g} s) cannot be applied: {err.detail}",
+                              where + suffix) from None  # fmt: skip
+
+
 def check_flyable(preset: Preset) -> None:
-    """The controller's model must be able to hover: its trim is the feed-forward (eq. 4.9)."""
+    """The controller's model must be able to hover (its trim is the feed-forward, eq. 4.9),
+    and the layout must actuate thrust and all three torques: ``M_layout`` of eq. 2.17 of
+    full rank, counting every rotor whatever its efficiency (a failed rotor is a state of
+    the flight, a missing torque a fault of the design)."""
+    from .actuators import actuation_report
     from .trim import trim
 
     vc = controller_vehicle(preset.vehicle, preset.controller)
@@ -329,15 +415,19 @@ def check_flyable(preset: Preset) -> None:
     except NRotorError as err:
         path = "controller.model" if preset.controller.model else "vehicle"
         raise PresetError(f"the controller's model cannot hover, so it has no feed-forward: {err}", path) from None
+    report = actuation_report(preset.vehicle)
+    if not report.full_rank:
+        raise PresetError(f"the rotor layout cannot be controlled: M_layout (eq. 2.17) has rank {report.rank} "
+                          f"of 4; {'; '.join(report.missing)}", "vehicle")  # fmt: skip
 
 
-def parse_preset(text: str | bytes, *, source: str | None = None) -> Preset:
-    """A :class:`Preset` from YAML text (e.g. an upload)."""
-    return preset_from_dict(parse_yaml(text), source=source)
+def parse_preset(text: str | bytes, *, source: str | None = None, flyable: bool = True) -> Preset:
+    """A :class:`Preset` from YAML text (e.g. an upload); ``flyable`` as in :func:`preset_from_dict`."""
+    return preset_from_dict(parse_yaml(text), source=source, flyable=flyable)
 
 
-def load_preset(path) -> Preset:
-    """Load and validate a preset file.
+def load_preset(path, *, flyable: bool = True) -> Preset:
+    """Load and validate a preset file (``flyable`` as in :func:`preset_from_dict`).
 
     Raises
     ------
@@ -354,7 +444,7 @@ def load_preset(path) -> Preset:
     except OSError as err:
         raise PresetError(f"cannot read the preset ({err.strerror})", source=str(p)) from None
     try:
-        return parse_preset(data, source=str(p))
+        return parse_preset(data, source=str(p), flyable=flyable)
     except PresetError as err:
         raise PresetError(err.detail, err.path, err.line, source=str(p)) from None
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from malformed_corpus import CORPUS, Malformed, check_message, corpus_params
 
 import nrotor_core as nc
 from nrotor_core import cli
@@ -393,6 +394,20 @@ def test_validate_bad_presets(capsys, tmp_path, text, words):
         assert word in err
 
 
+@pytest.mark.parametrize("case", corpus_params())
+def test_validate_malformed_corpus(capsys, tmp_path, case: Malformed):
+    """Every malformed preset of the shared corpus: exit 2, the API's message on stderr, no traceback."""
+    marker = tmp_path / "executed"
+    path = tmp_path / "preset.yaml"
+    path.write_bytes(case.data(marker))
+    err = run_bad(capsys, "validate", path)
+    with pytest.raises(nc.PresetError) as api:
+        nc.load_preset(path)
+    assert str(api.value) in err  # the same specific message as nc.PresetError
+    check_message(err, case, strip=(str(path),))
+    assert not marker.exists(), "a YAML tag was executed"
+
+
 @pytest.mark.parametrize(
     "argv",
     [
@@ -436,6 +451,22 @@ def test_console_script_bad_preset_exits_2_without_traceback(tmp_path):
     assert "Traceback" not in p.stderr
     assert "vehicle.mass" in p.stderr and f"(line {BAD_MASS_LINE})" in p.stderr
     assert p.stdout == ""
+
+
+CONSOLE_CASES = ["tag-apply-os-system", "size-over-1-MiB", "encoding-latin-1", "version-2", "deep-nesting"]
+
+
+def test_console_script_malformed_corpus_sample_exits_2_without_traceback(tmp_path):
+    """A sample of the corpus through the installed script (the rest run in-process above)."""
+    marker = tmp_path / "executed"
+    for case in (c for c in CORPUS if c.id in CONSOLE_CASES):
+        path = tmp_path / "preset.yaml"
+        path.write_bytes(case.data(marker))
+        p = nrotor("validate", path, cwd=tmp_path)
+        assert p.returncode == 2, (case.id, p.returncode, p.stderr)
+        assert "Traceback" not in p.stderr and p.stdout == "", case.id
+        check_message(p.stderr, case, strip=(str(path),))
+    assert not marker.exists(), "a YAML tag was executed"
 
 
 def test_console_script_wrong_thrust_count_exits_2_without_traceback(tmp_path):

@@ -1,7 +1,8 @@
 """Preset loading, validation and writing (``nrotor_core.presets``).
 
-The malformed presets are built here from one valid base text, one fault at a
-time, so each case knows the field path and YAML line it must be reported at.
+The malformed presets come from ``tests/malformed_corpus.py`` (shared with the CLI
+and dashboard tests): one valid base text, one fault at a time, so each case knows
+the field path and YAML line it must be reported at.
 Messages are checked for the field path, the line, the value found / the
 allowed bound (as numbers in the message) and a key word of the reason, not
 for exact wording.
@@ -16,71 +17,38 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from malformed_corpus import (
+    BASE,
+    DEEP_NESTING_TEXT,
+    DUPLICATE_KEYS,
+    HUGE_INTEGER_TEXT,
+    INVALID_YAML,
+    MALFORMED,
+    MIB,
+    MORE_FIELDS,
+    NON_UTF8,
+    NOT_A_MAPPING,
+    OVER_SIZE_TEXT,
+    R1,
+    R3,
+    UNSAFE_TAGS,
+    VALUE_NAMED,
+    Malformed,
+    check_message,
+    corpus_params,
+    line_containing,
+    message_without_location,
+    mutate,
+    numbers_in,
+    unsafe_tag_text,
+)
 
 import nrotor_core as nc
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
 SHIPPED = sorted(PRESETS_DIR.glob("*.yaml"))
-MIB = 1 << 20
-
-# A valid 0.5 kg quad. Rotor 0 is written in block style (one field a line),
-# rotors 1-3 in flow style, so both layouts get line numbers checked.
-R1 = "{x: -0.1, y: -0.1, c: 0.01, thrust_min: 0.0, thrust_max: 4.0, efficiency: 1.0}"
-R2 = "{x: -0.1, y: 0.1, c: -0.01, thrust_min: 0.0, thrust_max: 4.0, efficiency: 1.0}"
-R3 = "{x: 0.1, y: 0.1, c: 0.01, thrust_min: 0.0, thrust_max: 4.0, efficiency: 1.0}"
-BASE = f"""\
-name: Test quad
-version: 1
-description: a valid quad, the base of the malformed cases
-vehicle:
-  mass: 0.5
-  gravity: 9.81
-  inertia: [0.004, 0.004, 0.007]
-  cog_offset: [0.0, 0.0]
-  body_drag: [0.0, 0.0, 0.0]
-  motor_time_constant: 0.0
-  rotors:
-    - x: 0.1
-      y: -0.1
-      c: -0.01
-      thrust_min: 0.0
-      thrust_max: 4.0
-      efficiency: 1.0
-    - {R1}
-    - {R2}
-    - {R3}
-"""
-ROTORS_BLOCK = BASE[BASE.index("  rotors:") :]
-VEHICLE_BLOCK = BASE[BASE.index("vehicle:") :]
-
-
-def mutate(old: str, new: str, text: str = BASE) -> str:
-    assert text.count(old) == 1, f"test bug: {old!r} is not unique in the base preset"
-    return text.replace(old, new)
-
-
-def line_containing(text: str, anchor: str) -> int:
-    hits = [i + 1 for i, line in enumerate(text.splitlines()) if anchor in line]
-    assert len(hits) == 1, f"test bug: anchor {anchor!r} is on lines {hits}"
-    return hits[0]
-
-
-_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
-
-
-def numbers_in(message: str) -> list[float]:
-    return [float(m) for m in _NUMBER.findall(message)]
-
-
-def message_without_location(err: nc.PresetError, *extra: str) -> str:
-    """str(err) minus file, field path and line, so numbers in them cannot satisfy a value check."""
-    msg = str(err)
-    for part in (err.source, err.path, f"(line {err.line})" if err.line else None, *extra):
-        if part:
-            msg = msg.replace(str(part), " ")
-    return msg
 
 
 def write(tmp_path: Path, text, name: str = "preset.yaml") -> Path:
@@ -111,130 +79,7 @@ def test_preset_error_is_a_value_error():
 
 
 # ---------------------------------------------------------------- malformed
-def case(id_, old, new, path, words=(), numbers=(), anchor="", line=True):
-    """One fault: replace ``old`` by ``new`` in BASE.
-
-    ``anchor`` finds the expected line (default: the first line of ``new``);
-    ``line=False``: no line is expected to exist (e.g. a missing top-level key).
-    A ``path`` ending in ``*`` matches as a prefix.
-    """
-    if anchor == "" and new.strip():
-        anchor = new.strip().splitlines()[0]
-    return pytest.param(old, new, path, words, numbers, anchor if line else None, id=id_)
-
-
-MISSING = r"missing|required"
-UPGRADE = r"upgrade|update|newer|later"
-NUMBER = r"number"
-
-MALFORMED = [
-    # -- types: a string or boolean (or nothing) where a number belongs
-    case("mass-text", "  mass: 0.5", "  mass: heavy", "vehicle.mass", ["heavy", NUMBER]),
-    case("mass-boolean", "  mass: 0.5", "  mass: true", "vehicle.mass", ["bool", NUMBER]),
-    case("mass-null", "  mass: 0.5", "  mass:", "vehicle.mass", [NUMBER]),
-    case("gravity-quoted", "  gravity: 9.81", "  gravity: '9.81'", "vehicle.gravity", [NUMBER], [9.81]),
-    case("rotor2-thrust_max-quoted", R2, R2.replace("thrust_max: 4.0", "thrust_max: '4.0'"),
-         "vehicle.rotors[2].thrust_max", [NUMBER], [4.0]),
-    case("rotor0-efficiency-yes", "      efficiency: 1.0", "      efficiency: yes",
-         "vehicle.rotors[0].efficiency", ["bool"]),
-    case("rotor1-x-text", R1, R1.replace("x: -0.1", "x: left"), "vehicle.rotors[1].x", ["left", NUMBER]),
-    case("inertia-text-element", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [0.004, abc, 0.007]",
-         "vehicle.inertia[1]", ["abc", NUMBER]),
-    case("cog_offset-text", "  cog_offset: [0.0, 0.0]", "  cog_offset: left", "vehicle.cog_offset", ["left"], [2]),
-    # -- ranges: mass > 0, thrust_max > thrust_min >= 0, efficiency in [0, 1], ...
-    case("mass-zero", "  mass: 0.5", "  mass: 0", "vehicle.mass", [], [0]),
-    case("mass-negative", "  mass: 0.5", "  mass: -0.5", "vehicle.mass", [], [-0.5, 0]),
-    case("rotor1-thrust_max-below-min", R1,
-         R1.replace("thrust_min: 0.0, thrust_max: 4.0", "thrust_min: 3.0, thrust_max: 2.0"),
-         "vehicle.rotors[1].thrust_max", ["thrust_min"], [2.0, 3.0]),
-    case("rotor2-thrust_max-equals-min", R2, R2.replace("thrust_min: 0.0", "thrust_min: 4.0"),
-         "vehicle.rotors[2].thrust_max", ["thrust_min"], [4.0]),
-    case("rotor3-thrust_min-negative", R3, R3.replace("thrust_min: 0.0", "thrust_min: -0.5"),
-         "vehicle.rotors[3].thrust_min", [], [-0.5, 0]),
-    case("rotor0-thrust_max-zero", "      thrust_max: 4.0", "      thrust_max: 0",
-         "vehicle.rotors[0].thrust_max", [], [0]),
-    case("rotor0-efficiency-above-1", "      efficiency: 1.0", "      efficiency: 1.5",
-         "vehicle.rotors[0].efficiency", [], [1.5, 0, 1]),
-    case("rotor3-efficiency-negative", R3, R3.replace("efficiency: 1.0", "efficiency: -0.1"),
-         "vehicle.rotors[3].efficiency", [], [-0.1, 0, 1]),
-    case("gravity-negative", "  gravity: 9.81", "  gravity: -9.81", "vehicle.gravity", [], [-9.81]),
-    case("body_drag-negative", "  body_drag: [0.0, 0.0, 0.0]", "  body_drag: [0.0, 0.0, -0.2]",
-         "vehicle.body_drag[2]", [], [-0.2]),
-    case("motor_time_constant-negative", "  motor_time_constant: 0.0", "  motor_time_constant: -0.01",
-         "vehicle.motor_time_constant", [], [-0.01]),
-    # -- inertia: 3 positive values or a symmetric positive-definite 3x3
-    case("inertia-principal-zero", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [0.004, 0.0, 0.007]",
-         "vehicle.inertia*", [], [0]),
-    case("inertia-principal-negative", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [-0.004, 0.004, 0.007]",
-         "vehicle.inertia*", [], [-0.004]),
-    case("inertia-singular", "  inertia: [0.004, 0.004, 0.007]",
-         "  inertia: [[0.004, 0, 0], [0, 0.004, 0], [0, 0, 0]]", "vehicle.inertia", ["positive", "definite"]),
-    case("inertia-negative-definite", "  inertia: [0.004, 0.004, 0.007]",
-         "  inertia: [[-0.004, 0, 0], [0, -0.004, 0], [0, 0, -0.007]]", "vehicle.inertia", ["positive", "definite"]),
-    case("inertia-indefinite", "  inertia: [0.004, 0.004, 0.007]",
-         "  inertia: [[0.004, 0.01, 0], [0.01, 0.004, 0], [0, 0, 0.007]]", "vehicle.inertia", ["positive", "definite"]),
-    case("inertia-non-symmetric", "  inertia: [0.004, 0.004, 0.007]",
-         "  inertia: [[0.004, 0.001, 0], [0, 0.004, 0], [0, 0, 0.007]]", "vehicle.inertia", ["symmetric"]),
-    case("inertia-two-values", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [0.004, 0.004]",
-         "vehicle.inertia", [r"3\s*[x×]\s*3"]),
-    case("inertia-four-values", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [0.004, 0.004, 0.007, 0.001]",
-         "vehicle.inertia", [r"3\s*[x×]\s*3"]),
-    case("inertia-rows-of-two", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [[0.004, 0], [0, 0.004], [0, 0]]",
-         "vehicle.inertia*", [], [3]),
-    case("inertia-scalar", "  inertia: [0.004, 0.004, 0.007]", "  inertia: 0.004",
-         "vehicle.inertia", [r"3\s*[x×]\s*3"]),
-    # -- required fields
-    case("missing-mass", "  mass: 0.5\n", "", "vehicle.mass", [MISSING, "mass"], anchor="vehicle:"),
-    case("missing-inertia", "  inertia: [0.004, 0.004, 0.007]\n", "", "vehicle.inertia", [MISSING, "inertia"],
-         anchor="vehicle:"),
-    case("missing-rotors", ROTORS_BLOCK, "", "vehicle.rotors", [MISSING, "rotors"], anchor="vehicle:"),
-    case("missing-vehicle", VEHICLE_BLOCK, "", "vehicle", [MISSING, "vehicle"], line=False),
-    case("missing-name", "name: Test quad\n", "", "name", [MISSING, "name"], line=False),
-    case("rotor0-missing-thrust_max", "      thrust_max: 4.0\n", "", "vehicle.rotors[0].thrust_max",
-         [MISSING, "thrust_max"], anchor="    - x: 0.1"),
-    case("rotor1-missing-y", R1, R1.replace("y: -0.1, ", ""), "vehicle.rotors[1].y", [MISSING]),
-    case("rotor2-missing-x", R2, R2.replace("x: -0.1, ", ""), "vehicle.rotors[2].x", [MISSING]),
-    case("rotor3-missing-c", R3, R3.replace("c: 0.01, ", ""), "vehicle.rotors[3].c", [MISSING]),
-    # -- unknown keys, with a did-you-mean suggestion
-    case("mas", "  mass: 0.5", "  mas: 0.5", "vehicle.mas", ["did you mean 'mass'"]),
-    case("inerta", "  inertia: [0.004", "  inerta: [0.004", "vehicle.inerta", ["did you mean 'inertia'"]),
-    case("rotor0-thrust_mx", "      thrust_max: 4.0", "      thrust_mx: 4.0", "vehicle.rotors[0].thrust_mx",
-         ["did you mean 'thrust_max'"]),
-    case("rotor2-efficency", R2, R2.replace("efficiency", "efficency"), "vehicle.rotors[2].efficency",
-         ["did you mean 'efficiency'"]),
-    case("top-level-vehicel", "vehicle:\n", "vehicel:\n", "vehicel", ["did you mean 'vehicle'"]),
-    case("unknown-without-match", "  mass: 0.5\n", "  mass: 0.5\n  colour: red\n", "vehicle.colour",
-         ["unknown", "colour"], anchor="colour"),
-    # -- non-finite numbers
-    case("mass-nan", "  mass: 0.5", "  mass: .nan", "vehicle.mass", ["finite"]),
-    case("gravity-inf", "  gravity: 9.81", "  gravity: .inf", "vehicle.gravity", ["finite"]),
-    case("rotor2-x-minus-inf", R2, R2.replace("x: -0.1", "x: -.inf"), "vehicle.rotors[2].x", ["finite"]),
-    case("rotor0-thrust_max-inf", "      thrust_max: 4.0", "      thrust_max: .inf", "vehicle.rotors[0].thrust_max",
-         ["finite"]),
-    case("cog_offset-NaN", "  cog_offset: [0.0, 0.0]", "  cog_offset: [.NaN, 0.0]", "vehicle.cog_offset[0]",
-         ["finite"]),
-    case("inertia-nan-element", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [0.004, 0.004, .nan]",
-         "vehicle.inertia*", ["finite"]),
-    # -- format version
-    case("version-2", "version: 1", "version: 2", "version", [UPGRADE], [2, 1]),
-    case("version-0", "version: 1", "version: 0", "version", ["version"], [0, 1]),
-    case("version-text", "version: 1", "version: '1'", "version", ["integer"]),
-    # -- structure
-    case("rotors-empty", ROTORS_BLOCK, "  rotors: []\n", "vehicle.rotors", [r"at least|empty|one"]),
-    case("rotors-mapping", ROTORS_BLOCK, "  rotors: {x: 0.1, y: 0.1, c: 0.01, thrust_max: 4.0}\n",
-         "vehicle.rotors", ["list"]),
-    case("rotor1-a-number", f"    - {R1}", "    - 7", "vehicle.rotors[1]", [r"mapping|dict|fields"]),
-    case("vehicle-a-list", VEHICLE_BLOCK, "vehicle: [1, 2]\n", "vehicle", [r"mapping|dict|fields"]),
-    case("name-a-number", "name: Test quad", "name: 42", "name", [r"text|string"]),
-    case("name-empty", "name: Test quad", "name: ''", "name", [r"text|string|empty"]),
-    case("cog_offset-three-values", "  cog_offset: [0.0, 0.0]", "  cog_offset: [0.0, 0.0, 0.0]",
-         "vehicle.cog_offset", [], [2]),
-    case("body_drag-two-values", "  body_drag: [0.0, 0.0, 0.0]", "  body_drag: [0.0, 0.0]",
-         "vehicle.body_drag", [], [3]),
-]  # fmt: skip
-
-
-@pytest.mark.parametrize("old, new, path, words, numbers, anchor", MALFORMED)
+@pytest.mark.parametrize("old, new, path, words, numbers, anchor", MALFORMED + MORE_FIELDS)
 def test_malformed_field_is_reported_with_path_line_and_reason(tmp_path, old, new, path, words, numbers, anchor):
     text = mutate(old, new)
     file = write(tmp_path, text)
@@ -268,13 +113,21 @@ def test_malformed_field_is_reported_with_path_line_and_reason(tmp_path, old, ne
     assert (info.value.path, info.value.line) == (err.path, err.line)
 
 
-@pytest.mark.parametrize(
-    "old, new, value",
-    [
-        pytest.param("name: Test quad", "name: 42", 42, id="name-42"),
-        pytest.param(ROTORS_BLOCK, "  rotors: 7\n", 7, id="rotors-7"),
-    ],
-)
+@pytest.mark.parametrize("case", corpus_params())
+def test_every_corpus_case_is_a_preset_error_from_text_and_file(tmp_path, case: Malformed):
+    """The whole corpus (the one the CLI and dashboard tests use) through the API, bytes and file."""
+    marker = tmp_path / "executed"
+    data = case.data(marker)
+    err = preset_error_or_fail(lambda d: nc.parse_preset(d, source="upload.yaml"), data)
+    check_message(str(err), case, strip=("upload.yaml",))
+    file = write(tmp_path, data, "case.yaml")
+    err_file = preset_error_or_fail(nc.load_preset, file)
+    check_message(str(err_file), case, strip=(str(file),))
+    assert str(file) in str(err_file)
+    assert not marker.exists(), "a YAML tag was executed"
+
+
+@pytest.mark.parametrize("old, new, value", VALUE_NAMED)
 def test_error_names_the_value_found(old, new, value):
     """The contract: the message names the value found, for non-numeric fields too."""
     with pytest.raises(nc.PresetError) as info:
@@ -284,16 +137,7 @@ def test_error_names_the_value_found(old, new, value):
 
 
 # ------------------------------------------------------------ duplicate keys
-@pytest.mark.parametrize(
-    "old, new, key, second",
-    [
-        pytest.param("  gravity: 9.81\n", "  gravity: 9.81\n  mass: 0.6\n", "mass", "mass: 0.6", id="vehicle-mass"),
-        pytest.param("version: 1\n", "version: 1\nname: Other\n", "name", "name: Other", id="top-level-name"),
-        pytest.param(R1, R1.replace("y: -0.1", "x: -0.2"), "x", "x: -0.2", id="rotor1-x-flow"),
-        pytest.param("      efficiency: 1.0\n", "      efficiency: 1.0\n      c: 0.02\n", "c", "c: 0.02",
-                     id="rotor0-c-block"),
-    ],
-)  # fmt: skip
+@pytest.mark.parametrize("old, new, key, second", DUPLICATE_KEYS)
 def test_duplicate_key_is_rejected_with_its_line(tmp_path, old, new, key, second):
     text = mutate(old, new)
     err = load_error(write(tmp_path, text))
@@ -314,22 +158,10 @@ def test_duplicate_key_error_names_the_field_path():
 
 
 # ------------------------------------------------------------ unsafe YAML tags
-@pytest.mark.parametrize(
-    "template, anchor",
-    [
-        pytest.param("name: !!python/object/apply:os.system ['touch {marker}']\n", "name:", id="apply-os-system"),
-        pytest.param("  mass: !!python/object/apply:os.system ['touch {marker}']\n", "mass:", id="apply-in-vehicle"),
-        pytest.param("name: !!python/object/new:os.system ['touch {marker}']\n", "name:", id="object-new"),
-        pytest.param("name: !!python/name:os.system\n", "name:", id="python-name"),
-        pytest.param("  mass: !!python/object/apply:builtins.float ['0.5']\n", "mass:", id="apply-float"),
-        pytest.param("name: !!python/tuple [a, b]\n", "name:", id="python-tuple"),
-    ],
-)
+@pytest.mark.parametrize("template, anchor", UNSAFE_TAGS)
 def test_object_constructing_tags_are_rejected_and_never_run(tmp_path, template, anchor):
     marker = tmp_path / "executed"
-    line = template.format(marker=marker)
-    old = "  mass: 0.5\n" if line.startswith("  mass") else "name: Test quad\n"
-    text = mutate(old, line)
+    text = unsafe_tag_text(template, marker)
     err = load_error(write(tmp_path, text))
     assert re.search(r"\btags?\b", str(err), re.IGNORECASE), str(err)
     assert err.line == line_containing(text, anchor)
@@ -337,16 +169,7 @@ def test_object_constructing_tags_are_rejected_and_never_run(tmp_path, template,
 
 
 # ------------------------------------------------------------ whole documents
-@pytest.mark.parametrize(
-    "text, word",
-    [
-        pytest.param("", "empty", id="empty"),
-        pytest.param("# only a comment\n\n", "empty", id="comments-only"),
-        pytest.param("~\n", "empty", id="null-document"),
-        pytest.param("- name: a\n- name: b\n", r"mapping|dict", id="top-level-list"),
-        pytest.param("just some text\n", r"mapping|dict", id="top-level-scalar"),
-    ],
-)
+@pytest.mark.parametrize("text, word", NOT_A_MAPPING)
 def test_document_that_is_not_a_preset_mapping(tmp_path, text, word):
     err = load_error(write(tmp_path, text))
     assert re.search(word, str(err), re.IGNORECASE), str(err)
@@ -354,14 +177,7 @@ def test_document_that_is_not_a_preset_mapping(tmp_path, text, word):
         nc.parse_preset(text)
 
 
-@pytest.mark.parametrize(
-    "text, line",
-    [
-        pytest.param("name: a\nvehicle: [1, 2\n", 3, id="unclosed-flow-list"),
-        pytest.param("name: a\n\tvehicle: {}\n", 2, id="tab-indent"),
-        pytest.param("name: a\nvehicle:\n  mass: 1\n mass2: 2\n", 4, id="bad-indent"),
-    ],
-)
+@pytest.mark.parametrize("text, line", INVALID_YAML)
 def test_invalid_yaml_is_a_preset_error_with_line(tmp_path, text, line):
     err = load_error(write(tmp_path, text))
     assert re.search("yaml", str(err), re.IGNORECASE), str(err)
@@ -383,7 +199,7 @@ def preset_error_or_fail(func, arg) -> nc.PresetError:
 
 def test_huge_integer_is_a_preset_error_not_a_crash():
     """`mass: 1000...0` (401 digits) is a number out of range, not an OverflowError."""
-    text = mutate("  mass: 0.5", "  mass: 1" + "0" * 400)
+    text = HUGE_INTEGER_TEXT
     err = preset_error_or_fail(nc.parse_preset, text)
     assert err.path == "vehicle.mass"
     assert err.line == line_containing(text, "mass:")
@@ -391,8 +207,7 @@ def test_huge_integer_is_a_preset_error_not_a_crash():
 
 def test_deeply_nested_yaml_is_a_preset_error_not_a_crash(tmp_path):
     """A 4 kB file of nested brackets must be rejected as bad input, not raise RecursionError."""
-    text = "name: a\nvehicle: " + "[" * 2000 + "]" * 2000 + "\n"
-    preset_error_or_fail(nc.load_preset, write(tmp_path, text))
+    preset_error_or_fail(nc.load_preset, write(tmp_path, DEEP_NESTING_TEXT))
 
 
 # ------------------------------------------------------------------- files
@@ -409,7 +224,7 @@ def test_directory_instead_of_file(tmp_path):
 
 
 def test_file_over_1_mib_is_rejected(tmp_path):
-    text = BASE + "#" + "x" * MIB + "\n"
+    text = OVER_SIZE_TEXT
     path = write(tmp_path, text)
     assert path.stat().st_size > MIB
     err = load_error(path)
@@ -426,14 +241,7 @@ def test_file_of_exactly_1_mib_is_accepted(tmp_path):
     assert nc.load_preset(path).name == "Test quad"
 
 
-@pytest.mark.parametrize(
-    "data",
-    [
-        pytest.param(mutate("Test quad", "Test quad caf\xe9").encode("latin-1"), id="latin-1"),
-        pytest.param(BASE.encode("utf-16"), id="utf-16"),
-        pytest.param(b"name: \xff\xfe\x00\n", id="garbage-bytes"),
-    ],
-)
+@pytest.mark.parametrize("data", NON_UTF8)
 def test_non_utf8_file_is_rejected(tmp_path, data):
     path = write(tmp_path, data)
     err = load_error(path)
@@ -474,7 +282,9 @@ vehicle:
   inertia: [0.01, 0.01, 0.018]
   rotors:
     - {x: 0.2, y: 0.0, c: 0.01, thrust_max: 5.0}
-    - {x: -0.2, y: 0.0, c: -0.01, thrust_max: 5.0}
+    - {x: 0.0, y: 0.2, c: -0.01, thrust_max: 5.0}
+    - {x: -0.2, y: 0.0, c: 0.01, thrust_max: 5.0}
+    - {x: 0.0, y: -0.2, c: -0.01, thrust_max: 5.0}
 """
     p = nc.parse_preset(text)
     v = p.vehicle
@@ -595,7 +405,7 @@ def inertias(draw):
 
 @st.composite
 def hoverable_vehicles(draw):
-    """Random valid vehicles that can hover (a preset must be flyable).
+    """Random valid vehicles that can hover and actuate every torque (a preset must be flyable).
 
     Rotors come in groups of four about the CoG: (p, c), (-p, c), (q, -c), (-q, -c),
     so equal produced thrusts ``f`` balance every torque; every rotor's limits
@@ -616,7 +426,7 @@ def hoverable_vehicles(draw):
                 eff = draw(st.one_of(st.just(1.0), finite(0.5, 1.0)))
                 rotors.append(nc.Rotor(x=cog[0] + sign_p * px, y=cog[1] + sign_p * py, c=sign_c * c,
                                        thrust_min=t_min, thrust_max=t_max, efficiency=eff))  # fmt: skip
-    return nc.Vehicle(
+    vehicle = nc.Vehicle(
         mass=len(rotors) * f / g,
         gravity=g,
         inertia=draw(inertias()),
@@ -625,6 +435,9 @@ def hoverable_vehicles(draw):
         body_drag=tuple(draw(st.lists(finite(0, 100), min_size=3, max_size=3))),
         motor_time_constant=draw(finite(0.0, 1.0)),
     )
+    # rank 4 needs some p, q not parallel and c != 0 (a preset must actuate every torque)
+    assume(nc.actuation_report(vehicle).full_rank)
+    return vehicle
 
 
 @st.composite

@@ -7,6 +7,7 @@ changes nothing: its message (field path and line) is shown and the flight goes 
 
 from __future__ import annotations
 
+import logging
 import re
 
 import nrotor_core as nc
@@ -18,6 +19,17 @@ from nrotor_core.userpresets import (
 )
 
 from ..state import set_quietly
+
+log = logging.getLogger("nrotor-lab")
+
+
+#: Markdown / HTML syntax; escaped in messages so a file name or a YAML value is shown, not rendered
+_MARKUP = re.compile(r"([\\`*_{}\[\]()<>#+!|~])")
+
+
+def _plain(text: str) -> str:
+    """``text`` as literal Markdown: uploads and names come from any browser tab and show in all of them."""
+    return _MARKUP.sub(r"\\\1", text)
 
 
 def _slug(name: str) -> str:
@@ -58,7 +70,7 @@ class PresetsPanel:
         set_quietly(self.choice, current if current in options else options[0])
 
     def _say(self, text: str, *, error: bool = False, client=None) -> None:
-        self.message.content = ("**Error:** " if error else "") + text
+        self.message.content = ("**Error:** " if error else "") + _plain(text)
         self.ctx.notify("Presets", text, error=error, client=client)
 
     # ------------------------------------------------------------ actions
@@ -124,5 +136,10 @@ class PresetsPanel:
             preset = nc.parse_preset(uploaded.content, source=name)
         except nc.PresetError as err:
             self._say(f"{name} was not loaded: {err}", error=True, client=client)
+            return
+        except Exception as err:  # a validator bug: still answer the tab (not only the server log)
+            log.exception("validating the upload %s failed", name)
+            self._say(f"{name} was not loaded: it could not be read ({type(err).__name__}: {err})", error=True,
+                      client=client)  # fmt: skip
             return
         self._apply(preset, f"upload {name}", client)
