@@ -758,13 +758,13 @@ class Engine:
         if not isinstance(changes, dict):
             raise PresetError(f"a change must be a mapping in the preset format, got {type(changes).__name__}")
         with self._submit_lock:
-            base = self._base
+            base, first = self._base_and_fired()
             data = deep_merge(base.to_dict(), changes)
             rotors = data.get("vehicle", {}).get("rotors") if isinstance(data.get("vehicle"), dict) else None
             if isinstance(rotors, list) and len(rotors) != base.vehicle.n_rotors:
                 raise PresetError(self._rotor_count_message(base.vehicle.n_rotors, len(rotors)), "vehicle.rotors")
             preset = self._validate(data, base)
-            return self._queue_config(preset, t0, "change")
+            return self._queue_config(preset, t0, "change", fired=first)
 
     def submit_preset(self, preset: Preset) -> Change:
         """Replace the whole configuration, keeping the flight state (same rotor count)."""
@@ -985,15 +985,19 @@ class Engine:
             inv_mass=1.0 / float(body[kp.B_MASS]), J_inv=np.array(J_inv),
         )  # fmt: skip
 
-    def _queue_config(self, preset, t0, what, *, reset=False, event=None) -> Change:
-        """Pack and enqueue a validated configuration. The caller holds ``_submit_lock``."""
+    def _queue_config(self, preset, t0, what, *, reset=False, event=None, fired=None) -> Change:
+        """Pack and enqueue a validated configuration. The caller holds ``_submit_lock``.
+
+        ``fired``: while a scenario run is armed, how many of its events had fired in the
+        configuration ``preset`` was derived from (default: as many as have fired now); the
+        events the thread fires meanwhile are then re-applied on top of ``preset``."""
         if not reset and preset.vehicle.n_rotors != self._base.vehicle.n_rotors:
             raise PresetError(self._rotor_count_message(self._base.vehicle.n_rotors, preset.vehicle.n_rotors),
                               "vehicle.rotors")  # fmt: skip
         if not reset and preset.scenario != self._base.scenario:
             self._sc_origin = preset  # a new timeline starts from the configuration that brought it
         if not reset and self._sc_posted is not None:  # a scenario run is armed: later events go on top
-            return self._queue_continuation(preset, t0, what, event)
+            return self._queue_continuation(preset, t0, what, event, fired)
         version = self._next_version
         active = self._pack(preset, version)
         self._next_version += 1
@@ -1012,6 +1016,14 @@ class Engine:
         if plan is None:
             return self._base_cfg
         return plan.after(self._sc.fired_in(plan)).preset
+
+    def _base_and_fired(self) -> tuple:
+        """``(_base, events fired in it)``, read together (fired is None when no run is armed)."""
+        plan = self._sc_posted
+        if plan is None:
+            return self._base_cfg, None
+        n = self._sc.fired_in(plan)
+        return plan.after(n).preset, n
 
     @_base.setter
     def _base(self, preset: Preset) -> None:
@@ -1061,11 +1073,11 @@ class Engine:
         self._post(("play", change, (plan, active, event)))
         return change
 
-    def _queue_continuation(self, preset: Preset, t0: float, what: str, event) -> Change:
+    def _queue_continuation(self, preset: Preset, t0: float, what: str, event, fired=None) -> Change:
         """A live change while a run is armed: ``preset`` (the change applied to the
-        configuration after the events fired so far) and the remaining events derived on top."""
+        configuration after the first ``fired`` events) and the remaining events derived on top."""
         plan = self._sc_posted
-        first = self._sc.fired_in(plan)
+        first = self._sc.fired_in(plan) if fired is None else max(fired, plan.first)
         new = Plan(plan.run, plan.events, first, derive_chain(preset, plan.events, first, self._pack_next))
         self._sc_posted = new
         change = Change(self, what, new.chain[0].version, preset)

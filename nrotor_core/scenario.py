@@ -116,6 +116,15 @@ def _payload(kind, v, path, n_rotors):
         }  # fmt: skip
     if not isinstance(v, dict):
         raise PresetError(f"must be a mapping of {kind} fields", path)
+    return _plain(v)
+
+
+def _plain(v):
+    """``v`` as plain dicts and lists (the loader's line-tracking mappings stay in the loader)."""
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
     return v
 
 

@@ -28,11 +28,11 @@ def cf() -> nc.Preset:
     return nc.load_preset(PRESETS / "crazyflie2.yaml")
 
 
-def with_scenario(preset, events, **sim) -> nc.Preset:
+def with_scenario(preset, events, check_scenario=True, **sim) -> nc.Preset:
     data = preset.to_dict()
     data["scenario"] = events
     data["simulation"].update(sim)
-    return nc.preset_from_dict(data)
+    return nc.preset_from_dict(data, check_scenario=check_scenario)
 
 
 @pytest.fixture
@@ -237,9 +237,11 @@ def test_no_scenario_changes_nothing(cf, engines):
 
 def test_a_scenario_that_cannot_be_applied_is_refused_when_armed(cf, engines):
     eng = engines(cf)
-    bad = with_scenario(cf, [{"t": 1.0, "controller": {"outer_rate_hz": -5}}])
+    with pytest.raises(nc.PresetError, match=r"scenario\[0\]\.controller\.outer_rate_hz"):
+        with_scenario(cf, [{"t": 1.0, "controller": {"outer_rate_hz": -5}}])  # refused when validated ...
+    bad = with_scenario(cf, [{"t": 1.0, "controller": {"outer_rate_hz": -5}}], check_scenario=False)
     version = eng.config_version
-    with pytest.raises(nc.PresetError, match=r"event 1 of 1 \(t = 1 s"):
+    with pytest.raises(nc.PresetError, match=r"scenario\[0\]\.controller|event 1 of 1 \(t = 1 s"):
         eng.load_preset(bad)
     assert eng.config_version == version and eng.preset == cf and not eng.scenario_status().armed
 
