@@ -21,7 +21,7 @@ vehicle:
     - {x: -0.150000, y:  0.259808, c: -0.016, thrust_max: 8.0}   # arm 3, lower
 controller:
   lqr:
-    z: {Q: [1.0, 0.03, 3.0], R: 1.54e-05, integral: true}   # 2x the scaled value: less overshoot
+    z: {Q: [1.0, 0.03, 1.0], R: 1.54e-05, integral: true}   # 2x the scaled R, integral weight 1: 6 % overshoot
     rate:
       roll: {Q: [1.0, 1.0e4], R: 0.0434, integral: true}
       pitch: {Q: [1.0, 1.0e4], R: 0.0434, integral: true}

@@ -60,7 +60,7 @@ controller:
     # rate: [omega]) plus one entry for the error integral when integral is true; R scalar.
     x: {Q: [1.0, 0.3, 0.1], R: 1.0}
     y: {Q: [1.0, 0.3, 0.1], R: 1.0}
-    z: {Q: [1.0, 0.03, 3.0], R: 0.04, integral: true}
+    z: {Q: [1.0, 0.03, 1.0], R: 0.04, integral: true}   # integral weight 3 -> 1: 7.9 % -> 6 % overshoot
     yaw: {Q: [1.0, 1.0], R: 0.03, integral: true}
     rate:
       # R = 1 / (120 J_ii)^2: a proportional pole near 120 rad/s (eq. 4.11)

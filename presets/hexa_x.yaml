@@ -2,7 +2,7 @@
 #
 # Representative values for a 550 mm class hexa, not one specific airframe:
 #  - arm 0.275 m (550 mm motor-to-motor diameter),
-#  - 12-inch propellers giving up to 9 N each (about 1.9x hover thrust in total),
+#  - 12-inch propellers giving up to 9 N each (54 N in total, about 2.75x the 19.6 N hover thrust),
 #  - torque-to-thrust ratio 0.016 m, typical of such propellers,
 #  - inertia of six 60 g motors on the arms plus a 1.1 kg central body
 #    (6 x 0.06 x 0.275^2 / 2 ~ 0.0136 about x and y, plus the body),
@@ -33,11 +33,18 @@ controller:
   type: pid
   inner_rate_hz: 500
   outer_rate_hz: 100
+  pid:
+    position:
+      # m/s^2 per m (per m s for ki): the Crazyflie's z gains with ki 24 -> 16; with 2.7x hover
+      # thrust the integral winds up unsaturated and overshot 7.8 % (now 6.7 %)
+      z: {kp: 64.0, ki: 16.0, kd: 12.0}
   lqr:
     # x, y, yaw are kinematic channels (inputs are body rates) and keep the Crazyflie's
     # weights; z and the rate loops are scaled so the closed-loop poles stay where they are:
     # z R = 0.03 (0.032 kg / m)^2, rate R = 1 / (120 J_ii)^2.
-    z: {Q: [1.0, 0.03, 3.0], R: 3.07e-05, integral: true}   # 4x the scaled value: less overshoot
+    # z: 2x the scaled R and a third of the Crazyflie's integral weight: 6 % overshoot
+    # (Q [1, 0.03, 3] overshot 9.6 %: this vehicle's thrust reserve leaves the integral unchecked)
+    z: {Q: [1.0, 0.03, 1.0], R: 1.54e-05, integral: true}
     rate:
       roll: {Q: [1.0, 1.0e4], R: 0.03429, integral: true}
       pitch: {Q: [1.0, 1.0e4], R: 0.03429, integral: true}

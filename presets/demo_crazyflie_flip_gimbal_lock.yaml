@@ -1,0 +1,108 @@
+# DEMONSTRATION: a flick that pitches the Crazyflie through 90 deg: the Euler-angle
+# singularity ("gimbal lock", script sec. 2.3.2, discussion 2.6.3 e-f, 2.6.4 b).
+#
+# What the students should see: hovering at 10 m, at t = 2 s a torque kick about the body y
+# axis gives a pitch rate of 60 rad/s. The vehicle pitches nose-up through vertical
+# (pitch = +90 deg) within 0.03 s:
+#  - the (z, y', x'') Euler angles are not unique there (sec. 2.3.2): as the body passes
+#    vertical, pitch turns back below 90 deg and roll and yaw JUMP by 180 deg, although the
+#    vehicle turned smoothly: its rotation matrix (eq. 2.3.1) and its body rates stay
+#    continuous, and the Euler pitch rate flips from +42 to -42 rad/s while the body pitch
+#    rate stays +42 rad/s. The Euler-rate map T(psi)^-1 of eq. 2.13 is singular there; the
+#    simulation integrates a quaternion, so the motion stays physical.
+#  - What next: the controller works on Euler-angle errors (Fig. 4.3). Just past vertical
+#    it reads roll = yaw = 180 deg (errors of half a turn) instead of "pitched 1 deg too
+#    far", and answers with a full roll and yaw manoeuvre (both swing by over 90 deg, though
+#    the push had no roll or yaw in it): the heading really turns, by up to about 110 deg.
+#    It does recover: it loses about 3.7 m of height and is back within 5 cm and 2 deg of
+#    its hover point about 4.7 s after the kick.
+#    Measured and checked in tests/test_shipped_scenarios.py.
+# The ground is kept (z = 0 carries the vehicle); 10 m of height leaves room for the loss.
+# kick: torque 0.0996 N m for 0.01 s -> delta omega_y = 0.0996 x 0.01 / 1.66e-5 = 60 rad/s.
+#
+# The vehicle and controller are those of presets/crazyflie2.yaml (copied verbatim).
+# Sources of the numbers:
+#  [B] Bitcraze, Crazyflie 2.1 datasheet: 27 g take-off weight, 92 mm motor-to-motor
+#      diagonal, 7x16 mm coreless motors with 45 mm propellers, max. recommended
+#      payload 15 g.
+#  [F] J. Foerster, "System Identification of the Crazyflie 2.0 Nano Quadrocopter",
+#      BSc thesis, ETH Zurich, 2015: inertia tensor and torque-to-thrust ratio.
+name: "Demo: Crazyflie flip through pitch 90 deg (gimbal lock)"
+version: 1
+description: >
+  A torque kick at 2 s pitches the hovering Crazyflie through 90 deg: roll and yaw jump by
+  180 deg while the motion stays smooth; the Euler-angle controller recovers with a detour.
+vehicle:
+  # 27 g bare [B] plus about 5 g of markers and their mount, as flown in the lab.
+  mass: 0.032
+  gravity: 9.81
+  # Principal moments of [F] (16.57, 16.66, 29.26 x 1e-6 kg m^2), rounded.
+  inertia: [1.66e-5, 1.66e-5, 2.93e-5]
+  cog_offset: [0.0, 0.0]
+  # Body drag is negligible at lab speeds (script sec. 2.2).
+  body_drag: [0.0, 0.0, 0.0]
+  # The coreless motors spin up in a few tens of ms; 0 keeps the script's model
+  # (thrust follows the command at once, discussion 2.6.2 c).
+  motor_time_constant: 0.0
+  # Arms: 92 mm diagonal [B] -> 46 mm from the centre -> 32.5 mm along x and y.
+  # c: torque-to-thrust ratio 0.005964552 m [F], rounded; sign = spin direction.
+  # thrust_max: about 60 g of total thrust (27 g + 15 g payload at ~70 % throttle [B])
+  # -> 0.15 N per motor.
+  rotors:
+    - {x:  0.0325, y: -0.0325, c: -0.006, thrust_min: 0.0, thrust_max: 0.15, efficiency: 1.0}
+    - {x: -0.0325, y: -0.0325, c:  0.006, thrust_min: 0.0, thrust_max: 0.15, efficiency: 1.0}
+    - {x: -0.0325, y:  0.0325, c: -0.006, thrust_min: 0.0, thrust_max: 0.15, efficiency: 1.0}
+    - {x:  0.0325, y:  0.0325, c:  0.006, thrust_min: 0.0, thrust_max: 0.15, efficiency: 1.0}
+
+
+# Control (script sec. 4.3): cascaded, decoupled. PID gains are in acceleration units
+# (position: m/s^2 per m; attitude: rad/s per rad; rate: rad/s^2 per rad/s), so they read
+# the same on any vehicle. Tuned for 1 m steps in x, y, z and a 90 deg yaw step with
+# < 10 % overshoot and < 3 s 2 % settling (checked in tests/test_closed_loop.py).
+controller:
+  type: pid                  # pid | lqr
+  inner_rate_hz: 500         # gyro rate of the course's Crazyflie firmware (sec. 4.3.2)
+  outer_rate_hz: 100         # motion capture, sec. 4.3.2 mentions up to 200 Hz
+  model: {}                  # the controller's belief = the true vehicle; e.g. {mass: 0.030}
+  pid:
+    position:
+      x: {kp: 10.0, ki: 0.5, kd: 5.0}
+      y: {kp: 10.0, ki: 0.5, kd: 5.0}
+      z: {kp: 64.0, ki: 24.0, kd: 12.0}
+    attitude:
+      roll: {kp: 10.0, ki: 10.0}
+      pitch: {kp: 10.0, ki: 10.0}
+      yaw: {kp: 6.0, ki: 4.0}
+    rate:
+      roll: {kp: 80.0}
+      pitch: {kp: 80.0}
+      yaw: {kp: 60.0}
+  lqr:
+    # Q diagonal per channel state (x: [p_x, v_x, pitch], z: [p_z, v_z], yaw: [yaw],
+    # rate: [omega]) plus one entry for the error integral when integral is true; R scalar.
+    x: {Q: [1.0, 0.3, 0.1], R: 1.0}
+    y: {Q: [1.0, 0.3, 0.1], R: 1.0}
+    z: {Q: [1.0, 0.03, 3.0], R: 0.03, integral: true}
+    yaw: {Q: [1.0, 1.0], R: 0.03, integral: true}
+    rate:
+      # R = 1 / (120 J_ii)^2: a proportional pole near 120 rad/s (eq. 4.11)
+      roll: {Q: [1.0, 1.0e4], R: 2.5e5, integral: true}
+      pitch: {Q: [1.0, 1.0e4], R: 2.5e5, integral: true}
+      yaw: {Q: [1.0, 1.0e4], R: 8.1e4, integral: true}
+  limits: {max_tilt: 0.5, max_rate: 6.0, max_yaw_rate: 3.0}   # rad, rad/s
+
+
+reference:
+  x: {type: constant, value: 0.0}
+  y: {type: constant, value: 0.0}
+  z: {type: constant, value: 10.0}
+  yaw: {type: constant, value: 0.0}
+
+simulation:
+  dt: 0.001                  # s, RK4 plant step
+  duration: 10.0             # s
+  initial_state: {position: [0.0, 0.0, 10.0], yaw: 0.0}
+  start: hover
+
+scenario:
+  - {t: 2.0, kick: {torque: [0.0, 0.0996, 0.0], duration: 0.01}}   # N m, body frame

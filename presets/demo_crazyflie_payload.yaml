@@ -1,0 +1,101 @@
+# DEMONSTRATION: the Crazyflie picks up a 10 g payload in hover, and drops it again.
+#
+# What the students should see: at t = 3 s the true mass rises from 32 g to 42 g (a payload
+# hooked on; within the 15 g maximum payload of [B]). The controller's model still says
+# 32 g, so the feed-forward m g of eq. 4.9 / sec. 4.3.1 is 0.098 N short of the new weight:
+# the vehicle sinks by a few centimetres until the z integrator has supplied the missing
+# thrust (integral action, sec. 4.3; the PID z loop's ki), then hovers at 1 m again. At
+# t = 9 s the payload is released: the same story upwards.
+#  - Without integral action (set controller.pid.position.z.ki to 0) it would settle
+#    (m_true / m_model - 1) g / kp_z = (42/32 - 1) 9.81 / 64 = 4.8 cm low instead
+#    (see demo_crazyflie_mass_mismatch.yaml).
+#  - Measured: PID dips 4.9 cm and is back within 2 cm 2.5 s after the pick-up (5 mm at
+#    t = 9 s, the slow tail of ki); LQR (type: lqr) dips 1.3 cm and is within 2 mm after 1.5 s.
+#
+# The vehicle and controller are those of presets/crazyflie2.yaml (copied verbatim).
+# Sources of the numbers:
+#  [B] Bitcraze, Crazyflie 2.1 datasheet: 27 g take-off weight, 92 mm motor-to-motor
+#      diagonal, 7x16 mm coreless motors with 45 mm propellers, max. recommended
+#      payload 15 g.
+#  [F] J. Foerster, "System Identification of the Crazyflie 2.0 Nano Quadrocopter",
+#      BSc thesis, ETH Zurich, 2015: inertia tensor and torque-to-thrust ratio.
+name: "Demo: Crazyflie payload pick-up"
+version: 1
+description: >
+  A 10 g payload is picked up at 3 s and released at 9 s; integral action brings the
+  height back to 1 m each time.
+vehicle:
+  # 27 g bare [B] plus about 5 g of markers and their mount, as flown in the lab.
+  mass: 0.032
+  gravity: 9.81
+  # Principal moments of [F] (16.57, 16.66, 29.26 x 1e-6 kg m^2), rounded.
+  inertia: [1.66e-5, 1.66e-5, 2.93e-5]
+  cog_offset: [0.0, 0.0]
+  # Body drag is negligible at lab speeds (script sec. 2.2).
+  body_drag: [0.0, 0.0, 0.0]
+  # The coreless motors spin up in a few tens of ms; 0 keeps the script's model
+  # (thrust follows the command at once, discussion 2.6.2 c).
+  motor_time_constant: 0.0
+  # Arms: 92 mm diagonal [B] -> 46 mm from the centre -> 32.5 mm along x and y.
+  # c: torque-to-thrust ratio 0.005964552 m [F], rounded; sign = spin direction.
+  # thrust_max: about 60 g of total thrust (27 g + 15 g payload at ~70 % throttle [B])
+  # -> 0.15 N per motor.
+  rotors:
+    - {x:  0.0325, y: -0.0325, c: -0.006, thrust_min: 0.0, thrust_max: 0.15, efficiency: 1.0}
+    - {x: -0.0325, y: -0.0325, c:  0.006, thrust_min: 0.0, thrust_max: 0.15, efficiency: 1.0}
+    - {x: -0.0325, y:  0.0325, c: -0.006, thrust_min: 0.0, thrust_max: 0.15, efficiency: 1.0}
+    - {x:  0.0325, y:  0.0325, c:  0.006, thrust_min: 0.0, thrust_max: 0.15, efficiency: 1.0}
+
+
+# Control (script sec. 4.3): cascaded, decoupled. PID gains are in acceleration units
+# (position: m/s^2 per m; attitude: rad/s per rad; rate: rad/s^2 per rad/s), so they read
+# the same on any vehicle. Tuned for 1 m steps in x, y, z and a 90 deg yaw step with
+# < 10 % overshoot and < 3 s 2 % settling (checked in tests/test_closed_loop.py).
+controller:
+  type: pid                  # pid | lqr
+  inner_rate_hz: 500         # gyro rate of the course's Crazyflie firmware (sec. 4.3.2)
+  outer_rate_hz: 100         # motion capture, sec. 4.3.2 mentions up to 200 Hz
+  model: {}                  # the controller's belief = the true vehicle; e.g. {mass: 0.030}
+  pid:
+    position:
+      x: {kp: 10.0, ki: 0.5, kd: 5.0}
+      y: {kp: 10.0, ki: 0.5, kd: 5.0}
+      z: {kp: 64.0, ki: 24.0, kd: 12.0}
+    attitude:
+      roll: {kp: 10.0, ki: 10.0}
+      pitch: {kp: 10.0, ki: 10.0}
+      yaw: {kp: 6.0, ki: 4.0}
+    rate:
+      roll: {kp: 80.0}
+      pitch: {kp: 80.0}
+      yaw: {kp: 60.0}
+  lqr:
+    # Q diagonal per channel state (x: [p_x, v_x, pitch], z: [p_z, v_z], yaw: [yaw],
+    # rate: [omega]) plus one entry for the error integral when integral is true; R scalar.
+    x: {Q: [1.0, 0.3, 0.1], R: 1.0}
+    y: {Q: [1.0, 0.3, 0.1], R: 1.0}
+    z: {Q: [1.0, 0.03, 3.0], R: 0.03, integral: true}
+    yaw: {Q: [1.0, 1.0], R: 0.03, integral: true}
+    rate:
+      # R = 1 / (120 J_ii)^2: a proportional pole near 120 rad/s (eq. 4.11)
+      roll: {Q: [1.0, 1.0e4], R: 2.5e5, integral: true}
+      pitch: {Q: [1.0, 1.0e4], R: 2.5e5, integral: true}
+      yaw: {Q: [1.0, 1.0e4], R: 8.1e4, integral: true}
+  limits: {max_tilt: 0.5, max_rate: 6.0, max_yaw_rate: 3.0}   # rad, rad/s
+
+
+reference:
+  x: {type: constant, value: 0.0}
+  y: {type: constant, value: 0.0}
+  z: {type: constant, value: 1.0}
+  yaw: {type: constant, value: 0.0}
+
+simulation:
+  dt: 0.001                  # s, RK4 plant step
+  duration: 15.0             # s
+  initial_state: {position: [0.0, 0.0, 1.0], yaw: 0.0}
+  start: hover
+
+scenario:
+  - {t: 3.0, add_mass: 0.010}    # kg, true vehicle only: the controller still believes 32 g
+  - {t: 9.0, add_mass: -0.010}   # released
