@@ -33,7 +33,9 @@ from .kernels import closed_loop as kcl
 from .kernels import control as kc
 from .kernels import plant as kp
 from .linearisation import inner_model, outer_model
-from .simulation import setup_loop
+from .estimation import initial_estimator_memory, noise_free
+from .kernels import estimation as ke
+from .simulation import allocate_records, setup_loop
 
 OUTER_CHANNELS = {"x": [0, 3, 7], "y": [1, 4, 6], "z": [2, 5], "yaw": [8]}
 INNER_AXES = {"roll_rate": 0, "pitch_rate": 1, "yaw_rate": 2}
@@ -144,45 +146,62 @@ def _live(Jm):
 
 # --------------------------------------------------------------- full loop
 def _full_loop(setup, hover_ref):
+    """Eigenvalues of the hyper-period map; with estimation on, its state includes the
+    estimators' memory (noise, biases and dropouts off; rates, latency and gains kept),
+    so a motion-capture latency that destabilises the loop shows here too."""
     c = setup.ctrl
     n = setup.motor0.size
-    L = c.n_inner * c.n_outer // math.gcd(c.n_inner, c.n_outer)
+    est = noise_free(setup.est)
+    periods = [c.n_inner, c.n_outer]
+    if not setup.estimation.ideal:
+        periods += [int(est[ke.E_N_GYRO]), int(est[ke.E_N_ACC]), int(est[ke.E_N_MOCAP])]
+    L = 1
+    for p in periods:
+        L = L * p // math.gcd(L, p)
     sig = np.zeros((4, 4))
     sig[:, 1] = hover_ref  # constant reference at the hover point
     wp = np.zeros((0, 5))
     ground = setup.ground.copy()
     ground[kcl.G_ENABLED] = 0.0
     ground[kcl.G_BOUND] = 1e12
-    rec = (np.zeros(1), np.zeros((1, 12)), np.zeros((1, 4)), np.zeros((1, n)), np.zeros((1, n)), np.zeros((1, 7)))
+    rec = allocate_records(1, n)
     n_mem = kc.N_MEM
+    # the estimators' states: everything in emem but the covariance (a constant at its steady
+    # state), the bias random walk (off) and the delay-line rows beyond the latency (unused)
+    if setup.estimation.ideal:
+        e_idx = np.zeros(0, dtype=int)
+    else:
+        e_idx = np.r_[ke.M_GYRO : ke.M_GYRO + 3, ke.M_ACC : ke.M_P, ke.M_EST : ke.M_RING + 6 * int(est[ke.E_LATENCY])]
+    args = (*setup.kernel_args()[:-4], sig, wp, ground, est)
 
     def unpack(z):
         x = np.empty(kp.N_X)
         kp.internal_from_state(z[:12], x)
-        return x, z[12 : 12 + n].copy(), z[12 + n : 12 + 2 * n].copy(), z[12 + 2 * n :].copy()
+        emem = emem0.copy()
+        emem[e_idx] = z[12 + 2 * n + n_mem :]
+        return x, z[12 : 12 + n].copy(), z[12 + n : 12 + 2 * n].copy(), z[12 + 2 * n : 12 + 2 * n + n_mem].copy(), emem
 
     def f(z):
-        x, motor, cmd, mem = unpack(z)
+        x, motor, cmd, mem, emem = unpack(z)
         status = np.zeros(3)
-        kcl.closed_loop(
-            x, motor, cmd, mem, 0, L, setup.dt, *setup.plant,
-            c.cs, c.pid, c.lqr, c.Jc, c.alloc, c.n_inner, c.n_outer, c.h_inner, c.h_outer,
-            sig, wp, ground, 1 << 60, *rec, status,
-        )  # fmt: skip
+        kcl.closed_loop(x, motor, cmd, mem, emem, 0, L, setup.dt, *args, 1 << 60, *rec, status)
         s = np.empty(12)
         kp.state_from_internal(x, s)
-        return np.concatenate([s, motor, cmd, mem])
+        return np.concatenate([s, motor, cmd, mem, emem[e_idx]])
 
     # operating point: hover at the reference with the controller's feed-forward
     s0 = np.zeros(12)
     s0[0:3] = hover_ref[:3]
     s0[8] = hover_ref[3]
-    z0 = np.concatenate([s0, setup.motor0, setup.cmd0, setup.mem0])
+    x_op = np.empty(kp.N_X)
+    kp.internal_from_state(s0, x_op)
+    emem0 = initial_estimator_memory(est, x_op, setup.motor0, setup.plant[0], setup.plant[3])
+    z0 = np.concatenate([s0, setup.motor0, setup.cmd0, setup.mem0, emem0[e_idx]])
     # settle held values (commands, memory) at the operating point for one period
     z0 = f(z0)
     z0[:12] = s0
     weight = float(setup.plant[0][kp.B_MASS] * setup.plant[0][kp.B_GRAVITY])
-    scale = np.concatenate([np.full(12, 1e-6), np.full(2 * n, 1e-6 * weight), np.full(n_mem, 1e-6)])
+    scale = np.concatenate([np.full(12, 1e-6), np.full(2 * n, 1e-6 * weight), np.full(n_mem + e_idx.size, 1e-6)])
     Jm = _jacobian(f, z0, scale)
     live = _live(Jm)
     mu = np.linalg.eigvals(Jm[np.ix_(live, live)])

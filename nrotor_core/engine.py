@@ -35,7 +35,15 @@ INTERFACE CONTRACT (issue 4); the dashboard (app/) and tests rely on it.
 Snapshot fields: t, state (12,), quaternion (4,), body_rates (3,), reference (4,),
 commands (N,), thrusts (N,) produced, saturated (N,) bool, internals (7,)
 (omega_ref, f_total, tau), integrators (9,), config_version, status, crash (str or None),
-speed, rtf.
+speed, rtf, estimate (12,) (the state the controllers' estimators made of the sensors,
+equal to state with ideal estimation; issue 7).
+
+Estimation (issue 7): ``submit({"estimation": {...}})`` changes sensors and estimators
+live like any other field. The estimators' memory (``emem``) is carried across changes
+(:meth:`nrotor_core.simulation.LoopSetup.carry_estimation`): switching estimation on
+from all-ideal, or changing an estimator's type, starts it converged on the current TRUE
+state; noise, gains, rates keep the running estimate; a new latency refills the delay
+line with the last delivered sample. ``reset`` re-initialises it with the state.
 
 Implementation notes
 --------------------
@@ -164,8 +172,8 @@ History
 -------
 :meth:`Engine.history` returns a dict of arrays, one row per recorded step,
 oldest first: ``t`` (K,), ``state`` (K, 12), ``reference`` (K, 4),
-``commands`` (K, N), ``thrusts`` (K, N), ``saturated`` (K, N) bool and
-``internals`` (K, 7), with the meaning of the :class:`Snapshot` fields of the
+``commands`` (K, N), ``thrusts`` (K, N), ``saturated`` (K, N) bool,
+``internals`` (K, 7) and ``estimate`` (K, 12), with the meaning of the :class:`Snapshot` fields of the
 same name (``simulation.SimulationResult`` uses the plural names for the same
 columns).
 """
@@ -191,6 +199,7 @@ from .changes import add_mass_change, apply_change, deep_merge, rotor_efficiency
 from .errors import PresetError
 from .kernels import closed_loop as kcl
 from .kernels import control as kc
+from .kernels import estimation as ke
 from .kernels import plant as kp
 from .kernels.reference import reference_at
 from .presets import Preset, preset_from_dict
@@ -276,6 +285,8 @@ class Snapshot:
         Message of the exception that stopped the simulation (status ``"error"``).
     wall : float
         ``time.perf_counter()`` when it was published.
+    estimate : (12,)
+        The estimated 12-state the controllers use (equal to ``state`` when ideal).
     """
 
     t: float
@@ -296,6 +307,7 @@ class Snapshot:
     k: int = 0
     error: str | None = None
     wall: float = 0.0
+    estimate: np.ndarray | None = None
 
     @property
     def position(self) -> np.ndarray:
@@ -441,7 +453,7 @@ class _Kick:
 
 
 # ------------------------------------------------------------------- history
-_HISTORY_FIELDS = ("t", "state", "reference", "commands", "thrusts", "internals", "saturated")
+_HISTORY_FIELDS = ("t", "state", "reference", "commands", "thrusts", "internals", "estimate", "saturated")
 
 
 class _Ring:
@@ -458,6 +470,7 @@ class _Ring:
             "commands": np.zeros((cap, n_rotors)),
             "thrusts": np.zeros((cap, n_rotors)),
             "internals": np.zeros((cap, kcl.N_AUX)),
+            "estimate": np.zeros((cap, 12)),
             "saturated": np.zeros((cap, n_rotors), dtype=bool),
         }
         self.count = 0  # rows ever written; published after the rows
@@ -465,13 +478,13 @@ class _Ring:
     def write(self, rec, rows: int, lo, hi):
         if rows <= 0:
             return
-        t, st, ref, cmd, thr, aux = rec
+        t, st, ref, cmd, thr, aux, est = rec
         c = cmd[:rows]
         sat = (c < lo - _SAT_TOL) | (c > hi + _SAT_TOL)
         cap = self.cap
         i0 = self.count % cap
         first = min(rows, cap - i0)
-        for name, src in zip(_HISTORY_FIELDS, (t, st, ref, cmd, thr, aux, sat)):
+        for name, src in zip(_HISTORY_FIELDS, (t, st, ref, cmd, thr, aux, est, sat)):
             a = self.arrays[name]
             a[i0 : i0 + first] = src[:first]
             if first < rows:
@@ -1025,6 +1038,7 @@ class Engine:
             return active.version
         if active.ctrl_type != old.ctrl_type:  # pid <-> lqr: their integrators mean different things
             reset_controller_memory(self._mem)
+        active.setup.carry_estimation(self._emem, old.setup, self._x, self._motor)
         if active.dt != old.dt:
             self._k = round(self._k * old.dt / active.dt)
             self._realign()
@@ -1114,11 +1128,8 @@ class Engine:
     def _load_state(self, active: _Active):
         """The configuration's initial state; new history (the run lock holder, or __init__)."""
         s = active.setup
-        self._x = s.x0.copy()
-        self._motor = s.motor0.copy()
-        self._cmd = s.cmd0.copy()
-        self._mem = s.mem0.copy()
-        self._backup = (self._x.copy(), self._motor.copy(), self._cmd.copy(), self._mem.copy())
+        self._x, self._motor, self._cmd, self._mem, self._emem = s.initial()
+        self._backup = (self._x.copy(), self._motor.copy(), self._cmd.copy(), self._mem.copy(), self._emem.copy())
         self._k = 0
         self._kicks = []
         self._rtf_window.clear()
@@ -1133,6 +1144,7 @@ class Engine:
             buf = (
                 np.zeros(size), np.zeros((size, 12)), np.zeros((size, 4)),
                 np.zeros((size, a.n_rotors)), np.zeros((size, a.n_rotors)), np.zeros((size, kcl.N_AUX)),
+                np.zeros((size, 12)),
             )  # fmt: skip
             self._rec_buf = buf
         return buf
@@ -1158,11 +1170,12 @@ class Engine:
         a = self._active
         dt = a.dt
         k0 = self._k
-        bx, bm, bc, bmem = self._backup
+        bx, bm, bc, bmem, bemem = self._backup
         bx[:] = self._x
         bm[:] = self._motor
         bc[:] = self._cmd
         bmem[:] = self._mem
+        bemem[:] = self._emem
         self._in_chunk = True
         if self._kicks:
             self._apply_kicks(a, k0 * dt, (k0 + n) * dt)
@@ -1174,18 +1187,16 @@ class Engine:
         st = self._crash_status
         st[:] = 0.0
         rec = self._records(a, n)
-        s, c = a.setup, a.setup.ctrl
         rows = kcl.closed_loop(
-            self._x, self._motor, self._cmd, self._mem, k0, n, dt, *s.plant,
-            c.cs, c.pid, c.lqr, c.Jc, c.alloc, c.n_inner, c.n_outer, c.h_inner, c.h_outer,
-            s.ref[0], s.ref[1], s.ground, a.record_every, *rec, st,
+            self._x, self._motor, self._cmd, self._mem, self._emem, k0, n, dt, *a.setup.kernel_args(),
+            a.record_every, *rec, st,
         )  # fmt: skip
         code = int(st[0])
         done = n
         if code != kcl.CRASH_NONE:
             done = max(1, round(st[1] / dt) - k0)
             if code == kcl.CRASH_NONFINITE:  # show the last finite state, drop the non-finite row
-                self._x[:], self._motor[:], self._cmd[:], self._mem[:] = bx, bm, bc, bmem
+                self._x[:], self._motor[:], self._cmd[:], self._mem[:], self._emem[:] = bx, bm, bc, bmem, bemem
                 rows -= 1
                 self._k = k0
             else:
@@ -1247,14 +1258,15 @@ class Engine:
         sat = (cmd < a.lo - _SAT_TOL) | (cmd > a.hi + _SAT_TOL)
         arrays = (state, x[6:10].copy(), x[10:13].copy(), ref, cmd, thrusts, sat,
                   self._mem[kc.M_OMEGA_REF : kc.M_OMEGA_REF + kcl.N_AUX].copy(), self._mem[kc.M_INT : kc.M_INT + 9].copy())  # fmt: skip
-        for arr in arrays:
+        estimate = state.copy() if a.setup.estimation.ideal else self._emem[ke.M_EST : ke.M_EST + 12].copy()
+        for arr in (*arrays, estimate):
             arr.flags.writeable = False
         status = self.status
         self._snap = Snapshot(
             t, *arrays, config_version=a.version, status=status,
             crash=self._crash.reason if self._crash else None, speed=self._speed,
             rtf=self._rtf if status == "running" else 0.0, k=self._k, error=self._error,
-            wall=time.perf_counter() if now is None else now,
+            wall=time.perf_counter() if now is None else now, estimate=estimate,
         )  # fmt: skip
 
     def _fail(self, exc: BaseException) -> None:
@@ -1264,8 +1276,8 @@ class Engine:
             tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
             log.error("nrotor engine %r: the simulation stopped on an exception\n%s", self.name, tb)
             if self._in_chunk:  # back to the last step boundary
-                bx, bm, bc, bmem = self._backup
-                self._x[:], self._motor[:], self._cmd[:], self._mem[:] = bx, bm, bc, bmem
+                bx, bm, bc, bmem, bemem = self._backup
+                self._x[:], self._motor[:], self._cmd[:], self._mem[:], self._emem[:] = bx, bm, bc, bmem, bemem
                 self._in_chunk = False
             self._halt = "error"
             self._mode = "paused"

@@ -33,6 +33,7 @@ import yaml
 
 from .control.config import ControllerConfig, controller_from_dict, controller_vehicle
 from .errors import NRotorError, PresetError
+from .estimation import EstimationConfig, estimation_from_dict
 from .references import Reference, reference_from_dict
 from .scenario import Event, scenario_from_dict
 from .simulation import SimulationConfig, simulation_from_dict
@@ -43,7 +44,8 @@ FORMAT_VERSION = 1
 #: Largest preset file accepted [bytes].
 MAX_PRESET_BYTES = 1 << 20
 
-TOP_LEVEL_KEYS = ("name", "version", "description", "vehicle", "controller", "reference", "simulation", "scenario")
+TOP_LEVEL_KEYS = ("name", "version", "description", "vehicle", "controller", "reference", "simulation", "estimation",
+                  "scenario")  # fmt: skip
 VEHICLE_KEYS = ("mass", "gravity", "inertia", "cog_offset", "body_drag", "motor_time_constant", "rotors")
 VEHICLE_REQUIRED = ("mass", "inertia", "rotors")
 ROTOR_KEYS = ("x", "y", "c", "thrust_min", "thrust_max", "efficiency")
@@ -75,6 +77,7 @@ class Preset:
     reference: Reference = field(default_factory=Reference)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
     scenario: tuple[Event, ...] = ()
+    estimation: EstimationConfig = field(default_factory=EstimationConfig)
 
     @property
     def vehicle_for_controller(self) -> Vehicle:
@@ -94,6 +97,7 @@ class Preset:
         out["controller"] = self.controller.to_dict()
         out["reference"] = self.reference.to_dict()
         out["simulation"] = self.simulation.to_dict()
+        out["estimation"] = self.estimation.to_dict()
         if self.scenario:
             out["scenario"] = [e.to_dict() for e in self.scenario]
         return out
@@ -312,9 +316,11 @@ def _preset_from_dict(data, source):
     controller = controller_from_dict(data.get("controller"))
     reference = reference_from_dict(data.get("reference"))
     simulation = simulation_from_dict(data.get("simulation"))
+    estimation = estimation_from_dict(data.get("estimation"))
     scenario = scenario_from_dict(data.get("scenario"), n_rotors=vehicle.n_rotors)
     preset = Preset(name=name, vehicle=vehicle, description=description, version=version, source=source,
-                    controller=controller, reference=reference, simulation=simulation, scenario=scenario)  # fmt: skip
+                    controller=controller, reference=reference, simulation=simulation, scenario=scenario,
+                    estimation=estimation)  # fmt: skip
     check_flyable(preset)
     return preset
 

@@ -16,6 +16,7 @@ from .control.config import controller_vehicle
 from .control.pack import ControllerArrays, controller_arrays, initial_memory
 from .dynamics import STATE_NAMES
 from .errors import PresetError
+from .estimation import carry_estimator_memory, estimation_arrays, initial_estimator_memory, rms_errors
 from .kernels import closed_loop as kcl
 from .kernels import control as kc
 from .kernels import plant as kp
@@ -194,6 +195,9 @@ class SimulationResult:
     crash : Crash or None
     events : tuple of (time, description)
         Scenario events applied during the run.
+    estimates : (K, 12)
+        The 12-state the controllers' estimators made of the sensors
+        (:mod:`nrotor_core.estimation`); equal to ``states`` with ideal estimation.
     """
 
     t: np.ndarray
@@ -206,12 +210,18 @@ class SimulationResult:
     crash: Crash | None = None
     preset_name: str = ""
     events: tuple = ()
+    estimates: np.ndarray | None = None
 
     def metrics(self) -> dict:
         """Step-response metrics per channel (see :mod:`nrotor_core.metrics`)."""
         from .metrics import step_metrics
 
         return step_metrics(self)
+
+    def estimation_metrics(self) -> dict:
+        """RMS estimation error per state group (norm of the group's error vector):
+        ``position`` [m], ``velocity`` [m/s], ``attitude`` [rad, wrapped], ``euler_rates`` [rad/s]."""
+        return rms_errors(self.states, self.states if self.estimates is None else self.estimates)
 
     def to_csv(self, path) -> None:
         """Write the run as CSV: t, the 12-state, ref_x..ref_yaw, f1..fN (produced thrusts).
@@ -226,7 +236,13 @@ class SimulationResult:
 
 @dataclass
 class LoopSetup:
-    """Packed inputs of the closed-loop kernel for one preset (also used by the engine)."""
+    """Packed inputs of the closed-loop kernel for one preset (also used by the engine).
+
+    The kernel is called as ``closed_loop(x, motor, cmd, mem, emem, k0, n, dt,
+    *setup.kernel_args(), record_every, *records, status)`` with the mutable
+    arrays from :meth:`initial` (or carried on from an earlier call) and
+    ``records`` from :func:`allocate_records`.
+    """
 
     plant: tuple
     ctrl: ControllerArrays
@@ -238,18 +254,42 @@ class LoopSetup:
     cmd0: np.ndarray
     mem0: np.ndarray
     vehicle_c: object = field(repr=False, default=None)
+    est: np.ndarray = None
+    emem0: np.ndarray = None
+    estimation: object = None
+
+    def kernel_args(self) -> tuple:
+        """The constant arguments of the kernel, after ``dt`` and before ``record_every``."""
+        c = self.ctrl
+        return (*self.plant, c.cs, c.pid, c.lqr, c.Jc, c.alloc, c.n_inner, c.n_outer, c.h_inner, c.h_outer,
+                self.ref[0], self.ref[1], self.ground, self.est)  # fmt: skip
+
+    def initial(self) -> tuple:
+        """Fresh copies of the kernel's mutable state ``(x, motor, cmd, mem, emem)`` at t = 0."""
+        return self.x0.copy(), self.motor0.copy(), self.cmd0.copy(), self.mem0.copy(), self.emem0.copy()
+
+    def fresh_estimator_memory(self, x: np.ndarray, motor: np.ndarray) -> np.ndarray:
+        """The estimators' memory converged at the internal state ``x`` (see :mod:`.estimation`)."""
+        return initial_estimator_memory(self.est, x, motor, self.plant[0], self.plant[3])
+
+    def carry_estimation(self, emem: np.ndarray, previous: "LoopSetup", x: np.ndarray, motor: np.ndarray) -> None:
+        """Adapt ``emem`` in place when this setup replaces ``previous`` during a flight."""
+        if previous.estimation != self.estimation:
+            carry_estimator_memory(emem, previous.estimation, self.estimation, self.fresh_estimator_memory(x, motor))
 
 
 def ground_array(sim: SimulationConfig) -> np.ndarray:
     return np.array([1.0 if sim.ground else 0.0, sim.touchdown_speed, sim.touchdown_tilt, sim.bounds])
 
 
-def setup_loop(preset, *, vehicle=None, controller=None, reference=None, simulation=None) -> LoopSetup:
+def setup_loop(preset, *, vehicle=None, controller=None, reference=None, simulation=None,
+               estimation=None) -> LoopSetup:  # fmt: skip
     """Validate and pack everything the kernel needs; each part may be overridden."""
     vehicle = vehicle or preset.vehicle
     controller = controller or preset.controller
     reference = reference or preset.reference
     sim = simulation or preset.simulation
+    estimation = estimation or preset.estimation
     vehicle_c = controller_vehicle(vehicle, controller)
     ctrl = controller_arrays(controller, vehicle_c, sim.dt)
     plant = vehicle.plant_arrays()
@@ -273,7 +313,10 @@ def setup_loop(preset, *, vehicle=None, controller=None, reference=None, simulat
     motor0 = np.clip(cmd0, plant[3][:, kp.R_FMIN], plant[3][:, kp.R_FMAX])
     if sim.start == "ground":
         motor0[:] = 0.0
-    return LoopSetup(plant, ctrl, ref, ground_array(sim), sim.dt, x0, motor0, cmd0, mem0, vehicle_c)
+    est = estimation_arrays(estimation, sim.dt, vehicle_c.gravity)
+    emem0 = initial_estimator_memory(est, x0, motor0, plant[0], plant[3])
+    return LoopSetup(plant, ctrl, ref, ground_array(sim), sim.dt, x0, motor0, cmd0, mem0, vehicle_c,
+                     est, emem0, estimation)  # fmt: skip
 
 
 def crash_from_status(status, sim: SimulationConfig) -> Crash | None:
@@ -296,8 +339,8 @@ def simulate(preset, duration: float | None = None, **overrides) -> SimulationRe
     preset : Preset
     duration : float, optional
     **overrides
-        ``vehicle=``, ``controller=``, ``reference=`` or ``simulation=`` to
-        replace that part of the preset for this run.
+        ``vehicle=``, ``controller=``, ``reference=``, ``simulation=`` or
+        ``estimation=`` to replace that part of the preset for this run.
 
     Returns
     -------
@@ -316,19 +359,17 @@ def simulate(preset, duration: float | None = None, **overrides) -> SimulationRe
     setup = setup_loop(current)
     n_steps = int(round(sim.duration / sim.dt))
     every = sim.record_every
-    rec = _allocate_records(n_steps // every + 2, setup.motor0.size)
+    rec = allocate_records(n_steps // every + 2, setup.motor0.size)
     status = np.zeros(3)
-    x, motor, cmd, mem = setup.x0.copy(), setup.motor0.copy(), setup.cmd0.copy(), setup.mem0.copy()
+    x, motor, cmd, mem, emem = setup.initial()
     events = [e for e in current.scenario if e.t <= sim.duration]
     log = []
     k, rows = 0, 0
     for event in events + [None]:
         k_end = n_steps + 1 if event is None else min(int(round(event.t / sim.dt)), n_steps + 1)
-        c = setup.ctrl
         rows += kcl.closed_loop(
-            x, motor, cmd, mem, k, k_end - k, sim.dt, *setup.plant,
-            c.cs, c.pid, c.lqr, c.Jc, c.alloc, c.n_inner, c.n_outer, c.h_inner, c.h_outer,
-            setup.ref[0], setup.ref[1], setup.ground, every, *(a[rows:] for a in rec), status,
+            x, motor, cmd, mem, emem, k, k_end - k, sim.dt, *setup.kernel_args(), every,
+            *(a[rows:] for a in rec), status,
         )  # fmt: skip
         k = k_end
         if status[0] != kcl.CRASH_NONE or event is None:
@@ -341,7 +382,8 @@ def simulate(preset, duration: float | None = None, **overrides) -> SimulationRe
             continue
         previous_type = current.controller.type
         current = apply_event(current, event)
-        setup = setup_loop(current)
+        previous_setup, setup = setup, setup_loop(current)
+        setup.carry_estimation(emem, previous_setup, x, motor)
         if current.controller.type != previous_type:
             reset_controller_memory(mem)
     result = _result(rec, rows, status, sim, setup.plant[3], preset.name)
@@ -354,17 +396,22 @@ def reset_controller_memory(mem: np.ndarray) -> None:
     mem[kc.M_DER : kc.M_DER + 9] = 0.0
 
 
-def _allocate_records(n_rec, n):
+def allocate_records(n_rec, n):
+    """The kernel's record arrays for ``n_rec`` rows and ``n`` rotors:
+    ``(t, state, reference, commands, thrusts, internals, estimate)``."""
     return (
         np.zeros(n_rec), np.zeros((n_rec, 12)), np.zeros((n_rec, 4)),
-        np.zeros((n_rec, n)), np.zeros((n_rec, n)), np.zeros((n_rec, kcl.N_AUX)),
+        np.zeros((n_rec, n)), np.zeros((n_rec, n)), np.zeros((n_rec, kcl.N_AUX)), np.zeros((n_rec, 12)),
     )  # fmt: skip
 
 
+_allocate_records = allocate_records  # the old private name (benchmarks)
+
+
 def _result(rec, rows, status, sim, rotors, name) -> SimulationResult:
-    t, st, ref, cmd, thr, aux = (a[:rows].copy() for a in rec)
+    t, st, ref, cmd, thr, aux, est = (a[:rows].copy() for a in rec)
     sat = (cmd < rotors[:, kp.R_FMIN] - 1e-12) | (cmd > rotors[:, kp.R_FMAX] + 1e-12)
-    return SimulationResult(t, st, ref, cmd, thr, aux, sat, crash_from_status(status, sim), name)
+    return SimulationResult(t, st, ref, cmd, thr, aux, sat, crash_from_status(status, sim), name, estimates=est)
 
 
 def simulate_batch(presets, duration: float | None = None) -> list[SimulationResult]:
@@ -390,12 +437,13 @@ def simulate_batch(presets, duration: float | None = None) -> list[SimulationRes
     W = max(su.ref[1].shape[0] for su in setups)
     # pad every waypoint table to W rows; NaN times are ignored by the kernel
     wps = [np.vstack([su.ref[1], np.full((W - su.ref[1].shape[0], 5), np.nan)]) for su in setups]
-    rec = [np.zeros((B,) + a.shape) for a in _allocate_records(n_rec, n)]
+    rec = [np.zeros((B,) + a.shape) for a in allocate_records(n_rec, n)]
     status = np.zeros((B, 3))
     rows = np.zeros(B, dtype=np.int64)
     kcl.closed_loop_batch(
         stack([su.x0 for su in setups]), stack([su.motor0 for su in setups]),
-        stack([su.cmd0 for su in setups]), stack([su.mem0 for su in setups]), n_steps + 1, dt,
+        stack([su.cmd0 for su in setups]), stack([su.mem0 for su in setups]),
+        stack([su.emem0 for su in setups]), n_steps + 1, dt,
         *(stack([su.plant[i] for su in setups]) for i in range(4)),
         stack([su.ctrl.cs for su in setups]), stack([su.ctrl.pid for su in setups]),
         stack([su.ctrl.lqr for su in setups]), stack([su.ctrl.Jc for su in setups]),
@@ -403,7 +451,7 @@ def simulate_batch(presets, duration: float | None = None) -> list[SimulationRes
         np.array([su.ctrl.n_inner for su in setups]), np.array([su.ctrl.n_outer for su in setups]),
         np.array([su.ctrl.h_inner for su in setups]), np.array([su.ctrl.h_outer for su in setups]),
         stack([su.ref[0] for su in setups]), stack(wps), stack([su.ground for su in setups]),
-        every, *rec, status, rows,
+        stack([su.est for su in setups]), every, *rec, status, rows,
     )  # fmt: skip
     out = []
     for b, (p, s, su) in enumerate(zip(presets, sims, setups)):

@@ -368,8 +368,8 @@ def test_non_finite_divergence_keeps_a_finite_state(cf, engines, monkeypatch):
     eng.step(300)
     good = eng.snapshot()
 
-    def diverging(x, motor, cmd, mem, k0, n, dt, *rest):
-        rec_t, rec_state, status = rest[-7], rest[-6], rest[-1]
+    def diverging(x, motor, cmd, mem, emem, k0, n, dt, *rest):
+        rec_t, rec_state, status = rest[-8], rest[-7], rest[-1]
         x[:] = np.nan  # the first step of this chunk diverged
         rec_t[0], rec_state[0] = (k0 + 1) * dt, np.nan
         status[:] = (engine_mod.kcl.CRASH_NONFINITE, (k0 + 1) * dt, 0.0)

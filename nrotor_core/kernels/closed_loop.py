@@ -24,6 +24,7 @@ from numba import njit, prange
 from numba.extending import intrinsic
 
 from . import control as kc
+from . import estimation as ke
 from .plant import INLINE, JIT, N_X, quaternion_to_euler, rk4_step, state_from_internal
 from .reference import reference_at
 
@@ -98,25 +99,29 @@ def ground_contact(x, ground, status, t):
 
 @njit(**JIT)
 def closed_loop(
-    x, motor, cmd, mem, k0, n_steps, dt,
+    x, motor, cmd, mem, emem, k0, n_steps, dt,
     body, J, J_inv, rotors,
     cs, pid, lqr, Jc, alloc, n_inner, n_outer, h_inner, h_outer,
-    ref_signals, ref_waypoints, ground,
-    record_every, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux, status,
+    ref_signals, ref_waypoints, ground, est,
+    record_every, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux, rec_est, status,
 ):  # fmt: skip
     """Advance the closed loop ``n_steps`` steps from global step ``k0``.
 
-    ``x`` (13,), ``motor`` (N,), ``cmd`` (N,) and ``mem`` (N_MEM,) are updated
-    in place. A row is recorded at every step ``k`` with ``k % record_every
-    == 0`` (after the controller's update, before the plant step) and after a
-    crash. Returns the number of rows written; ``status`` (3,) gets
-    ``[crash code, time, value]`` (code 0: none).
+    ``x`` (13,), ``motor`` (N,), ``cmd`` (N,), ``mem`` (N_MEM,) and the
+    estimators' memory ``emem`` (N_EMEM,) are updated in place. The
+    controllers read the ideal :func:`measure` while ``est[E_ON] == 0``,
+    else the sensors and estimators of :func:`.estimation.estimate`. A row
+    is recorded at every step ``k`` with ``k % record_every == 0`` (after the
+    controller's update, before the plant step) and after a crash; ``rec_est``
+    gets the estimated 12-state (the true one when ideal). Returns the number
+    of rows written; ``status`` (3,) gets ``[crash code, time, value]`` (code
+    0: none).
     """
-    x, motor, cmd, mem = _borrow(x), _borrow(motor), _borrow(cmd), _borrow(mem)
+    x, motor, cmd, mem, emem = _borrow(x), _borrow(motor), _borrow(cmd), _borrow(mem), _borrow(emem)
     body, J, J_inv, rotors = _borrow(body), _borrow(J), _borrow(J_inv), _borrow(rotors)
     cs, pid, lqr, Jc, alloc = _borrow(cs), _borrow(pid), _borrow(lqr), _borrow(Jc), _borrow(alloc)
-    ref_signals, ref_waypoints, ground = _borrow(ref_signals), _borrow(ref_waypoints), _borrow(ground)
-    rec_t, rec_state, rec_ref = _borrow(rec_t), _borrow(rec_state), _borrow(rec_ref)
+    ref_signals, ref_waypoints, ground, est = _borrow(ref_signals), _borrow(ref_waypoints), _borrow(ground), _borrow(est)
+    rec_t, rec_state, rec_ref, rec_est = _borrow(rec_t), _borrow(rec_state), _borrow(rec_ref), _borrow(rec_est)
     rec_cmd, rec_thrust, rec_aux, status = _borrow(rec_cmd), _borrow(rec_thrust), _borrow(rec_aux), _borrow(status)
     n = rotors.shape[0]
     work = np.empty((5, N_X))
@@ -126,10 +131,14 @@ def closed_loop(
     meas = np.empty(kc.N_MEAS)
     ref = np.empty(4)
     rows = 0
+    ideal = est[ke.E_ON] == 0.0
     for j in range(n_steps):
         k = k0 + j
         t = k * dt
-        measure(x, state, meas)
+        if ideal:
+            measure(x, state, meas)
+        else:
+            ke.estimate(k, x, motor, body, rotors, est, emem, state, meas)
         reference_at(ref_signals, ref_waypoints, t, ref)
         if k % n_outer == 0:
             kc.outer_update(meas, ref, cs, pid, lqr, mem, h_outer)
@@ -137,24 +146,30 @@ def closed_loop(
             kc.inner_update(meas, cs, pid, lqr, Jc, mem, h_inner)
             kc.allocate(mem[kc.M_F_TOTAL], mem[kc.M_TAU], mem[kc.M_TAU + 1], mem[kc.M_TAU + 2], alloc, scratch, cmd)
         if k % record_every == 0 and rows < rec_t.shape[0]:
-            _record(rows, t, state, ref, cmd, motor, rotors, mem, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux)
+            _record(rows, t, state, meas, ref, cmd, motor, rotors, mem,
+                    rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux, rec_est)  # fmt: skip
             rows += 1
         rk4_step(x, motor, cmd, dt, body, J, J_inv, rotors, work, target)
         if not ground_contact(x, ground, status, t + dt):
             if rows < rec_t.shape[0]:
-                measure(x, state, meas)
-                _record(rows, t + dt, state, ref, cmd, motor, rotors, mem,
-                        rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux)  # fmt: skip
+                if ideal:
+                    measure(x, state, meas)
+                else:  # the true state at the crash, the estimate last made
+                    state_from_internal(x, state)
+                _record(rows, t + dt, state, meas, ref, cmd, motor, rotors, mem,
+                        rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux, rec_est)  # fmt: skip
                 rows += 1
             return rows
     return rows
 
 
 @njit(**INLINE)
-def _record(row, t, state, ref, cmd, motor, rotors, mem, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux):
+def _record(row, t, state, meas, ref, cmd, motor, rotors, mem,
+            rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux, rec_est):  # fmt: skip
     rec_t[row] = t
     for j in range(12):  # element loops: slice copies cost views and reference counting per step
         rec_state[row, j] = state[j]
+        rec_est[row, j] = meas[j]
     for j in range(4):
         rec_ref[row, j] = ref[j]
     for i in range(rotors.shape[0]):
@@ -166,18 +181,19 @@ def _record(row, t, state, ref, cmd, motor, rotors, mem, rec_t, rec_state, rec_r
 
 @njit(**dict(JIT, parallel=True))
 def closed_loop_batch(
-    x, motor, cmd, mem, n_steps, dt,
+    x, motor, cmd, mem, emem, n_steps, dt,
     body, J, J_inv, rotors,
     cs, pid, lqr, Jc, alloc, n_inner, n_outer, h_inner, h_outer,
-    ref_signals, ref_waypoints, ground,
-    record_every, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux, status, rows,
+    ref_signals, ref_waypoints, ground, est,
+    record_every, rec_t, rec_state, rec_ref, rec_cmd, rec_thrust, rec_aux, rec_est, status, rows,
 ):  # fmt: skip
     """:func:`closed_loop` over B parameter sets at once (``prange``); every array gains a leading axis B."""
     for b in prange(x.shape[0]):
         rows[b] = closed_loop(
-            x[b], motor[b], cmd[b], mem[b], 0, n_steps, dt,
+            x[b], motor[b], cmd[b], mem[b], emem[b], 0, n_steps, dt,
             body[b], J[b], J_inv[b], rotors[b],
             cs[b], pid[b], lqr[b], Jc[b], alloc[b], n_inner[b], n_outer[b], h_inner[b], h_outer[b],
-            ref_signals[b], ref_waypoints[b], ground[b],
-            record_every, rec_t[b], rec_state[b], rec_ref[b], rec_cmd[b], rec_thrust[b], rec_aux[b], status[b],
+            ref_signals[b], ref_waypoints[b], ground[b], est[b],
+            record_every, rec_t[b], rec_state[b], rec_ref[b], rec_cmd[b], rec_thrust[b], rec_aux[b], rec_est[b],
+            status[b],
         )  # fmt: skip
