@@ -177,6 +177,10 @@ def cmd_simulate(args):
         "crash": None if crash is None else {"time": crash.time, "reason": crash.reason},
         "metrics": result.metrics(),
         "events": [{"time": t, "event": text} for t, text in result.events],
+        "estimation": {
+            "rms": result.estimation_metrics(),
+            "estimators": {"attitude": p.estimation.attitude.estimator, "position": p.estimation.position.estimator},
+        },
     }
     rows = []
     for ch, m in payload["metrics"].items():
@@ -187,6 +191,11 @@ def cmd_simulate(args):
         + (f" -- CRASH at t = {crash.time:.3f} s: {crash.reason}" if crash else ""),
         _table(["channel", "rise [s]", "overshoot [%]", "settling 2% [s]", "steady err", "rms err"], rows),
     ]
+    if not p.estimation.ideal:
+        e = payload["estimation"]["rms"]
+        text.append(f"estimation ({p.estimation.attitude.estimator} attitude, {p.estimation.position.estimator} "
+                    f"position), RMS error: position {e['position']:.3g} m, velocity {e['velocity']:.3g} m/s, "
+                    f"attitude {e['attitude']:.3g} rad, Euler rates {e['euler_rates']:.3g} rad/s")  # fmt: skip
     text += [f"t = {t:.3f} s: {what}" for t, what in result.events]
     if args.out:
         text.append(f"wrote {args.out}")

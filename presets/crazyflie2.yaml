@@ -81,3 +81,43 @@ simulation:
   duration: 10.0             # s
   initial_state: {position: [0.0, 0.0, 1.0], yaw: 0.0}
   start: hover               # hover | ground
+
+# Sensors and estimators (issue 7, script sec. 4.3.2; format in presets/README.md). Both
+# estimators are ideal here, so the controllers see the true state and the sensors are
+# unused: set them to complementary / kalman, or load crazyflie2_estimation.yaml.
+# Sources of the numbers:
+#  [BMI] Bosch Sensortec, BMI088 datasheet (the Crazyflie 2.1's IMU): gyroscope noise
+#        density 0.014 deg/s/sqrt(Hz), zero-rate offset +-1 deg/s; accelerometer noise
+#        density 175 ug/sqrt(Hz), zero-g offset +-20 mg.
+#  [CF]  Bitcraze firmware: the IMU is read at 1 kHz and the gyro offset is calibrated
+#        while the vehicle sits still at start-up.
+#  [MC]  Vicon / OptiTrack marketing figures and lab experience: sub-millimetre position
+#        noise, 100-200 Hz, a few ms of latency plus the radio link to the vehicle.
+# A per-sample std is the noise density times sqrt(rate) (the task's convention; with the
+# sensor's bandwidth at rate/2 it would be 1/sqrt(2) of this).
+estimation:
+  seed: 0
+  sensors:
+    gyro:
+      rate_hz: 1000            # [CF]
+      noise: 0.0077            # rad/s: 0.014 deg/s/sqrt(Hz) [BMI] * sqrt(1000 Hz) = 0.44 deg/s
+      bias: [0.002, -0.0015, 0.001]   # rad/s: ~0.1 deg/s left after the start-up calibration
+                               # [CF] of the +-1 deg/s offset [BMI] (assumed)
+      bias_walk: 1.0e-4        # rad/s/sqrt(s): typical consumer MEMS bias instability (assumed;
+                               # the BMI088 datasheet gives none)
+    accelerometer:
+      rate_hz: 1000            # [CF]
+      noise: 0.054             # m/s^2: 175 ug/sqrt(Hz) [BMI] * 9.81 * sqrt(1000 Hz)
+      bias: [0.02, -0.02, 0.03]   # m/s^2: ~2-3 mg after calibration of the +-20 mg offset (assumed)
+    mocap:
+      rate_hz: 100             # [MC]; the outer loop runs at this rate too
+      position_noise: 0.0003   # m, sub-millimetre [MC]
+      attitude_noise: 0.005    # rad per Euler angle: 0.3 mm over the ~4 cm marker base
+      latency: 1               # samples = 10 ms: camera processing plus the radio link [MC]
+      dropout: 0.01            # a sample in a hundred lost (occluded markers, radio), assumed
+  attitude: {estimator: ideal, source: mocap, crossover_hz: 1.0}
+  # source mocap: without body drag the accelerometer senses only the thrust along body z,
+  # so its "gravity direction" says level whatever the tilt; try source: accelerometer to see it.
+  position: {estimator: ideal, process_noise: 0.054, measurement_noise: 0.0003, use_accelerometer: true}
+  # process_noise = the accelerometer's noise, measurement_noise = the mocap's: the filter's
+  # model matches the sensors (biases aside).

@@ -39,12 +39,16 @@ Sensor models (true state at the start of step ``k``, sampled when ``k % n == 0`
 
 Estimators:
 
-* complementary filter (attitude), at the gyro rate: ``psi <- psi + h
-  (T^-1(psi) omega_gyro + k (psi_meas - psi))`` with ``k = 2 pi f_c`` (eq.
-  2.13 for the Euler rates); roll and pitch are corrected towards the
-  accelerometer's gravity direction or the motion-capture attitude, yaw
-  towards the motion-capture yaw. A constant gyro bias ``b`` leaves the
-  steady-state error ``b / k``.
+* complementary filter (attitude), at the gyro rate: predict ``psi^- = psi
+  + h T^-1(psi) omega_gyro`` (eq. 2.13), correct ``psi = psi^- + h k
+  (psi_meas - psi^-)`` with ``k = 2 pi f_c``; roll and pitch are corrected
+  towards the accelerometer's gravity direction (``atan2(f_y, f_z)``,
+  ``atan2(-f_x, |f_yz|)``) or the motion-capture attitude (the latest
+  delivered sample, held), yaw towards the motion-capture yaw. First order
+  with crossover ``f_c``: a constant gyro bias ``b`` leaves the steady-state
+  error ``b / k`` (``(1 - h k) b / k`` in discrete time). Without body drag
+  the accelerometer senses only thrust along body z, so its tilt reads
+  level during manoeuvres: a real limitation that the ``source`` choice shows.
 * Kalman filter (position), one ``[p, v]`` filter per inertial axis:
   prediction at the accelerometer rate with the accelerometer rotated to the
   inertial frame by the attitude estimate, gravity removed (or a
@@ -253,9 +257,13 @@ def estimate(k, x, motor, body, rotors, est, emem, state, meas):
             else:
                 roll_m, pitch_m = emem[M_MOCAP + 3], emem[M_MOCAP + 4]
             yaw_m = emem[M_MOCAP + 5]
-            emem[M_ATT] = _wrap(roll + h * (dr + gain * _wrap(roll_m - roll)))
-            emem[M_ATT + 1] = _wrap(pitch + h * (dp + gain * _wrap(pitch_m - pitch)))
-            emem[M_ATT + 2] = _wrap(yaw + h * (dy + gain * _wrap(yaw_m - yaw)))
+            # predict with the gyro, then correct the prediction towards the measurement
+            roll += h * dr
+            pitch += h * dp
+            yaw += h * dy
+            emem[M_ATT] = _wrap(roll + h * gain * _wrap(roll_m - roll))
+            emem[M_ATT + 1] = _wrap(pitch + h * gain * _wrap(pitch_m - pitch))
+            emem[M_ATT + 2] = _wrap(yaw + h * gain * _wrap(yaw_m - yaw))
         roll, pitch = emem[M_ATT], emem[M_ATT + 1]
         meas[6], meas[7], meas[8] = roll, pitch, emem[M_ATT + 2]
         meas[9], meas[10], meas[11] = euler_rates(roll, pitch, emem[M_GYRO], emem[M_GYRO + 1], emem[M_GYRO + 2])
