@@ -231,6 +231,18 @@ MALFORMED = [
          "vehicle.cog_offset", [], [2]),
     case("body_drag-two-values", "  body_drag: [0.0, 0.0, 0.0]", "  body_drag: [0.0, 0.0]",
          "vehicle.body_drag", [], [3]),
+    # -- estimation (issue 7)
+    case("estimation-latency-too-long", "version: 1\n", "version: 1\nestimation:\n  sensors:\n    mocap: {latency: 80}\n",
+         "estimation.sensors.mocap.latency", ["integer"], [80, 0, 50], anchor="    mocap:"),
+    case("estimation-dropout-one", "version: 1\n", "version: 1\nestimation:\n  sensors:\n    mocap:\n      dropout: 1.0\n",
+         "estimation.sensors.mocap.dropout", [], [1, 0], anchor="      dropout"),
+    case("estimation-gyro-rate-negative", "version: 1\n",
+         "version: 1\nestimation:\n  sensors:\n    gyro:\n      rate_hz: -100\n",
+         "estimation.sensors.gyro.rate_hz", [], [-100, 1, 10000], anchor="      rate_hz"),
+    case("estimation-estimator-typo", "version: 1\n", "version: 1\nestimation:\n  position:\n    estimator: kalmann\n",
+         "estimation.position.estimator", ["kalman", "ideal"], anchor="    estimator"),
+    case("estimation-crossover-typo", "version: 1\n", "version: 1\nestimation:\n  attitude:\n    crossover: 1.0\n",
+         "estimation.attitude.crossover", ["did you mean 'crossover_hz'"], anchor="    crossover"),
 ]  # fmt: skip
 
 
@@ -534,6 +546,7 @@ def assert_round_trip(preset: nc.Preset) -> None:
     assert back.description == preset.description
     np.testing.assert_array_equal(back.vehicle.inertia, preset.vehicle.inertia)
     assert back.vehicle.rotors == preset.vehicle.rotors
+    assert back.estimation == preset.estimation
 
 
 def octo_vehicle() -> nc.Vehicle:
@@ -628,10 +641,32 @@ def hoverable_vehicles(draw):
 
 
 @st.composite
+def estimations(draw):
+    """Random valid ``estimation:`` sections (issue 7)."""
+    from nrotor_core import estimation as ne
+
+    vec = lambda lim: st.lists(finite(lim.low, lim.high), min_size=3, max_size=3).map(tuple)  # noqa: E731
+    rate = finite(1.0, 10000.0)
+    gyro = ne.GyroConfig(draw(rate), draw(finite(0, 10)), draw(vec(ne.LIMITS["gyro.bias"])), draw(finite(0, 1)))
+    acc = ne.AccelerometerConfig(draw(rate), draw(finite(0, 100)), draw(vec(ne.LIMITS["accelerometer.bias"])))
+    mocap = ne.MocapConfig(draw(rate), draw(finite(0, 1)), draw(finite(0, 1)), draw(st.integers(0, 50)),
+                           draw(finite(0, 1, exclude_max=True)))  # fmt: skip
+    top = gyro.rate_hz / (2 * math.pi)
+    att = ne.AttitudeEstimatorConfig(draw(st.sampled_from(ne.ATTITUDE_ESTIMATORS)),
+                                     draw(st.sampled_from(ne.ATTITUDE_SOURCES)),
+                                     draw(finite(0, min(100.0, top), exclude_min=True, exclude_max=True)))  # fmt: skip
+    pos = ne.PositionEstimatorConfig(draw(st.sampled_from(ne.POSITION_ESTIMATORS)),
+                                     draw(finite(0, 1000, exclude_min=True)), draw(finite(0, 10, exclude_min=True)),
+                                     draw(st.booleans()))  # fmt: skip
+    return ne.EstimationConfig(draw(st.integers(0, ne.MAX_SEED)), gyro, acc, mocap, att, pos)
+
+
+@st.composite
 def presets(draw):
     name = draw(st.text(min_size=1, max_size=40).filter(lambda s: s.strip()))
     description = draw(st.text(max_size=80))
-    return nc.Preset(name=name, vehicle=draw(hoverable_vehicles()), description=description)
+    return nc.Preset(name=name, vehicle=draw(hoverable_vehicles()), description=description,
+                     estimation=draw(estimations()))  # fmt: skip
 
 
 @settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
