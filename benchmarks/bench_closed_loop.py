@@ -69,23 +69,39 @@ def configure(preset, kind):
     return preset.replace(controller=dataclasses.replace(preset.controller, type=kind, inner_rate_hz=INNER_HZ))
 
 
+ESTIMATION_PRESET = ROOT / "presets" / "crazyflie2_estimation.yaml"
+
+
 def kernel_args(su):
     """The kernel arguments after ``dt`` and before ``record_every`` of a :class:`LoopSetup`."""
-    c = su.ctrl
-    return (*su.plant, c.cs, c.pid, c.lqr, c.Jc, c.alloc, c.n_inner, c.n_outer, c.h_inner, c.h_outer,
-            su.ref[0], su.ref[1], su.ground)  # fmt: skip
+    return su.kernel_args()
+
+
+def numpy_loop(ncl_loop):
+    """The NumPy loop (ideal estimation only) behind the kernel's signature: it takes no ``emem``
+    nor ``est`` and records no estimate, which for ideal estimation is the true state."""
+
+    def loop(x, motor, cmd, mem, emem, k0, n, dt, *rest):
+        args, record_every, recs, rec_est, status = rest[:16], rest[17], rest[18:24], rest[24], rest[25]
+        if rest[16][0] != 0.0:
+            raise ValueError("the NumPy closed loop has ideal estimation only")
+        rows = ncl_loop(x, motor, cmd, mem, k0, n, dt, *args, record_every, *recs, status)
+        rec_est[:rows] = recs[1][:rows]
+        return rows
+
+    return loop
 
 
 def run_chunks(np, sim, loop, su, chunks, record_every=1):
     """Run ``loop`` (kernel or NumPy) over consecutive chunks from the setup's initial state."""
     n = su.motor0.size
     rec = sim._allocate_records(sum(chunks) // record_every + 2, n)
-    x, motor, cmd, mem = su.x0.copy(), su.motor0.copy(), su.cmd0.copy(), su.mem0.copy()
+    x, motor, cmd, mem, emem = su.initial()
     status = np.zeros(3)
     k = rows = 0
     args = kernel_args(su)
     for m in chunks:
-        rows += loop(x, motor, cmd, mem, k, m, su.dt, *args, record_every, *(a[rows:] for a in rec), status)
+        rows += loop(x, motor, cmd, mem, emem, k, m, su.dt, *args, record_every, *(a[rows:] for a in rec), status)
         k += m
         if status[0] != 0:
             break
@@ -129,12 +145,12 @@ def agreement(np, nc, sim, kcl, ncl):
         "   allocation updates with: roll/pitch scaled, yaw scaled, collective clamped; resting steps"
     )
     worst, ok = 0.0, True
-    names = ("t", "states", "refs", "cmds", "thrusts", "aux", "x", "motor", "cmd", "mem")
+    names = ("t", "states", "refs", "cmds", "thrusts", "aux", "estimates", "x", "motor", "cmd", "mem")
     for kind in CONTROLLERS:
         for name, preset in agreement_cases(nc, Reference, Signal, base):
             su = sim.setup_loop(configure(preset, kind))
             a = run_chunks(np, sim, kcl.closed_loop, su, AGREE_CHUNKS)
-            b = run_chunks(np, sim, ncl.closed_loop, su, AGREE_CHUNKS)
+            b = run_chunks(np, sim, numpy_loop(ncl.closed_loop), su, AGREE_CHUNKS)
             same = a["rows"] == b["rows"] and np.array_equal(a["status"], b["status"])
             errs = {}
             if same:
@@ -178,13 +194,13 @@ def make_runner(np, sim, loop, su, n_steps, chunk, record_every=1):
     args = kernel_args(su)
 
     def run():
-        x, motor, cmd, mem = su.x0.copy(), su.motor0.copy(), su.cmd0.copy(), su.mem0.copy()
+        x, motor, cmd, mem, emem = su.initial()
         status = np.zeros(3)
         k = 0
         t = time.perf_counter()
         while k < n_steps:
             m = min(chunk, n_steps - k)
-            loop(x, motor, cmd, mem, k, m, su.dt, *args, record_every, *rec, status)
+            loop(x, motor, cmd, mem, emem, k, m, su.dt, *args, record_every, *rec, status)
             k += m
         rate = n_steps / (time.perf_counter() - t)
         if status[0] != 0 or not np.all(np.isfinite(x)):
@@ -210,7 +226,13 @@ def bench_throughput(np, nc, sim, kcl, ncl, bp, numba_steps, numba_reps, numpy_s
         su = sim.setup_loop(configure(base, kind))
         make_runner(np, sim, kcl.closed_loop, su, 1000, 1000)()  # compile / load from cache
         runners[f"numba {kind}"] = (make_runner(np, sim, kcl.closed_loop, su, numba_steps, CHUNK), numba_reps)
-        runners[f"numpy {kind}"] = (make_runner(np, sim, ncl.closed_loop, su, numpy_steps, numpy_steps), numpy_reps)
+        runners[f"numpy {kind}"] = (make_runner(np, sim, numpy_loop(ncl.closed_loop), su, numpy_steps, numpy_steps),
+                                    numpy_reps)  # fmt: skip
+        # sensors and both estimators on (crazyflie2_estimation.yaml's estimation section)
+        su_e = sim.setup_loop(configure(base, kind), estimation=nc.load_preset(str(ESTIMATION_PRESET)).estimation)
+        make_runner(np, sim, kcl.closed_loop, su_e, 1000, 1000)()
+        runners[f"numba {kind}, estimation"] = (make_runner(np, sim, kcl.closed_loop, su_e, numba_steps, CHUNK),
+                                                numba_reps)  # fmt: skip
         # for reference: the kernel without recording (record_every larger than the flight)
         runners[f"numba {kind}, no rows"] = (
             make_runner(np, sim, kcl.closed_loop, su, numba_steps, CHUNK, record_every=10**9), max(2, numba_reps // 2)
@@ -223,6 +245,7 @@ def bench_throughput(np, nc, sim, kcl, ncl, bp, numba_steps, numba_reps, numpy_s
         "numba {}": "numba kernels.closed_loop.closed_loop, {}",
         "numpy {}": "numpy benchmarks/numpy_closed_loop.py, {}",
         "numba {}, no rows": "numba closed_loop, {}, nothing recorded",
+        "numba {}, estimation": "numba closed_loop, {}, sensors + estimators",
     }
     for kind in CONTROLLERS:
         for key, label in labels.items():
@@ -237,6 +260,14 @@ def bench_throughput(np, nc, sim, kcl, ncl, bp, numba_steps, numba_reps, numpy_s
             f"numpy {1e6 / max(npy):.1f} us (best)"
         )
         results[kind] = (nb, npy)
+    for kind in CONTROLLERS:
+        nb, ne = rates[f"numba {kind}"], rates[f"numba {kind}, estimation"]
+        ratio = max(nb) / max(ne)
+        print(
+            f"{kind.upper()} with sensors + complementary + Kalman: {1e9 / max(ne):.0f} ns/step, "
+            f"{ratio:.2f}x the ideal-state step time (best; median {statistics.median(nb) / statistics.median(ne):.2f}x)   "
+            f"target <= 3x   {'PASS' if ratio <= 3.0 else 'MISS'}"
+        )
     print()
     return results
 

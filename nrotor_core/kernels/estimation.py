@@ -130,6 +130,16 @@ def gauss(seed, k, channel):
 
 
 @njit(**INLINE)
+def gauss_pair(seed, k, channel):
+    """Two independent standard normal numbers from one Box-Muller draw (channels ``channel``
+    and ``channel + 1`` of :func:`gauss`'s numbering; the first equals ``gauss(seed, k, channel)``)."""
+    u1 = uniform(seed, k, 2 * channel)
+    u2 = uniform(seed, k, 2 * channel + 1)
+    rad = math.sqrt(-2.0 * math.log(u1))
+    return rad * math.cos(_TWO_PI * u2), rad * math.sin(_TWO_PI * u2)
+
+
+@njit(**INLINE)
 def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -201,13 +211,20 @@ def estimate(k, x, motor, body, rotors, est, emem, state, meas):
     if gyro_new:
         walk = est[E_GYRO_WALK]
         noise = est[E_GYRO_NOISE]
+        if walk > 0.0:  # one Box-Muller pair gives two draws (channels c and c + 1)
+            n0, n1 = gauss_pair(seed, k, CH_WALK)
+            n2, _ = gauss_pair(seed, k, CH_WALK + 2)
+            emem[M_WALK] += walk * n0
+            emem[M_WALK + 1] += walk * n1
+            emem[M_WALK + 2] += walk * n2
         for i in range(3):
-            if walk > 0.0:
-                emem[M_WALK + i] += walk * gauss(seed, k, CH_WALK + i)
-            w = x[10 + i] + est[E_GYRO_BIAS + i] + emem[M_WALK + i]
-            if noise > 0.0:
-                w += noise * gauss(seed, k, CH_GYRO + i)
-            emem[M_GYRO + i] = w
+            emem[M_GYRO + i] = x[10 + i] + est[E_GYRO_BIAS + i] + emem[M_WALK + i]
+        if noise > 0.0:
+            n0, n1 = gauss_pair(seed, k, CH_GYRO)
+            n2, _ = gauss_pair(seed, k, CH_GYRO + 2)
+            emem[M_GYRO] += noise * n0
+            emem[M_GYRO + 1] += noise * n1
+            emem[M_GYRO + 2] += noise * n2
     # ------------------------------------------------------------ accelerometer
     n_a = int(est[E_N_ACC])
     acc_new = k % n_a == 0
@@ -218,8 +235,11 @@ def estimate(k, x, motor, body, rotors, est, emem, state, meas):
         emem[M_ACC + 1] = fy + est[E_ACC_BIAS + 1]
         emem[M_ACC + 2] = fz + est[E_ACC_BIAS + 2]
         if noise > 0.0:
-            for i in range(3):
-                emem[M_ACC + i] += noise * gauss(seed, k, CH_ACC + i)
+            n0, n1 = gauss_pair(seed, k, CH_ACC)
+            n2, _ = gauss_pair(seed, k, CH_ACC + 2)
+            emem[M_ACC] += noise * n0
+            emem[M_ACC + 1] += noise * n1
+            emem[M_ACC + 2] += noise * n2
     # ----------------------------------------------------------- motion capture
     n_m = int(est[E_N_MOCAP])
     mocap_new = False
