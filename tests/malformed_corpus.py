@@ -241,6 +241,18 @@ MORE_FIELDS = [
          anchor="vehicle:"),
     case("layout-rank-deficient-roll", ROTORS_BLOCK, ROTORS_BLOCK.replace("y: -0.1", "y: 0.0").replace("y: 0.1", "y: 0.0"),
          "vehicle", ["rank 3", "tau_x"], anchor="vehicle:"),
+    # -- estimation (issue 7)
+    case("estimation-latency-too-long", "version: 1\n", "version: 1\nestimation:\n  sensors:\n    mocap: {latency: 80}\n",
+         "estimation.sensors.mocap.latency", ["integer"], [80, 0, 50], anchor="    mocap:"),
+    case("estimation-dropout-one", "version: 1\n", "version: 1\nestimation:\n  sensors:\n    mocap:\n      dropout: 1.0\n",
+         "estimation.sensors.mocap.dropout", [], [1, 0], anchor="      dropout"),
+    case("estimation-gyro-rate-negative", "version: 1\n",
+         "version: 1\nestimation:\n  sensors:\n    gyro:\n      rate_hz: -100\n",
+         "estimation.sensors.gyro.rate_hz", [], [-100, 1, 10000], anchor="      rate_hz"),
+    case("estimation-estimator-typo", "version: 1\n", "version: 1\nestimation:\n  position:\n    estimator: kalmann\n",
+         "estimation.position.estimator", ["kalman", "ideal"], anchor="    estimator"),
+    case("estimation-crossover-typo", "version: 1\n", "version: 1\nestimation:\n  attitude:\n    crossover: 1.0\n",
+         "estimation.attitude.crossover", ["did you mean 'crossover_hz'"], anchor="    crossover"),
     case("layout-single-rotor", ROTORS_BLOCK, ROTORS_BLOCK[: ROTORS_BLOCK.index("    - {")], "vehicle",
          ["hover"], [4.905, 4], anchor="vehicle:"),
 ]  # fmt: skip

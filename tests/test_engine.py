@@ -263,7 +263,7 @@ def test_history_is_decimated_and_bounded(cf, engines):
     assert 1.0 <= h["t"][-1] - h["t"][0] < 1.2
     last = eng.history(seconds=0.5)
     assert last["t"][0] == pytest.approx(2.49) and last["t"][-1] == h["t"][-1]
-    assert set(h) == {"t", "state", "reference", "commands", "thrusts", "internals", "saturated"}
+    assert set(h) == {"t", "state", "reference", "commands", "thrusts", "internals", "saturated", "estimate"}
 
 
 # ------------------------------------------------------------------- events
@@ -368,8 +368,8 @@ def test_non_finite_divergence_keeps_a_finite_state(cf, engines, monkeypatch):
     eng.step(300)
     good = eng.snapshot()
 
-    def diverging(x, motor, cmd, mem, k0, n, dt, *rest):
-        rec_t, rec_state, status = rest[-7], rest[-6], rest[-1]
+    def diverging(x, motor, cmd, mem, emem, k0, n, dt, *rest):
+        rec_t, rec_state, status = rest[-8], rest[-7], rest[-1]
         x[:] = np.nan  # the first step of this chunk diverged
         rec_t[0], rec_state[0] = (k0 + 1) * dt, np.nan
         status[:] = (engine_mod.kcl.CRASH_NONFINITE, (k0 + 1) * dt, 0.0)

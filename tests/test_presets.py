@@ -344,6 +344,7 @@ def assert_round_trip(preset: nc.Preset) -> None:
     assert back.description == preset.description
     np.testing.assert_array_equal(back.vehicle.inertia, preset.vehicle.inertia)
     assert back.vehicle.rotors == preset.vehicle.rotors
+    assert back.estimation == preset.estimation
 
 
 def octo_vehicle() -> nc.Vehicle:
@@ -441,10 +442,32 @@ def hoverable_vehicles(draw):
 
 
 @st.composite
+def estimations(draw):
+    """Random valid ``estimation:`` sections (issue 7)."""
+    from nrotor_core import estimation as ne
+
+    vec = lambda lim: st.lists(finite(lim.low, lim.high), min_size=3, max_size=3).map(tuple)  # noqa: E731
+    rate = finite(1.0, 10000.0)
+    gyro = ne.GyroConfig(draw(rate), draw(finite(0, 10)), draw(vec(ne.LIMITS["gyro.bias"])), draw(finite(0, 1)))
+    acc = ne.AccelerometerConfig(draw(rate), draw(finite(0, 100)), draw(vec(ne.LIMITS["accelerometer.bias"])))
+    mocap = ne.MocapConfig(draw(rate), draw(finite(0, 1)), draw(finite(0, 1)), draw(st.integers(0, 50)),
+                           draw(finite(0, 1, exclude_max=True)))  # fmt: skip
+    top = gyro.rate_hz / (2 * math.pi)
+    att = ne.AttitudeEstimatorConfig(draw(st.sampled_from(ne.ATTITUDE_ESTIMATORS)),
+                                     draw(st.sampled_from(ne.ATTITUDE_SOURCES)),
+                                     draw(finite(0, min(100.0, top), exclude_min=True, exclude_max=True)))  # fmt: skip
+    pos = ne.PositionEstimatorConfig(draw(st.sampled_from(ne.POSITION_ESTIMATORS)),
+                                     draw(finite(0, 1000, exclude_min=True)), draw(finite(0, 10, exclude_min=True)),
+                                     draw(st.booleans()))  # fmt: skip
+    return ne.EstimationConfig(draw(st.integers(0, ne.MAX_SEED)), gyro, acc, mocap, att, pos)
+
+
+@st.composite
 def presets(draw):
     name = draw(st.text(min_size=1, max_size=40).filter(lambda s: s.strip()))
     description = draw(st.text(max_size=80))
-    return nc.Preset(name=name, vehicle=draw(hoverable_vehicles()), description=description)
+    return nc.Preset(name=name, vehicle=draw(hoverable_vehicles()), description=description,
+                     estimation=draw(estimations()))  # fmt: skip
 
 
 @settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
