@@ -10,6 +10,7 @@ Each event is a mapping with a time ``t`` [s] and exactly one action::
       - {t: 12.0, controller: {outer_rate_hz: 20}}            # any controller field
       - {t: 13.0, vehicle: {cog_offset: [0.005, 0.0]}}        # true vehicle; the controller keeps its belief
       - {t: 14.0, reference: {x: {type: constant, value: 0.5}}}
+      - {t: 14.5, estimation: {sensors: {mocap: {latency: 5}}}}     # any estimation field
       - {t: 15.0, kick: {force: [0.05, 0, 0], torque: [0, 0, 0], duration: 0.05}}
 
 Changes of the true vehicle leave the controller's belief as it was (see
@@ -28,7 +29,8 @@ import numpy as np
 from .errors import PresetError
 from .validation import Limit, check_number, check_vector, reject_unknown
 
-ACTIONS = ("rotor_efficiency", "fail_rotor", "repair_rotor", "add_mass", "controller", "vehicle", "reference", "kick")
+ACTIONS = ("rotor_efficiency", "fail_rotor", "repair_rotor", "add_mass", "controller", "vehicle", "reference",
+           "estimation", "kick")
 MAX_EVENTS = 1000
 _TIME = Limit(0.0, 1.0e6, "s")
 

@@ -337,3 +337,14 @@ def test_simulate_json_reports_estimation(tmp_path):
     assert e["estimators"] == {"attitude": "complementary", "position": "kalman"}
     assert set(e["rms"]) == {"position", "velocity", "attitude", "euler_rates"}
     assert 0 < e["rms"]["position"] < 0.01
+
+
+def test_a_scenario_event_raising_the_latency_destabilises_a_flying_loop(cf_est):
+    """``estimation`` is a scenario action: the loop flies on 10 ms of latency until an event at
+    3 s raises it to 150 ms (unstable, see the test above); the crash comes only after it."""
+    data = cf_est.replace(reference=HOVER).to_dict()
+    data["scenario"] = [{"t": 3.0, "estimation": {"sensors": {"mocap": {"latency": 15}}}}]
+    r = nc.simulate(nc.preset_from_dict(data), 12.0)
+    assert [text for _, text in r.events] and r.events[0][0] == pytest.approx(3.0)
+    assert r.crash is not None and r.crash.time > 3.0
+    assert np.abs(r.states[r.t < 3.0, 0:3] - r.references[r.t < 3.0, 0:3]).max() < 0.02
