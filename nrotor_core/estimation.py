@@ -14,7 +14,7 @@ see the true state, exactly as without the section)::
         gyro:          {rate_hz: 1000, noise: 0.0, bias: [0, 0, 0], bias_walk: 0.0}
         accelerometer: {rate_hz: 1000, noise: 0.0, bias: [0, 0, 0]}
         mocap:         {rate_hz: 100, position_noise: 0.0, attitude_noise: 0.0, latency: 0, dropout: 0.0}
-      attitude: {estimator: ideal, source: accelerometer, crossover_hz: 1.0}
+      attitude: {estimator: ideal, source: mocap, crossover_hz: 1.0}
       position: {estimator: ideal, process_noise: 0.5, measurement_noise: 0.001, use_accelerometer: true}
 
 When an estimator is not ``ideal``, the inner loop runs on the gyro reading
@@ -120,7 +120,7 @@ class AttitudeEstimatorConfig:
     ``crossover_hz``: the filter's crossover frequency ``f_c`` (gain ``k = 2 pi f_c``)."""
 
     estimator: str = "ideal"
-    source: str = "accelerometer"
+    source: str = "mocap"
     crossover_hz: float = 1.0
 
     def to_dict(self) -> dict:
