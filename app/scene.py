@@ -6,6 +6,10 @@ The body frame ``/vehicle`` sits at the centre of gravity (sec. 2.1); its childr
 (body, arms, rotor discs, thrust arrows, axes, labels) follow it. The reference marker,
 the trail and the ground grid live in the inertial frame (z up).
 
+The ghost ``/ghost`` (translucent body, arms and rotor discs, no arrows) is posed from the
+estimate the controllers fly on (``Snapshot.estimate``, issue 7); it is shown only while
+an estimator is on (:meth:`VehicleScene.show_ghost`).
+
 No physics here: colours, arrow lengths and poses are read off the snapshot and the
 engine's current vehicle.
 """
@@ -16,6 +20,8 @@ import logging
 import math
 
 import numpy as np
+
+from nrotor_core.kernels.plant import euler_to_quaternion
 
 log = logging.getLogger("nrotor-lab")
 
@@ -29,6 +35,8 @@ THRUST_OK = (60, 190, 90)
 THRUST_SATURATED = (230, 30, 30)
 REFERENCE_COLOUR = (250, 200, 0)
 TRAIL_COLOUR = (120, 60, 200)
+GHOST_COLOUR = (0, 180, 200)
+GHOST_OPACITY = 0.35
 #: ground grid size in cells (a cell is about the vehicle's diameter)
 GRID_CELLS = 60
 
@@ -58,6 +66,18 @@ def _box_mesh():
 
 def _yaw_quat(angle: float):
     return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
+
+
+def estimate_pose(estimate) -> tuple[np.ndarray, np.ndarray]:
+    """``(position, wxyz)`` of an estimated 12-state ``[p, v, roll/pitch/yaw, Euler rates]``.
+
+    The quaternion is the plant kernel's :func:`~nrotor_core.kernels.plant.euler_to_quaternion`
+    (intrinsic z-y'-x'', sec. 2.3.1), whose rotation matrix is ``(I)R(B)`` of eq. 2.3.
+    """
+    e = np.asarray(estimate, dtype=float)
+    q = np.empty(4)
+    euler_to_quaternion(e[6], e[7], e[8], q)
+    return e[0:3].copy(), q
 
 
 def vehicle_scale(vehicle) -> float:
@@ -132,6 +152,8 @@ class VehicleScene:
         self.thrust = None
         self._thrust_max = None
         self._arrow_len = 1.0
+        self.ghost = None
+        self.ghost_visible = False
 
     # -------------------------------------------------------------- building
     def build(self, vehicle) -> None:
@@ -195,12 +217,45 @@ class VehicleScene:
                                anchor="bottom-center", font_screen_scale=0.8)  # fmt: skip
             self._labels.append(lab)
             self._label_text.append(text)
+        self._build_ghost(vehicle, cog, arms, centre, vec, length, mid, rotor_pos, r_disc)
         self.reference = sc.add_icosphere("/reference", radius=0.12 * L, color=REFERENCE_COLOUR, opacity=0.7,
                                           cast_shadow=False, receive_shadow=False)  # fmt: skip
         self.trail = sc.add_line_segments("/trail", np.zeros((1, 2, 3)), colors=TRAIL_COLOUR, thickness=2.0,
                                           thickness_units="screen")  # fmt: skip
         # removing /vehicle removes its children (body, arms, rotors, arrows, labels) too
-        self._nodes = [self.ground, self.frame, self.reference, self.trail]
+        self._nodes = [self.ground, self.frame, self.ghost, self.reference, self.trail]
+
+    def _build_ghost(self, vehicle, cog, arms, centre, vec, length, mid, rotor_pos, r_disc) -> None:
+        """The estimate's vehicle: the same body, arms and discs, translucent, one colour."""
+        sc, L, n = self.scene, self.L, vehicle.n_rotors
+        common = {"color": GHOST_COLOUR, "opacity": GHOST_OPACITY, "cast_shadow": False, "receive_shadow": False}
+        self.ghost = sc.add_frame("/ghost", show_axes=False, visible=self.ghost_visible)
+        sc.add_box("/ghost/body", dimensions=(0.45 * L, 0.45 * L, 0.14 * L), position=tuple(-cog), **common)
+        bv, bf = _box_mesh()
+        sc.add_batched_meshes_simple(
+            "/ghost/arms", bv, bf,
+            batched_wxyzs=np.array([_yaw_quat(math.atan2(v[1], v[0])) for v in vec]),
+            batched_positions=np.column_stack([mid, np.zeros(n)]),
+            batched_scales=np.column_stack([length, np.full(n, 0.07 * L), np.full(n, 0.05 * L)]),
+            batched_colors=GHOST_COLOUR, opacity=GHOST_OPACITY, cast_shadow=False, receive_shadow=False,
+        )  # fmt: skip
+        dv, df = _disc_mesh()
+        sc.add_batched_meshes_simple(
+            "/ghost/rotors", dv, df,
+            batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
+            batched_positions=rotor_pos,
+            batched_scales=np.column_stack([np.full(n, r_disc), np.full(n, r_disc), np.full(n, 0.02 * L)]),
+            batched_colors=GHOST_COLOUR, opacity=GHOST_OPACITY, side="double", cast_shadow=False,
+            receive_shadow=False,
+        )  # fmt: skip
+
+    def show_ghost(self, visible: bool) -> None:
+        """Show the estimate's ghost (an estimator is on) or hide it (ideal: it would sit inside the vehicle)."""
+        visible = bool(visible)
+        if visible != self.ghost_visible:
+            self.ghost_visible = visible
+            if self.ghost is not None:
+                self.ghost.visible = visible
 
     # -------------------------------------------------------------- updating
     def update_vehicle(self, vehicle) -> None:
@@ -232,12 +287,16 @@ class VehicleScene:
         sat = np.asarray(snap.saturated, dtype=bool)
         colours = np.where(sat[:, None], THRUST_SATURATED, THRUST_OK).astype(np.uint8)
         ref = np.asarray(snap.reference, dtype=float)
+        estimate = getattr(snap, "estimate", None)
+        ghost = estimate_pose(estimate) if self.ghost_visible and estimate is not None else None
         with self.server.atomic():
             self.frame.position = p
             self.frame.wxyz = np.asarray(snap.quaternion, dtype=float)
             self.thrust.points = np.stack([self._rotor_pos, top], axis=1)
             self.thrust.colors = colours
             self.reference.position = ref[:3]
+            if ghost is not None:
+                self.ghost.position, self.ghost.wxyz = ghost
 
     def update_trail(self, positions: np.ndarray) -> None:
         """The path of the last seconds, (K, 3) inertial positions."""

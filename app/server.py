@@ -28,6 +28,7 @@ from .background import Background
 from .context import Context
 from .panels.analysis import AnalysisPanel
 from .panels.controller import ControllerPanel
+from .panels.estimation import EstimationPanel
 from .panels.presets import PresetsPanel
 from .panels.reference import ReferencePanel
 from .panels.rotors import RotorsPanel
@@ -47,6 +48,7 @@ TRAIL_HZ = 10.0
 STATUS_HZ = 4.0
 CAMERA_HZ = 15.0
 SCENARIO_HZ = 10.0  # the next event's countdown
+ESTIMATION_HZ = 2.0  # the Estimation tab's RMS line
 
 
 
@@ -81,6 +83,7 @@ class Layout:
         gui.main_panel.dock_right()
         self.plot_panel = gui.add_panel()
         self.plot_tab = self.plot_panel.add_tab("Live plots", viser.Icon.CHART_LINE)
+        self.estimation_tab = self.plot_panel.add_tab("Estimation error", viser.Icon.GHOST)
         self.plot_panel.dock_left()
         self.plot_panel.set_width(420)
         self.notes: list = []
@@ -125,6 +128,7 @@ class Dashboard:
         for note in self.layout.notes:
             note.remove()
         self.scene = VehicleScene(server)
+        self.scene.show_ghost(not preset.estimation.ideal)
         self.scene.build(preset.vehicle)
         self._build_gui(preset)
         self.background = Background(engine, self.analysis, self.rotors)
@@ -144,6 +148,8 @@ class Dashboard:
         tabs = gui.add_tab_group()
         with tabs.add_tab("Controller", viser.Icon.ADJUSTMENTS):
             self.controller = ControllerPanel(ctx)
+        with tabs.add_tab("Estimation", viser.Icon.GHOST):
+            self.estimation = EstimationPanel(ctx)
         with tabs.add_tab("Vehicle", viser.Icon.DRONE):
             self.vehicle = VehiclePanel(ctx)
         with tabs.add_tab("Rotors", viser.Icon.PROPELLER):
@@ -159,7 +165,8 @@ class Dashboard:
         with tabs.add_tab("Presets", viser.Icon.FILE):
             self.presets = PresetsPanel(ctx)
         self.simulation.frame_camera.on_click(lambda e: self._frame_camera(e.client))
-        self.plots = LivePlots(gui, self.layout.plot_tab, preset.vehicle.n_rotors)
+        self.plots = LivePlots(gui, self.layout.plot_tab, preset.vehicle.n_rotors, self.layout.estimation_tab,
+                               estimating=not preset.estimation.ideal)  # fmt: skip
         ctx.syncers.append(lambda p: self._set_header(p))
 
     def _set_header(self, preset) -> None:
@@ -224,9 +231,9 @@ class Dashboard:
 
     def _render_loop(self) -> None:
         period = 1.0 / POSE_HZ
-        due = {"plot": 0.0, "trail": 0.0, "status": 0.0, "camera": 0.0, "scenario": 0.0}
+        due = {"plot": 0.0, "trail": 0.0, "status": 0.0, "camera": 0.0, "scenario": 0.0, "estimation": 0.0}
         every = {"plot": 1 / PLOT_HZ, "trail": 1 / TRAIL_HZ, "status": 1 / STATUS_HZ, "camera": 1 / CAMERA_HZ,
-                 "scenario": 1 / SCENARIO_HZ}  # fmt: skip
+                 "scenario": 1 / SCENARIO_HZ, "estimation": 1 / ESTIMATION_HZ}  # fmt: skip
         next_frame = time.perf_counter()
         cpu0 = time.thread_time()
         last_version = None
@@ -237,10 +244,12 @@ class Dashboard:
                 snap = self.engine.snapshot()
                 if snap is not None:
                     if snap.config_version != last_version or t0 >= due["status"]:
-                        vehicle = self.engine.preset.vehicle
+                        preset = self.engine.preset
+                        vehicle = preset.vehicle
                         if last_vehicle is None or vehicle is not last_vehicle:
                             self._vehicle_changed(vehicle)
                             last_vehicle = vehicle
+                        self.scene.show_ghost(not preset.estimation.ideal)
                         last_version = snap.config_version
                     self.scene.update_pose(snap)
                     for name, when in list(due.items()):
@@ -273,7 +282,8 @@ class Dashboard:
 
     def _tick_plot(self, snap) -> None:
         hist = self.engine.history(seconds=self.plots.window_seconds)
-        self.plots.update(hist, self.engine.preset.vehicle)
+        preset = self.engine.preset
+        self.plots.update(hist, preset.vehicle, estimating=not preset.estimation.ideal)
 
     def _tick_trail(self, snap) -> None:
         seconds = float(self.simulation.trail.value)
@@ -294,6 +304,11 @@ class Dashboard:
         status = getattr(self.engine, "scenario_status", None)
         if status is not None:
             self.scenario.tick(status())
+
+    def _tick_estimation(self, snap) -> None:
+        preset = self.engine.preset
+        hist = None if preset.estimation.ideal else self.engine.history(seconds=self.plots.window_seconds)
+        self.estimation.tick(preset, hist)
 
     def _tick_camera(self, snap) -> None:
         if not self.simulation.follow.value:

@@ -243,3 +243,102 @@ def test_panel_actions_reach_the_engine():
         assert wait_until(lambda: "stable" in dash.analysis.analysis_md.content.lower()
                           or "unavailable" in dash.analysis.analysis_md.content, timeout=30)  # fmt: skip
         assert wait_until(lambda: "Trim" in dash.rotors.trim_md.content, timeout=30)
+
+
+# ------------------------------------------------------------------ estimation (issue 7)
+def user_edit(handle, value):
+    """``value`` as a browser edit: set it (a Python assignment, ignored by ``on_user_change``),
+    then run the handle's callbacks with an event that carries a client, as viser does."""
+    import asyncio
+
+    from viser import GuiEvent
+
+    handle.value = value
+    event = GuiEvent(client=object(), client_id=1, target=handle)
+    for cb in list(handle._impl.update_cb):
+        result = cb(event)
+        if asyncio.iscoroutine(result):
+            asyncio.run(result)
+
+
+def test_ghost_quaternion_has_the_rotation_matrix_of_eq_2_3():
+    from nrotor_core.rotation import quaternion_to_rotation
+
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        est = rng.normal(size=12)
+        est[7] = rng.uniform(-1.4, 1.4)  # pitch away from gimbal lock
+        pos, q = scene.estimate_pose(est)
+        np.testing.assert_array_equal(pos, est[:3])
+        assert np.linalg.norm(q) == pytest.approx(1.0)
+        np.testing.assert_allclose(quaternion_to_rotation(q), nc.rotation_matrix(est[6:9]), atol=1e-12)
+
+
+@pytest.mark.parametrize("gyro_rate", [1.0, 7.0, 50.0, 1000.0, 10000.0])
+@pytest.mark.parametrize("crossover", [0.01, 1.0, 20.0, 100.0])
+def test_coupled_estimation_ranges_are_accepted_by_the_validator(gyro_rate, crossover):
+    from app.panels.estimation import crossover_limit, min_gyro_rate
+    from nrotor_core.estimation import estimation_from_dict
+
+    lim = crossover_limit(gyro_rate)
+    lo, hi, _ = ranges.span(lim, crossover, factor=10.0)
+    for f_c in (lo, hi):  # both ends of the crossover slider at this gyro rate
+        estimation_from_dict({"sensors": {"gyro": {"rate_hz": gyro_rate}}, "attitude": {"crossover_hz": f_c}})
+    rate = min_gyro_rate(crossover)  # the lowest gyro rate the box offers at this crossover
+    estimation_from_dict({"sensors": {"gyro": {"rate_hz": rate}}, "attitude": {"crossover_hz": crossover}})
+    with pytest.raises(nc.PresetError):
+        estimation_from_dict({"sensors": {"gyro": {"rate_hz": rate - 1.0}}, "attitude": {"crossover_hz": crossover}})
+
+
+def test_estimation_panel_reaches_the_engine_and_syncs_to_a_preset():
+    with running_dashboard(PRESETS / "crazyflie2.yaml") as dash:
+        eng, sub, est = dash.engine, dash.submitter, dash.estimation
+        assert eng.preset.estimation.ideal
+        assert wait_until(lambda: eng.snapshot().t > 0.1)
+        assert not dash.scene.ghost_visible and not dash.plots.estimating
+        assert wait_until(lambda: "ideal" in est.rms_md.content)
+        assert "ideal" in dash.plots.errors["position"].title
+        assert est.crossover.disabled and est.q.disabled  # tuning of an ideal estimator greyed out
+        # the estimator choice: a patch of `estimation`; the ghost and the estimate plots follow
+        user_edit(est.pos_est, "kalman")
+        assert sub.flush() and wait_until(lambda: eng.preset.estimation.position.estimator == "kalman")
+        assert wait_until(lambda: dash.scene.ghost_visible and dash.plots.estimating)
+        assert not est.q.disabled and est.crossover.disabled
+        assert wait_until(lambda: len(dash.plots.position.data) == 10 and len(dash.plots.attitude.data) == 8)
+        assert "estimate dotted" in dash.plots.position.title
+        assert "ideal" not in dash.plots.errors["position"].title
+        assert wait_until(lambda: np.isfinite(dash.plots.errors["position"].data[1]).all()
+                          and len(dash.plots.errors["position"].data[0]) > 2)  # fmt: skip
+        assert wait_until(lambda: "RMS estimation error over the last" in est.rms_md.content)
+        # sensor fields, each a patch of its sensor
+        user_edit(est.latency, 3)
+        user_edit(est.sliders[("gyro", "bias", 1)], 0.004)
+        user_edit(est.dropout, 0.2)
+        assert sub.flush() and wait_until(lambda: eng.preset.estimation.mocap.latency == 3)
+        assert eng.preset.estimation.gyro.bias[1] == pytest.approx(0.004)
+        assert eng.preset.estimation.gyro.bias[0] == pytest.approx(0.002)  # the other axes kept
+        assert eng.preset.estimation.mocap.dropout == pytest.approx(0.2)
+        # coupled ranges: a slow gyro lowers the crossover's end, a fast crossover raises the gyro's minimum
+        user_edit(est.gyro_rate, 20.0)
+        assert est.crossover.max < 20.0 / (2 * np.pi)
+        user_edit(est.crossover, 2.5)
+        assert est.gyro_rate.min == 16.0
+        assert sub.flush() and wait_until(lambda: eng.preset.estimation.attitude.crossover_hz == 2.5)
+        assert eng.preset.estimation.gyro.rate_hz == 20.0 and dash.error_md.visible is False
+        # back to ideal: the ghost hides, the charts lose their estimate series
+        user_edit(est.pos_est, "ideal")
+        assert sub.flush() and wait_until(lambda: not dash.scene.ghost_visible and not dash.plots.estimating)
+        assert wait_until(lambda: len(dash.plots.position.data) == 7)
+        # a preset load shows the preset's values
+        loaded = nc.load_preset(PRESETS / "crazyflie2_estimation.yaml")
+        eng.load_preset(loaded)
+        dash.ctx.sync_all(eng.preset)
+        e = loaded.estimation
+        assert (est.att_est.value, est.att_src.value, est.pos_est.value) == ("complementary", "mocap", "kalman")
+        assert est.crossover.value == pytest.approx(e.attitude.crossover_hz)
+        assert est.latency.value == e.mocap.latency and est.dropout.value == pytest.approx(e.mocap.dropout)
+        assert est.gyro_rate.value == e.gyro.rate_hz and est.gyro_rate.min == 7.0
+        assert est.sliders[("gyro", "noise", None)].value == pytest.approx(e.gyro.noise)
+        assert est.r.value == pytest.approx(e.position.measurement_noise)
+        assert "complementary" in est.summary_md.content and "10 ms" in est.summary_md.content
+        assert wait_until(lambda: dash.scene.ghost_visible and dash.plots.estimating)
