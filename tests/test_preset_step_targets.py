@@ -5,6 +5,10 @@ below 10 % and 2 % settling below 3 s. Each step starts from the preset's own in
 hover point (the flip demonstration hovers at 10 m), with the preset's scenario removed:
 the scenario is what a demonstration does to the vehicle, the step targets are about its
 tuning. The gains are the file's; nothing is tuned here.
+
+A preset that flies on its sensors (an estimator on, issue 7) has the looser settling bound
+:data:`SETTLING_ON_SENSORS_S`: with realistic noise the true position wanders by about 1 cm
+in hover, so the 2 cm band of a 1 m step is left and re-entered by noise alone.
 """
 
 from __future__ import annotations
@@ -28,6 +32,9 @@ FLYING = [p for p in sorted(PRESETS_DIR.glob("*.yaml")) if p.stem not in EXCLUDE
 CHANNELS = {"x": 1.0, "y": 1.0, "z": 1.0, "yaw": math.pi / 2}
 COLUMN = {"x": 0, "y": 1, "z": 2, "yaw": 8}
 STEP_TIME = 1.0
+SETTLING_S = 3.0
+#: 2 % settling bound of presets whose controllers fly on estimated state [s]
+SETTLING_ON_SENSORS_S = 4.5
 
 
 def test_the_exclusions_are_shipped_presets():
@@ -63,7 +70,8 @@ def test_step_targets(preset, kind, channel):
     assert m["step"] and m["step_time"] == pytest.approx(STEP_TIME)
     assert m["step_size"] == pytest.approx(CHANNELS[channel])
     assert m["overshoot_percent"] < 10.0, m
-    assert m["settling_time"] is not None and m["settling_time"] < 3.0, m
+    bound = SETTLING_S if preset.estimation.ideal else SETTLING_ON_SENSORS_S
+    assert m["settling_time"] is not None and m["settling_time"] < bound, m
     # it really arrives (2 % band at the end), and the other position channels hold still
     col = COLUMN[channel]
     assert abs(r.states[-1, col] - r.references[-1, list(CHANNELS).index(channel)]) < 0.02 * CHANNELS[channel]
