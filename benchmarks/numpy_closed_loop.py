@@ -27,6 +27,10 @@ Model (identical to the kernel, see :mod:`nrotor_core.kernels.control`):
 * LQR: ``u = -K [e, v, angle, int]`` per channel, integrals frozen while the
   output saturates further, no rate that tilts past ``max_tilt``;
   ``tau_i = -K_i [omega_i - omega_ref,i, int]``;
+* rate loops (both): the torque request about each axis limited to the
+  allocation's authority at hover (``cs[C_TAU_LO:]``, ``cs[C_TAU_HI:]``; PID:
+  as accelerations over ``J_ii``), the integrator frozen while the unlimited
+  request lies beyond it in the direction of the error;
 * collective: ``(m g + df) / max(cos roll cos pitch, 0.5)`` within the thrust range;
 * allocation: roll/pitch torque first (scaled down by bisection only if no
   collective fits), then the collective nearest to the request that fits,
@@ -47,6 +51,7 @@ import numpy_plant  # the plant step of bench_plant.py, reused as it is
 
 # --- layout of the packed arrays (nrotor_core.kernels.control / closed_loop) --------------------
 C_TYPE, C_MASS, C_G, C_MAX_TILT, C_MAX_RATE, C_MAX_YAW_RATE, C_FMIN, C_FMAX = range(8)
+C_TAU_LO, C_TAU_HI = 8, 11  # torque authority at hover per axis (3 each)
 TYPE_PID = 0
 K_P, K_I, K_D, K_FILTER, K_ILIMIT = range(5)
 A_DT, A_PX, A_PY, A_PZ, A_LO, A_HI, A_EFF = range(7)
@@ -109,6 +114,11 @@ class NumpyController:
         self.lqr_hi = np.array([mr, mr, self.m * self.a_hi, myr])
         self.lqr_lo = np.array([-mr, -mr, self.m * self.a_lo, -myr])
         self.Jc = np.array(Jc, dtype=float)
+        # rate loops: torque authority at hover per axis; PID in its output units (over J_ii)
+        self.tau_lo = np.array(cs[C_TAU_LO : C_TAU_LO + 3], dtype=float)
+        self.tau_hi = np.array(cs[C_TAU_HI : C_TAU_HI + 3], dtype=float)
+        self.acc_lo = self.tau_lo / np.diag(self.Jc)
+        self.acc_hi = self.tau_hi / np.diag(self.Jc)
         # allocation: per-rotor columns, the rotors believed healthy, those with a collective share
         alloc = np.asarray(alloc, dtype=float)
         self.healthy = alloc[:, A_EFF] > 0.0
@@ -177,13 +187,16 @@ class NumpyController:
         w = meas[12:15]
         e = mem[M_OMEGA_REF : M_OMEGA_REF + 3] - w
         if self.pid_type:
-            acc = self.pid_level(RATE, mem, e, (w - mem[M_PREV_W : M_PREV_W + 3]) / h, h, -BIG, BIG)
+            acc = self.pid_level(RATE, mem, e, (w - mem[M_PREV_W : M_PREV_W + 3]) / h, h, self.acc_lo, self.acc_hi)
             mem[M_TAU : M_TAU + 3] = self.Jc @ acc
         else:
             K = self.K_rate
             integ = mem[M_INT + 6 : M_INT + 9]
-            mem[M_TAU : M_TAU + 3] = -(K[:, 0] * -e + K[:, 1] * integ)
-            integ[:] = np.where(K[:, 1] != 0.0, integ + -e * h, integ)
+            u = -(K[:, 0] * -e + K[:, 1] * integ)
+            mem[M_TAU : M_TAU + 3] = np.clip(u, self.tau_lo, self.tau_hi)
+            err = -e
+            grow = (K[:, 1] != 0.0) & ~(((u > self.tau_hi) & (err < 0.0)) | ((u < self.tau_lo) & (err > 0.0)))
+            integ[:] = np.where(grow, integ + err * h, integ)
         mem[M_PREV_W : M_PREV_W + 3] = w
 
     # ------------------------------------------------------------ allocation

@@ -65,9 +65,10 @@ controller:
     rate:
       roll: {Q: [1.0, 1.0e4], R: 0.03429, integral: true}    # 1 / (120 J_ii)^2
       pitch: {Q: [1.0, 1.0e4], R: 0.03429, integral: true}
-      # integral weight 1e4 -> 10: with these spins the allocated yaw torque saturates near
-      # 0.18 N m in a 90 deg yaw step, and the strong rate integral wound up into a limit cycle
-      yaw: {Q: [1.0, 10.0], R: 0.009612, integral: true}
+      # with these spins the allocation gives only +-0.183 N m of yaw torque at hover: a 90 deg
+      # yaw step saturates it, and the rate loop's anti-windup (torque request limited to that
+      # authority, integrator frozen meanwhile) keeps the strong rate integral from winding up
+      yaw: {Q: [1.0, 1.0e4], R: 0.009612, integral: true}
   limits: {max_tilt: 0.5, max_rate: 4.0, max_yaw_rate: 0.8}
 
 reference:

@@ -135,6 +135,42 @@ def test_unknown_70_percent_rotor_is_compensated(preset, kind):
     np.testing.assert_allclose(w[1:], 0.0, atol=1e-3 * damaged.weight * 0.0325)
 
 
+# ------------------------------------------------------------------ rate-loop anti-windup
+def _hexa_yaw_step(kind):
+    """The PPNNPN hexa (yaw authority 0.183 N m at hover) with a strong rate integral on yaw."""
+    p = nc.load_preset(PRESETS_DIR / "demo_hexa_rotor_failure.yaml").replace(scenario=())
+    c = p.controller
+    rate = dict(c.lqr.rate)
+    rate["yaw"] = dataclasses.replace(rate["yaw"], Q=(1.0, 1.0e4))
+    ctrl = dataclasses.replace(c, type=kind, lqr=dataclasses.replace(c.lqr, rate=rate),
+                               pid=c.pid.with_gain("rate", "yaw", ki=1000.0))  # fmt: skip
+    ref = HOVER.replace_channel("z", Signal("constant", {"value": 1.5})).replace_channel("yaw", STEPS["yaw"])
+    return p, ctrl, ref
+
+
+@pytest.mark.parametrize("kind", TYPES)
+def test_saturated_yaw_step_on_the_ppnnpn_hexa_settles_without_a_limit_cycle(kind):
+    """A 90 deg yaw step asks for more yaw torque than the allocation gives; without anti-windup the
+    rate integrator (LQR Q [1, 1e4], PID ki 1000) wound the request past 2000 N m into a limit cycle."""
+    p, ctrl, ref = _hexa_yaw_step(kind)
+    r = simulate(p, 10.0, controller=ctrl, reference=ref)
+    assert r.crash is None
+    assert_clean(r)
+    m = r.metrics()["yaw"]
+    assert m["overshoot_percent"] < 10.0
+    assert m["settling_time"] is not None and m["settling_time"] < 3.0
+    late = r.t > 6.0
+    assert np.max(np.abs(r.states[late, 8] - math.pi / 2)) < math.radians(0.5)
+    # the held torque request never exceeds what the allocation delivers about z (0.183 N m) ...
+    tau_lo, tau_hi = nc.control.torque_authority(p.vehicle)[2]
+    tau_z = r.internals[:, 6]
+    assert np.all((tau_z >= tau_lo - 1e-12) & (tau_z <= tau_hi + 1e-12))
+    assert np.max(np.abs(tau_z)) == pytest.approx(tau_hi, rel=1e-6)  # it did saturate
+    # ... and once settled it is back near zero, not cycling between the limits
+    assert np.max(np.abs(tau_z[late])) < 0.01 * tau_hi
+    assert np.max(np.abs(r.states[:, :3] - r.references[:, :3])) < 0.05
+
+
 # ------------------------------------------------------------------ sample rates
 @pytest.mark.parametrize("low_rate", [3.0, 2.0])
 def test_pid_with_a_low_outer_rate_crashes_cleanly(preset, low_rate):

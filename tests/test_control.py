@@ -9,6 +9,7 @@ equations; allocation results are checked with ``M_layout`` of eq. 2.17.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import control
 import numpy as np
@@ -20,13 +21,16 @@ from nrotor_core.control import (
     LQRConfig,
     LQRWeights,
     allocate,
+    allocation_arrays,
     controller_arrays,
     design_gains,
+    torque_authority,
 )
 from nrotor_core.control import discretise as zoh
 from nrotor_core.kernels import control as kc
 
 G = 9.81
+PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
 
 
 # =================================================================== LQR
@@ -521,3 +525,172 @@ def test_allocation_thrust_request_beyond_the_rotors_is_clamped(quad_1500g):
     np.testing.assert_allclose(cmd, veh.thrust_max, rtol=1e-9)
     cmd = allocate(veh, -5.0, [0.0, 0.0, 0.0])
     np.testing.assert_allclose(cmd, veh.thrust_min, atol=1e-12)
+
+
+# =================================================================== rate loops: anti-windup
+def rate_arrays(ctrl_type, tau_lo, tau_hi, lqr_row=None, pid_row=None, J=(0.01, 0.02, 0.04)):
+    """Hand-built inner-loop arrays: torque authority ``[tau_lo, tau_hi]`` per axis, one gain row."""
+    cs = np.zeros(kc.N_CS)
+    cs[kc.C_TYPE] = kc.TYPE_PID if ctrl_type == "pid" else kc.TYPE_LQR
+    cs[kc.C_TAU_LO : kc.C_TAU_LO + 3] = tau_lo
+    cs[kc.C_TAU_HI : kc.C_TAU_HI + 3] = tau_hi
+    lqr = np.zeros((7, 4))
+    pid = np.zeros((9, 5))
+    pid[:, kc.K_ILIMIT] = 1.0e6
+    if lqr_row is not None:
+        lqr[lqr_row[0], :2] = lqr_row[1:]
+    if pid_row is not None:
+        pid[pid_row[0], [kc.K_P, kc.K_I]] = pid_row[1:]
+    return cs, pid, lqr, np.diag(J).astype(float)
+
+
+def inner(cs, pid, lqr, Jc, mem, omega_ref, omega, h):
+    meas = np.zeros(kc.N_MEAS)
+    meas[12:15] = omega
+    mem[kc.M_OMEGA_REF : kc.M_OMEGA_REF + 3] = omega_ref
+    mem[kc.M_PREV_W : kc.M_PREV_W + 3] = omega  # no derivative kick
+    kc.inner_update(meas, cs, pid, lqr, Jc, mem, h)
+    return mem[kc.M_TAU : kc.M_TAU + 3].copy()
+
+
+def test_lqr_rate_loop_clamps_the_torque_and_integrates_conditionally_by_hand():
+    """tau = clamp(-(k_w (w - w_ref) + k_i I), lo, hi); I <- I + (w - w_ref) h unless the unclamped
+    request lies beyond a limit and the error pushes further (same rule as the outer LQR channels)."""
+    h, k_w, k_i = 0.01, 2.0, 10.0
+    row = kc.M_INT + kc.R_YAW
+    cs, pid, lqr, Jc = rate_arrays("lqr", [-1.0, -1.0, -0.2], [1.0, 1.0, 0.3], lqr_row=(kc.L_RYAW, k_w, k_i))
+    mem = np.zeros(kc.N_MEM)
+    # inside the authority: the unchanged law, u = -(2 (0 - 0.05)) = 0.1, then I = -0.05 h
+    assert inner(cs, pid, lqr, Jc, mem, [0, 0, 0.05], [0, 0, 0], h)[2] == pytest.approx(0.1, rel=1e-12)
+    assert mem[row] == pytest.approx(-0.0005, rel=1e-12)
+    # u_free = 2 - 10 I = 2.005 > 0.3 and the error pushes up: clamped, I frozen
+    assert inner(cs, pid, lqr, Jc, mem, [0, 0, 1.0], [0, 0, 0], h)[2] == 0.3
+    assert mem[row] == pytest.approx(-0.0005, rel=1e-12)
+    # below the lower limit with the error pushing down: clamped, frozen
+    assert inner(cs, pid, lqr, Jc, mem, [0, 0, -1.0], [0, 0, 0], h)[2] == -0.2
+    assert mem[row] == pytest.approx(-0.0005, rel=1e-12)
+    # beyond the upper limit through the integral while the error pushes down: it integrates
+    mem[row] = -0.1  # k_i I = -1
+    assert inner(cs, pid, lqr, Jc, mem, [0, 0, 0], [0, 0, 0.1], h)[2] == 0.3  # u_free = -(0.2 - 1) = 0.8
+    assert mem[row] == pytest.approx(-0.1 + 0.1 * h, rel=1e-12)
+    # the other axes (zero gains) produce nothing and keep zero integrators
+    assert mem[kc.M_INT + kc.R_ROLL] == 0.0 and mem[kc.M_INT + kc.R_PITCH] == 0.0
+
+
+def test_pid_rate_loop_limits_are_the_torque_authority_over_J_ii():
+    """PID rate output (rad/s^2) is clamped to tau_lim / J_ii; its integrator freezes in saturation."""
+    h, kp, ki = 0.01, 50.0, 20.0
+    J = (0.01, 0.02, 0.04)
+    row = kc.M_INT + kc.R_PITCH
+    cs, pid, lqr, Jc = rate_arrays("pid", [-1.0, -0.1, -1.0], [1.0, 0.06, 1.0], pid_row=(kc.R_PITCH, kp, ki), J=J)
+    mem = np.zeros(kc.N_MEM)
+    # inside: tau_y = J_yy kp e = 0.02 * 50 * 0.05; I = ki e h
+    assert inner(cs, pid, lqr, Jc, mem, [0, 0.05, 0], [0, 0, 0], h)[1] == pytest.approx(0.05, rel=1e-12)
+    assert mem[row] == pytest.approx(ki * 0.05 * h, rel=1e-12)
+    i0 = mem[row]
+    # 50 rad/s^2 > 0.06 / 0.02 = 3: tau_y = 0.06, frozen; and the negative side at -0.1
+    assert inner(cs, pid, lqr, Jc, mem, [0, 1.0, 0], [0, 0, 0], h)[1] == pytest.approx(0.06, rel=1e-12)
+    assert inner(cs, pid, lqr, Jc, mem, [0, -1.0, 0], [0, 0, 0], h)[1] == pytest.approx(-0.1, rel=1e-12)
+    assert mem[row] == i0
+
+
+@pytest.mark.parametrize("ctrl_type", ["pid", "lqr"])
+def test_rate_integrator_does_not_wind_up_in_a_long_saturation(ctrl_type):
+    """Held against the limit for 5 s the integrator stays put, so the torque leaves the limit
+    at once when the error reverses; with no limit (the old behaviour) it winds up."""
+    h = 0.002
+    gains = (kc.L_RYAW, 0.5, 20.0) if ctrl_type == "lqr" else None
+    pgains = (kc.R_YAW, 20.0, 40.0) if ctrl_type == "pid" else None
+    limited = rate_arrays(ctrl_type, [-1, -1, -0.2], [1, 1, 0.2], lqr_row=gains, pid_row=pgains)
+    unlimited = rate_arrays(ctrl_type, [-kc.BIG] * 3, [kc.BIG] * 3, lqr_row=gains, pid_row=pgains)
+    mems = []
+    for arrays in (limited, unlimited):
+        mem = np.zeros(kc.N_MEM)
+        for _ in range(2500):  # the rate cannot follow: w stays 0 against w_ref = 1
+            tau = inner(*arrays, mem, [0, 0, 1.0], [0, 0, 0], h)
+        mems.append(mem)
+        if arrays is limited:
+            assert tau[2] == pytest.approx(0.2)
+            assert mem[kc.M_INT + kc.R_YAW] == 0.0
+            # the error reverses: the torque follows it at once
+            assert inner(*arrays, mem, [0, 0, -0.1], [0, 0, 0], h)[2] < 0.0
+    assert abs(mems[1][kc.M_INT + kc.R_YAW]) > 1.0  # unlimited: wound up
+
+
+def _probe(veh, axis, torque):
+    tau = np.zeros(3)
+    tau[axis] = torque
+    return wrench(veh, allocate(veh, veh.weight, tau))
+
+
+@pytest.mark.parametrize("case", VEHICLE_CASES + ["hexa_ppnnpn", "hexa_ppnnpn_rotor1_failed"])
+def test_torque_authority_is_what_the_allocation_delivers_about_each_axis_at_hover(request, case):
+    vehicles = _vehicles(request)
+    ppnnpn = nc.load_preset(PRESETS_DIR / "demo_hexa_rotor_failure.yaml").vehicle
+    vehicles["hexa_ppnnpn"] = ppnnpn
+    vehicles["hexa_ppnnpn_rotor1_failed"] = ppnnpn.with_rotor(0, efficiency=0.0)
+    veh = vehicles[case]
+    auth = torque_authority(veh)
+    assert np.all(auth[:, 0] < 0.0) and np.all(auth[:, 1] > 0.0)
+    np.testing.assert_array_equal(auth, torque_authority(veh, allocation_arrays(veh)))
+    for axis in range(3):
+        for limit in auth[axis]:
+            tol = 1e-9 * abs(limit)
+            # within: reproduced exactly, the other torques stay zero; yaw keeps the hover
+            # thrust (roll and pitch come before the collective, so they may move it)
+            w = _probe(veh, axis, 0.99 * limit)
+            assert w[1 + axis] == pytest.approx(0.99 * limit, rel=1e-9)
+            np.testing.assert_allclose(np.delete(w[1:], axis), 0.0, atol=1e-9 * np.abs(auth).max())
+            if axis == 2:
+                assert w[0] == pytest.approx(veh.weight, rel=1e-9)
+            # beyond: the allocation delivers the limit and no more
+            for factor in (1.5, 100.0):
+                assert _probe(veh, axis, factor * limit)[1 + axis] == pytest.approx(limit, rel=1e-9, abs=tol)
+
+
+def test_torque_authority_of_the_allocation_not_the_lp_range_on_the_ppnnpn_hexa():
+    """torque_ranges (any thrusts) reaches +-0.288 N m in yaw; the allocation's fixed directions 0.183."""
+    veh = nc.load_preset(PRESETS_DIR / "demo_hexa_rotor_failure.yaml").vehicle
+    auth = torque_authority(veh)
+    lp = nc.torque_ranges(veh)["tau_z"]
+    np.testing.assert_allclose(auth[2], [-0.18312, 0.18312], rtol=1e-4)
+    assert lp[1] > 1.5 * auth[2, 1]
+
+
+def test_torque_authority_side_without_margin_is_unlimited(hexa):
+    """Standard hexa, rotor 1 out: the trim needs the opposite rotor at 0 (margin 0), so one side
+    of every axis has no authority; it gets no limit, which keeps the limit off at hover."""
+    auth = torque_authority(hexa.with_rotor(0, efficiency=0.0))
+    np.testing.assert_array_equal(auth[:, 0], -kc.BIG)
+    assert np.all((auth[:, 1] > 0.0) & (auth[:, 1] < 10.0))
+
+
+def test_every_shipped_preset_has_torque_authority_around_hover(preset_vehicle):
+    cs = controller_arrays(ControllerConfig(), preset_vehicle, 0.001).cs
+    assert np.all(cs[kc.C_TAU_LO : kc.C_TAU_LO + 3] < 0.0) and np.all(cs[kc.C_TAU_HI : kc.C_TAU_HI + 3] > 0.0)
+    np.testing.assert_array_equal(cs[kc.C_TAU_LO : kc.C_TAU_LO + 3], torque_authority(preset_vehicle)[:, 0])
+    np.testing.assert_array_equal(cs[kc.C_TAU_HI : kc.C_TAU_HI + 3], torque_authority(preset_vehicle)[:, 1])
+
+
+@pytest.mark.parametrize("ctrl_type", ["pid", "lqr"])
+def test_rate_loop_limit_leaves_the_hover_linearisation_unchanged(crazyflie, ctrl_type):
+    """nc.analyse differentiates inner_update at hover: with and without the limit it is the same map."""
+    cfg = ControllerConfig(type=ctrl_type)
+    arrays = controller_arrays(cfg, crazyflie, 0.001)
+    cs_free = arrays.cs.copy()
+    cs_free[kc.C_TAU_LO : kc.C_TAU_LO + 3] = -kc.BIG
+    cs_free[kc.C_TAU_HI : kc.C_TAU_HI + 3] = kc.BIG
+    pid = arrays.pid.copy()
+    pid[kc.R_ROLL : kc.R_YAW + 1, kc.K_I] = 30.0  # PID rate integrators on too
+
+    def step(cs, z):
+        mem = np.zeros(kc.N_MEM)
+        mem[kc.M_INT + kc.R_ROLL : kc.M_INT + kc.R_YAW + 1] = z[3:]
+        tau = inner(cs, pid, arrays.lqr, arrays.Jc, mem, [0, 0, 0], z[:3], arrays.h_inner)
+        return np.concatenate([tau, mem[kc.M_INT + kc.R_ROLL : kc.M_INT + kc.R_YAW + 1]])
+
+    for j in range(6):
+        dz = np.zeros(6)
+        dz[j] = 1e-6
+        np.testing.assert_array_equal(step(arrays.cs, dz), step(cs_free, dz))
+        np.testing.assert_array_equal(step(arrays.cs, -dz), step(cs_free, -dz))

@@ -1,6 +1,6 @@
 """Control (sec. 4.3): configuration, LQR design, allocation, and packing for the kernels."""
 
-from .allocation import allocate, allocation_arrays
+from .allocation import allocate, allocation_arrays, torque_authority
 from .config import (
     CONTINUOUS, ControllerConfig, Limits, LQRConfig, LQRWeights, PIDConfig, PIDGains,
     controller_from_dict, controller_vehicle, decimation, rate_hz,
@@ -12,4 +12,5 @@ __all__ = [
     "CONTINUOUS", "ControllerArrays", "ControllerConfig", "LQRConfig", "LQRWeights", "Limits", "PIDConfig",
     "PIDGains", "allocate", "allocation_arrays", "channel_gain", "channel_models", "controller_arrays",
     "controller_from_dict", "controller_vehicle", "decimation", "design_gains", "discretise", "rate_hz",
+    "torque_authority",
 ]  # fmt: skip

@@ -14,6 +14,8 @@ healthy (efficiency > 0):
 
 Priority when limits bind (see :func:`nrotor_core.kernels.control.allocate`):
 roll and pitch torque first, then the collective thrust, then yaw torque.
+:func:`torque_authority` is the torque this allocation can produce about each
+axis at hover; the rate loops limit their requests to it (anti-windup).
 """
 
 from __future__ import annotations
@@ -52,3 +54,54 @@ def allocate(vehicle_c: Vehicle, f_total: float, tau) -> np.ndarray:
     tau = np.asarray(tau, dtype=float)
     kc.allocate(float(f_total), float(tau[0]), float(tau[1]), float(tau[2]), table, np.empty_like(cmd), cmd)
     return cmd
+
+
+def torque_authority(vehicle_c: Vehicle, table: np.ndarray | None = None) -> np.ndarray:
+    """(3, 2) ``[lo, hi]`` torque [N m] the allocation produces about each body axis at hover.
+
+    For axis ``i`` (roll, pitch, yaw) alone (the other two torques zero) at
+    the hover request ``f_total = m g``: the torque the allocation kernel
+    delivers for an unreachably large request of either sign, evaluated on the
+    controller model's layout (``M_layout`` times the produced thrusts). Within
+    this range a request about that axis alone is reproduced exactly; beyond it
+    the allocation scales it down, so a larger request only winds up the
+    rate-loop integrators.
+
+    This is the allocation's own authority, with its fixed collective and
+    torque directions and its priorities (roll and pitch may move the
+    collective, yaw may not). It is not :func:`nrotor_core.trim.torque_ranges`,
+    which optimises over every thrust combination: on a hexa-rotor that range
+    can be larger than what this allocation delivers (on
+    ``presets/demo_hexa_rotor_failure.yaml``, yaw +-0.288 N m against
+    +-0.183 N m), and a request between the two would still wind up.
+
+    A side with no authority (the trim leaves a rotor at a limit, margin 0) is
+    ``-+BIG``: no limit there, so that the limit is never active at hover,
+    where the loops are linearised (:func:`nrotor_core.analyse`).
+
+    Parameters
+    ----------
+    vehicle_c : Vehicle
+        The controller's model.
+    table : (N, 7) ndarray, optional
+        Its :func:`allocation_arrays`, if already built.
+    """
+    if table is None:
+        table = allocation_arrays(vehicle_c)
+    M = layout_matrix(vehicle_c)
+    eff = vehicle_c.efficiency
+    # a torque no thrusts within the bounds reach: the request every probe below exceeds
+    reach = float(np.abs(M[1:4]).sum(axis=0) @ np.maximum(np.abs(table[:, kc.A_LO]), np.abs(table[:, kc.A_HI])))
+    big = 4.0 * reach + 1.0
+    tol = 1e-9 * max(reach, 1e-300)
+    out = np.empty((3, 2))
+    cmd = np.empty(vehicle_c.n_rotors)
+    scratch = np.empty(vehicle_c.n_rotors)
+    for axis in range(3):
+        for col, sign in ((0, -1.0), (1, 1.0)):
+            tau = np.zeros(3)
+            tau[axis] = sign * big
+            kc.allocate(vehicle_c.weight, tau[0], tau[1], tau[2], table, scratch, cmd)
+            delivered = sign * float(M[1 + axis] @ (cmd * eff))
+            out[axis, col] = sign * delivered if delivered > tol else sign * kc.BIG
+    return out

@@ -138,7 +138,13 @@ class LQRConfig:
 
 @dataclass(frozen=True)
 class Limits:
-    """Output limits of the outer loop [rad, rad/s]; thrust is limited by the rotors' range."""
+    """Output limits of the outer loop [rad, rad/s]; thrust is limited by the rotors' range.
+
+    The rate loops' torque requests have no setting: they are limited to what the
+    allocation can produce about each axis at hover
+    (:func:`nrotor_core.control.allocation.torque_authority`), with their
+    integrators frozen while a request lies beyond it (anti-windup).
+    """
 
     max_tilt: float = 0.5
     max_rate: float = 6.0

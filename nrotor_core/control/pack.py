@@ -8,7 +8,7 @@ import numpy as np
 
 from ..kernels import control as kc
 from ..vehicle import Vehicle
-from .allocation import allocation_arrays
+from .allocation import allocation_arrays, torque_authority
 from .config import CONTINUOUS, PID_GROUPS, ControllerConfig, decimation
 from .lqr import design_gains
 
@@ -61,6 +61,9 @@ def controller_arrays(config: ControllerConfig, vehicle_c: Vehicle, dt: float) -
     cs[kc.C_MAX_YAW_RATE] = config.limits.max_yaw_rate
     cs[kc.C_FMIN] = alloc[:, kc.A_LO].sum()
     cs[kc.C_FMAX] = alloc[:, kc.A_HI].sum()
+    authority = torque_authority(vehicle_c, alloc)  # the rate loops' torque limits (anti-windup)
+    cs[kc.C_TAU_LO : kc.C_TAU_LO + 3] = authority[:, 0]
+    cs[kc.C_TAU_HI : kc.C_TAU_HI + 3] = authority[:, 1]
     if config.type == "lqr":
         lqr = design_gains(
             config.lqr,

@@ -4,7 +4,10 @@ Array conventions (built by :func:`nrotor_core.control.pack.controller_arrays`):
 
 ``cs`` (N_CS,)
     Scalars, indices ``C_*``: type (0 PID, 1 LQR), the controller model's mass
-    and g, output limits, total-thrust range.
+    and g, output limits, total-thrust range, and the torque authority of the
+    allocation at hover per body axis, ``cs[C_TAU_LO + i] < 0 < cs[C_TAU_HI + i]``
+    (:func:`nrotor_core.control.allocation.torque_authority`; ``-+BIG`` on a
+    side without authority). The rate loops clamp their torque request to it.
 ``pid`` (9, 5)
     Rows ``P_X, P_Y, P_Z`` (position, output m/s^2), ``A_ROLL, A_PITCH, A_YAW``
     (attitude, output rad/s), ``R_ROLL, R_PITCH, R_YAW`` (body rates, output
@@ -35,7 +38,9 @@ from .plant import INLINE, JIT
 
 # cs indices
 C_TYPE, C_MASS, C_G, C_MAX_TILT, C_MAX_RATE, C_MAX_YAW_RATE, C_FMIN, C_FMAX = range(8)
-N_CS = 8
+C_TAU_LO = 8  # torque authority at hover, lower ends (roll, pitch, yaw) [N m]
+C_TAU_HI = 11  # upper ends (roll, pitch, yaw) [N m]
+N_CS = 14
 TYPE_PID, TYPE_LQR = 0, 1
 # pid rows and columns
 P_X, P_Y, P_Z, A_ROLL, A_PITCH, A_YAW, R_ROLL, R_PITCH, R_YAW = range(9)
@@ -94,7 +99,13 @@ def pid_channel(pid, row, mem, e, d_meas, h, lo, hi):
 
 @njit(**INLINE)
 def _integrate_error(mem, row, err, h, u_free, lo, hi):
-    """LQR integral state ``int(p - r)``, frozen while ``u = -K x`` saturates further."""
+    """LQR integral state ``int(err)``, frozen while ``u = -K x`` saturates further.
+
+    ``err`` is the channel's first state's error (``p - r``, ``yaw - r``,
+    ``omega - omega_ref``); with a positive integral gain, integrating a
+    positive ``err`` lowers ``u``, so it is frozen while ``u_free < lo`` (and a
+    negative one while ``u_free > hi``).
+    """
     if not ((u_free > hi and err < 0.0) or (u_free < lo and err > 0.0)):
         mem[M_INT + row] += err * h
 
@@ -174,7 +185,21 @@ def inner_update(meas, cs, pid, lqr, Jc, mem, h):
     """Inner loop (Figure 4.4): body-rate errors -> body torques ``mem[M_TAU:M_TAU+3]``.
 
     PID: angular acceleration per axis, times the controller model's ``J``.
-    LQR: ``tau_i = -K_i (omega_i - omega_ref,i)`` on eq. 4.11.
+    LQR: ``tau_i = -K_i [omega_i - omega_ref,i, int(omega_i - omega_ref,i)]`` on eq. 4.11.
+
+    Anti-windup: the request about axis ``i`` is limited to the allocation's
+    torque authority at hover, ``[cs[C_TAU_LO + i], cs[C_TAU_HI + i]]`` (a
+    torque beyond it is not produced), and the axis's integrator is frozen
+    while the unlimited request lies beyond it in the direction the error
+    pushes (conditional integration, as in :func:`pid_channel` and the outer
+    LQR channels). PID: the limits are those torques over ``J_ii`` (angular
+    accelerations, the channel's output units), applied by :func:`pid_channel`
+    (exact for a diagonal ``J``; products of inertia add ``J_ij acc_j``).
+    LQR: the clamp is on ``tau_i`` itself. The authority is taken per axis
+    alone at ``f_total = m g``; in a combined or climbing manoeuvre the
+    allocation may deliver less, and the integrator then winds only until the
+    request reaches the authority. It lies strictly around 0 (a side without
+    authority has no limit), so the limit is never active at hover.
     """
     ax = 0.0
     ay = 0.0
@@ -182,8 +207,11 @@ def inner_update(meas, cs, pid, lqr, Jc, mem, h):
     for i in range(3):
         w = meas[12 + i]
         e = mem[M_OMEGA_REF + i] - w
+        lo = cs[C_TAU_LO + i]
+        hi = cs[C_TAU_HI + i]
         if cs[C_TYPE] == TYPE_PID:
-            acc = pid_channel(pid, R_ROLL + i, mem, e, (w - mem[M_PREV_W + i]) / h, h, -BIG, BIG)
+            j = Jc[i, i]
+            acc = pid_channel(pid, R_ROLL + i, mem, e, (w - mem[M_PREV_W + i]) / h, h, lo / j, hi / j)
             if i == 0:
                 ax = acc
             elif i == 1:
@@ -192,9 +220,10 @@ def inner_update(meas, cs, pid, lqr, Jc, mem, h):
                 az = acc
         else:
             k = lqr[L_RROLL + i]
-            mem[M_TAU + i] = -(k[0] * -e + k[1] * mem[M_INT + R_ROLL + i])
+            u = -(k[0] * -e + k[1] * mem[M_INT + R_ROLL + i])
+            mem[M_TAU + i] = clamp(u, lo, hi)
             if k[1] != 0.0:
-                mem[M_INT + R_ROLL + i] += -e * h
+                _integrate_error(mem, R_ROLL + i, -e, h, u, lo, hi)
         mem[M_PREV_W + i] = w
     if cs[C_TYPE] == TYPE_PID:
         for r in range(3):
