@@ -13,41 +13,14 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from browser import PRESETS, PW_TIMEOUT, chromium, open_page, serving, tab, wait_until
 
 import nrotor_core as nc
-
-PRESETS = Path(__file__).resolve().parent.parent / "presets"
-CHROMIUM = os.environ.get("NROTOR_CHROMIUM", "/usr/bin/chromium")
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync"]  # fmt: skip
-TIMEOUT = 20.0  # s, generous: CI shares two cores
-PW_TIMEOUT = int(TIMEOUT * 1000)  # playwright takes milliseconds
-
-try:
-    from playwright.sync_api import sync_playwright
-except ImportError:  # pragma: no cover - depends on the machine
-    sync_playwright = None
-
-_missing = "playwright is not installed (pip install playwright)" if sync_playwright is None else (
-    f"no Chromium at {CHROMIUM} (apt-get install -y chromium)" if not shutil.which(CHROMIUM) else "")  # fmt: skip
-if _missing:  # never skip: the test command installs both (README)
-    raise ImportError(f"the browser tests need playwright and Debian's chromium: {_missing}")
-
-
-def wait_until(predicate, timeout=TIMEOUT, every=0.01):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(every)
-    return predicate()
 
 
 # ------------------------------------------------------------------ fixtures
@@ -57,53 +30,21 @@ def cf():
 
 
 @pytest.fixture(scope="module")
-def dash(cf):
+def dash(cf, tmp_path_factory):
     """The real server: viser on a free loopback port, a started Engine, the Dashboard."""
-    from app.server import Dashboard, make_server
-    from nrotor_core.engine import Engine
-
-    preset_dir = tempfile.mkdtemp(prefix="nrotor-presets-")
-    old = os.environ.get("NROTOR_PRESET_DIR")
-    os.environ["NROTOR_PRESET_DIR"] = preset_dir
-    engine = Engine(cf, history_seconds=30.0)
-    engine.start()
-    server = make_server("127.0.0.1", 0)
-    dashboard = Dashboard(server, engine, PRESETS)
-    dashboard.start()
-    yield dashboard
-    dashboard.stop()
-    engine.stop()
-    server.stop()
-    shutil.rmtree(preset_dir, ignore_errors=True)
-    if old is None:
-        os.environ.pop("NROTOR_PRESET_DIR", None)
-    else:
-        os.environ["NROTOR_PRESET_DIR"] = old
+    with serving(cf, tmp_path_factory.mktemp("nrotor-presets")) as d:
+        yield d
 
 
 @pytest.fixture(scope="module")
 def browser():
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+    with chromium() as b:
         yield b
-        b.close()
-
-
-def open_page(browser, dash, width=1100, height=700, toast=True):
-    # small viewports: every frame is rendered in software (SwiftShader) on the CPU
-    ctx = browser.new_context(viewport={"width": width, "height": height}, accept_downloads=True)
-    page = ctx.new_page()
-    page.goto(f"http://127.0.0.1:{dash.server.get_port()}/")
-    page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=15000)
-    page.get_by_text("Crazyflie 2.1 (x)").first.wait_for(timeout=15000)
-    if toast:
-        dismiss_webgl_toast(page)
-    return page
 
 
 @pytest.fixture(scope="module")
 def page(browser, dash):
-    pg = open_page(browser, dash)
+    pg = open_page(browser, dash, accept_downloads=True)
     time.sleep(1.5)  # shader compilation settles
     yield pg
     pg.context.close()
@@ -119,23 +60,6 @@ def fresh(dash, cf, page):
     dash.ctx.sync_all(dash.engine.preset)
     dash.submitter.flush()
     return dash
-
-
-# ------------------------------------------------------------------ page helpers
-def dismiss_webgl_toast(page):
-    toast = page.locator(".mantine-Notification-root", has_text="Software WebGL")
-    try:
-        toast.first.wait_for(timeout=3000)
-        toast.first.locator("button").click(force=True, timeout=2000)
-    except Exception:  # noqa: BLE001 - no toast on a machine with a GPU
-        print("no software-WebGL toast to dismiss")
-
-
-def tab(page, name):
-    t = page.get_by_role("tab", name=name, exact=True)
-    if t.get_attribute("aria-selected") != "true":
-        t.click()
-        time.sleep(0.3)  # the panel mounts; typing into it before that can be lost
 
 
 def folder(page, title):

@@ -6,42 +6,12 @@ Debian's ``chromium``, never ``playwright install``).
 
 from __future__ import annotations
 
-import os
-import re
-import shutil
-import tempfile
 import time
-from pathlib import Path
 
 import pytest
+from browser import PRESETS, chromium, open_page, serving, tab, visible, wait_until
 
 import nrotor_core as nc
-
-PRESETS = Path(__file__).resolve().parent.parent / "presets"
-CHROMIUM = os.environ.get("NROTOR_CHROMIUM", "/usr/bin/chromium")
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync"]  # fmt: skip
-TIMEOUT = 20.0  # s, generous: CI shares two cores
-PW_TIMEOUT = int(TIMEOUT * 1000)
-
-try:
-    from playwright.sync_api import sync_playwright
-except ImportError:  # pragma: no cover - depends on the machine
-    sync_playwright = None
-
-_missing = "playwright is not installed (pip install playwright)" if sync_playwright is None else (
-    f"no Chromium at {CHROMIUM} (apt-get install -y chromium)" if not shutil.which(CHROMIUM) else "")  # fmt: skip
-if _missing:  # never skip: the test command installs both (README)
-    raise ImportError(f"the browser tests need playwright and Debian's chromium: {_missing}")
-
-
-def wait_until(predicate, timeout=TIMEOUT, every=0.01):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(every)
-    return predicate()
 
 
 @pytest.fixture(scope="module")
@@ -50,63 +20,22 @@ def cf():
 
 
 @pytest.fixture(scope="module")
-def dash(cf):
-    from app.server import Dashboard, make_server, stop_server
-    from nrotor_core.engine import Engine
-
-    preset_dir = tempfile.mkdtemp(prefix="nrotor-presets-")
-    old = os.environ.get("NROTOR_PRESET_DIR")
-    os.environ["NROTOR_PRESET_DIR"] = preset_dir
-    engine = Engine(cf, history_seconds=30.0)
-    engine.start()
-    server = make_server("127.0.0.1", 0)
-    dashboard = Dashboard(server, engine, PRESETS)
-    dashboard.start()
-    yield dashboard
-    dashboard.stop()
-    engine.stop()
-    stop_server(server)
-    shutil.rmtree(preset_dir, ignore_errors=True)
-    if old is None:
-        os.environ.pop("NROTOR_PRESET_DIR", None)
-    else:
-        os.environ["NROTOR_PRESET_DIR"] = old
+def dash(cf, tmp_path_factory):
+    with serving(cf, tmp_path_factory.mktemp("nrotor-presets")) as d:
+        yield d
 
 
 @pytest.fixture(scope="module")
 def page(dash):
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-        ctx = browser.new_context(viewport={"width": 1100, "height": 700})
-        pg = ctx.new_page()
-        pg.goto(f"http://127.0.0.1:{dash.server.get_port()}/")
-        pg.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=15000)
-        pg.get_by_text("Crazyflie 2.1 (x)").first.wait_for(timeout=15000)
-        toast = pg.locator(".mantine-Notification-root", has_text="Software WebGL")
-        try:
-            toast.first.wait_for(timeout=3000)
-            toast.first.locator("button").click(force=True, timeout=2000)
-        except Exception:  # noqa: BLE001 - no toast on a machine with a GPU
-            print("no software-WebGL toast to dismiss")
+    with chromium() as browser:
+        pg = open_page(browser, dash)
         time.sleep(1.5)  # shader compilation settles
         yield pg
-        ctx.close()
-        browser.close()
-
-
-def tab(page, name):
-    t = page.get_by_role("tab", name=name, exact=True)
-    if t.get_attribute("aria-selected") != "true":
-        t.click()
-        time.sleep(0.3)
+        pg.context.close()
 
 
 def button(page, name):
     page.get_by_role("button", name=name, exact=True).first.click()
-
-
-def visible(page, pattern):
-    page.get_by_text(re.compile(pattern)).first.wait_for(timeout=PW_TIMEOUT)
 
 
 def test_scenario_tab_shows_the_timeline_and_plays_it(dash, page, cf):
