@@ -12,15 +12,12 @@ import os
 import re
 import shutil
 import time
-from pathlib import Path
 
-import pytest
+from servers import PRESETS, TIMEOUT, serving, wait_until  # noqa: F401 - re-exported for the browser tests
 
-PRESETS = Path(__file__).resolve().parent.parent / "presets"
 CHROMIUM = os.environ.get("NROTOR_CHROMIUM", "/usr/bin/chromium")
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]  # fmt: skip
-TIMEOUT = 20.0  # s, generous: CI shares two cores
 PW_TIMEOUT = int(TIMEOUT * 1000)  # playwright takes milliseconds
 
 try:
@@ -32,37 +29,6 @@ _missing = "playwright is not installed (pip install playwright)" if sync_playwr
     f"no Chromium at {CHROMIUM} (apt-get install -y chromium)" if not shutil.which(CHROMIUM) else "")  # fmt: skip
 if _missing:  # never skip: the test command installs both (README)
     raise ImportError(f"the browser tests need playwright and Debian's chromium: {_missing}")
-
-
-def wait_until(predicate, timeout=TIMEOUT, every=0.01):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(every)
-    return predicate()
-
-
-@contextlib.contextmanager
-def serving(preset, preset_dir, history_seconds=30.0):
-    """The real server (viser on a free loopback port), a started Engine flying ``preset`` and
-    the Dashboard; user presets go to ``preset_dir`` (``NROTOR_PRESET_DIR``)."""
-    from app.server import Dashboard, make_server, stop_server
-    from nrotor_core.engine import Engine
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("NROTOR_PRESET_DIR", str(preset_dir))
-        engine = Engine(preset, history_seconds=history_seconds)
-        engine.start()
-        server = make_server("127.0.0.1", 0)
-        dash = Dashboard(server, engine, PRESETS)
-        dash.start()
-        try:
-            yield dash
-        finally:
-            dash.stop()
-            engine.stop()
-            stop_server(server)
 
 
 @contextlib.contextmanager

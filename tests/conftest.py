@@ -92,3 +92,20 @@ def smiley() -> nc.Vehicle:
 def preset_vehicle(request) -> nc.Vehicle:
     """Each preset shipped in presets/."""
     return nc.load_preset(request.param).vehicle
+
+
+@pytest.fixture
+def engines():
+    """Engines made through this fixture are stopped after the test, whatever happens."""
+    from nrotor_core.engine import Engine
+
+    made = []
+
+    def make(preset, **kw):
+        eng = Engine(preset, **kw)
+        made.append(eng)
+        return eng
+
+    yield make
+    for eng in made:
+        eng.stop(timeout=5.0)

@@ -5,11 +5,13 @@ on a real server and Engine for every shipped preset (viser on a loopback port, 
 from __future__ import annotations
 
 import contextlib
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from servers import serving
 
 import nrotor_core as nc
 from app import plots, ranges, scene
@@ -170,20 +172,9 @@ def test_decimation_keeps_the_last_sample():
 # ------------------------------------------------------------------ the GUI on a real server
 @contextlib.contextmanager
 def running_dashboard(preset_file):
-    from app.server import Dashboard, make_server, stop_server
-    from nrotor_core.engine import Engine
-
-    engine = Engine(nc.load_preset(preset_file))
-    engine.start()
-    server = make_server("127.0.0.1", 0)
-    dash = Dashboard(server, engine, PRESETS)
-    dash.start()
-    try:
+    with tempfile.TemporaryDirectory(prefix="nrotor-presets-") as user_dir, \
+            serving(nc.load_preset(preset_file), user_dir) as dash:
         yield dash
-    finally:
-        dash.stop()
-        engine.stop()
-        stop_server(server)
 
 
 def _inputs(dash):

@@ -16,7 +16,6 @@ A few uploads then go through headless Chromium (playwright + Debian's chromium,
 from __future__ import annotations
 
 import contextlib
-import os
 import re
 import shutil
 import subprocess
@@ -36,27 +35,14 @@ from malformed_corpus import (
     corpus_params,
     mutate,
 )
+from servers import PRESETS, TIMEOUT, serving, wait_until  # noqa: F401
 
 import nrotor_core as nc
 from nrotor_core.userpresets import check_name
 
-PRESETS = Path(__file__).resolve().parent.parent / "presets"
-CHROMIUM = os.environ.get("NROTOR_CHROMIUM", "/usr/bin/chromium")
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync"]  # fmt: skip
-TIMEOUT = 20.0  # s, generous: CI shares two cores
 NOTE_TIMEOUT = 10.0  # s until a refused upload must have been answered
 PART_BYTES = 256 * 1024  # upload parts, as a browser splits a file
 UPLOAD_NAME = "upload.yaml"
-
-
-def wait_until(predicate, timeout=TIMEOUT, every=0.005):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(every)
-    return predicate()
 
 
 # ------------------------------------------------------------------ a stand-in browser tab
@@ -132,26 +118,12 @@ def cf():
 
 @contextlib.contextmanager
 def dashboard(preset, preset_dir):
-    """The real server (viser on a free loopback port), a started Engine and the Dashboard."""
-    from app.server import Dashboard, make_server, stop_server
-    from nrotor_core.engine import Engine
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("NROTOR_PRESET_DIR", str(preset_dir))
-        engine = Engine(preset, history_seconds=10.0)
-        engine.start()
-        server = make_server("127.0.0.1", 0)
-        dash = Dashboard(server, engine, PRESETS)
-        dash.start()
+    """The real server (tests/servers.py) whose viser can also answer the fake clients below."""
+    with serving(preset, preset_dir, history_seconds=10.0) as dash, pytest.MonkeyPatch.context() as mp:
         dash.fake_clients = {}
-        resolve = server.gui._resolve_client
-        mp.setattr(server.gui, "_resolve_client", lambda cid: dash.fake_clients.get(cid) or resolve(cid))
-        try:
-            yield dash
-        finally:
-            dash.stop()
-            engine.stop()
-            stop_server(server)
+        resolve = dash.server.gui._resolve_client
+        mp.setattr(dash.server.gui, "_resolve_client", lambda cid: dash.fake_clients.get(cid) or resolve(cid))
+        yield dash
 
 
 @pytest.fixture(scope="module")
@@ -394,23 +366,16 @@ def browser_dash(cf, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def page(browser_dash):
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError as err:  # never skip: the README's test command installs both
-        raise ImportError("the browser tests need playwright (pip install playwright)") from err
-    if not shutil.which(CHROMIUM):
-        raise FileNotFoundError(f"no Chromium at {CHROMIUM} (apt-get install -y chromium)")
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-        ctx = browser.new_context(viewport={"width": 1000, "height": 650})
-        pg = ctx.new_page()
-        pg.goto(f"http://127.0.0.1:{browser_dash.server.get_port()}/")
-        pg.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=15000)
-        pg.get_by_text("Crazyflie 2.1 (x)").first.wait_for(timeout=15000)
+    from browser import (  # the in-process tests above need no browser
+        chromium,
+        open_page,
+    )
+
+    with chromium() as browser:
+        pg = open_page(browser, browser_dash, width=1000, height=650, toast=False)
         pg.get_by_role("tab", name="Presets", exact=True).click()
         time.sleep(0.5)
         yield pg
-        browser.close()
 
 
 @pytest.mark.parametrize("case", [c for c in CORPUS if c.id in BROWSER_CASES], ids=lambda c: c.id)

@@ -20,7 +20,7 @@ import pytest
 
 import nrotor_core as nc
 from nrotor_core import engine as engine_mod
-from nrotor_core.engine import Engine, install_signal_handlers
+from nrotor_core.engine import install_signal_handlers
 from nrotor_core.simulation import simulate
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets"
@@ -30,21 +30,6 @@ TIMEOUT = 20.0  # s; generous on purpose
 @pytest.fixture(scope="module")
 def cf() -> nc.Preset:
     return nc.load_preset(PRESETS / "crazyflie2.yaml")
-
-
-@pytest.fixture
-def engines():
-    """Engines made through this fixture are stopped after the test, whatever happens."""
-    made = []
-
-    def make(preset, **kw):
-        eng = Engine(preset, **kw)
-        made.append(eng)
-        return eng
-
-    yield make
-    for eng in made:
-        eng.stop(timeout=5.0)
 
 
 def wait_until(predicate, timeout=TIMEOUT, every=0.005):

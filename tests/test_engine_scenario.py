@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import nrotor_core as nc
-from nrotor_core.engine import Engine, Ticket
+from nrotor_core.engine import Ticket
 from nrotor_core.scenario import kick_impulse
 from nrotor_core.simulation import simulate
 
@@ -33,20 +33,6 @@ def with_scenario(preset, events, check_scenario=True, **sim) -> nc.Preset:
     data["scenario"] = events
     data["simulation"].update(sim)
     return nc.preset_from_dict(data, check_scenario=check_scenario)
-
-
-@pytest.fixture
-def engines():
-    made = []
-
-    def make(preset, **kw):
-        eng = Engine(preset, **kw)
-        made.append(eng)
-        return eng
-
-    yield make
-    for eng in made:
-        eng.stop(timeout=5.0)
 
 
 CONFIG_EVENTS = [

@@ -26,7 +26,11 @@ from scipy import stats
 
 import nrotor_core as nc
 from nrotor_core.engine import Engine
-from nrotor_core.estimation import EstimationConfig, estimation_errors, estimation_from_dict
+from nrotor_core.estimation import (
+    EstimationConfig,
+    estimation_errors,
+    estimation_from_dict,
+)
 from nrotor_core.kernels import closed_loop as kcl
 from nrotor_core.kernels import estimation as ke
 from nrotor_core.references import Reference, Signal

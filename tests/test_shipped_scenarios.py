@@ -16,7 +16,6 @@ import pytest
 
 import nrotor_core as nc
 from nrotor_core.rotation import body_rates_from_euler_rates, rotation_matrix
-from nrotor_core.scenario import scenario_from_dict
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
 TESTED = {
