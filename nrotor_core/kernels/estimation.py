@@ -140,6 +140,18 @@ def gauss_pair(seed, k, channel):
 
 
 @njit(**INLINE)
+def _add_noise3(emem, at, std, seed, k, channel):
+    """``emem[at:at + 3] += std * n`` with ``n`` three standard normals of channels
+    ``channel``, ``channel + 1``, ``channel + 2`` (one Box-Muller pair gives two)."""
+    if std > 0.0:
+        n0, n1 = gauss_pair(seed, k, channel)
+        n2, _ = gauss_pair(seed, k, channel + 2)
+        emem[at] += std * n0
+        emem[at + 1] += std * n1
+        emem[at + 2] += std * n2
+
+
+@njit(**INLINE)
 def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -209,37 +221,19 @@ def estimate(k, x, motor, body, rotors, est, emem, state, meas):
     n_g = int(est[E_N_GYRO])
     gyro_new = k % n_g == 0
     if gyro_new:
-        walk = est[E_GYRO_WALK]
-        noise = est[E_GYRO_NOISE]
-        if walk > 0.0:  # one Box-Muller pair gives two draws (channels c and c + 1)
-            n0, n1 = gauss_pair(seed, k, CH_WALK)
-            n2, _ = gauss_pair(seed, k, CH_WALK + 2)
-            emem[M_WALK] += walk * n0
-            emem[M_WALK + 1] += walk * n1
-            emem[M_WALK + 2] += walk * n2
+        _add_noise3(emem, M_WALK, est[E_GYRO_WALK], seed, k, CH_WALK)
         for i in range(3):
             emem[M_GYRO + i] = x[10 + i] + est[E_GYRO_BIAS + i] + emem[M_WALK + i]
-        if noise > 0.0:
-            n0, n1 = gauss_pair(seed, k, CH_GYRO)
-            n2, _ = gauss_pair(seed, k, CH_GYRO + 2)
-            emem[M_GYRO] += noise * n0
-            emem[M_GYRO + 1] += noise * n1
-            emem[M_GYRO + 2] += noise * n2
+        _add_noise3(emem, M_GYRO, est[E_GYRO_NOISE], seed, k, CH_GYRO)
     # ------------------------------------------------------------ accelerometer
     n_a = int(est[E_N_ACC])
     acc_new = k % n_a == 0
     if acc_new:
         fx, fy, fz = specific_force(x, motor, body, rotors)
-        noise = est[E_ACC_NOISE]
         emem[M_ACC + 0] = fx + est[E_ACC_BIAS + 0]
         emem[M_ACC + 1] = fy + est[E_ACC_BIAS + 1]
         emem[M_ACC + 2] = fz + est[E_ACC_BIAS + 2]
-        if noise > 0.0:
-            n0, n1 = gauss_pair(seed, k, CH_ACC)
-            n2, _ = gauss_pair(seed, k, CH_ACC + 2)
-            emem[M_ACC] += noise * n0
-            emem[M_ACC + 1] += noise * n1
-            emem[M_ACC + 2] += noise * n2
+        _add_noise3(emem, M_ACC, est[E_ACC_NOISE], seed, k, CH_ACC)
     # ----------------------------------------------------------- motion capture
     n_m = int(est[E_N_MOCAP])
     mocap_new = False
