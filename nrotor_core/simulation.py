@@ -437,7 +437,9 @@ def simulate_batch(presets, duration: float | None = None) -> list[SimulationRes
     W = max(su.ref[1].shape[0] for su in setups)
     # pad every waypoint table to W rows; NaN times are ignored by the kernel
     wps = [np.vstack([su.ref[1], np.full((W - su.ref[1].shape[0], 5), np.nan)]) for su in setups]
-    rec = [np.zeros((B,) + a.shape) for a in allocate_records(n_rec, n)]
+    # np.full writes every page here: first-touch page faults taken by two threads at once in the
+    # kernel contend in the OS and made the batch kernel slower than one flight after the other
+    rec = [np.full((B,) + a.shape, 0.0) for a in allocate_records(n_rec, n)]
     status = np.zeros((B, 3))
     rows = np.zeros(B, dtype=np.int64)
     kcl.closed_loop_batch(
