@@ -39,6 +39,8 @@ NOISE_FALLBACK = {
     "mocap.position_noise": 0.005,  # m
     "mocap.attitude_noise": 0.02,  # rad
 }
+#: hints of the noise sliders that are not a per-sample std
+NOISE_HINTS = {"bias_walk": "random-walk density of the gyro bias: it moves by bias_walk x sqrt(period) per sample"}
 AXES = "xyz"
 #: dropout slider: the validator takes [0, 1); a lost sample in a hundred is already noticeable
 DROPOUT_LIMIT = Limit(0.0, 0.99, "")
@@ -83,7 +85,7 @@ class EstimationPanel:
                                 step=1e-4, hint="std of the acceleration input per prediction")  # fmt: skip
             on_user_change(self.q, lambda v: self._patch({"position": {"process_noise": float(v)}}))
             self.r = add_number(gui, "measurement noise R", LIMITS["position.measurement_noise"],
-                                e.position.measurement_noise, step=1e-5,
+                                e.position.measurement_noise, step=1e-6,
                                 hint="motion-capture position std the filter assumes")  # fmt: skip
             on_user_change(self.r, lambda v: self._patch({"position": {"measurement_noise": float(v)}}))
             self.use_acc = gui.add_checkbox("accelerometer as input (-)", initial_value=e.position.use_accelerometer,
@@ -135,8 +137,9 @@ class EstimationPanel:
 
     def _noise(self, gui, sensor, name, value):
         key = f"{sensor}.{name}"
+        hint = NOISE_HINTS.get(name, "standard deviation of each sample (datasheet density x sqrt(rate))")
         h = add_slider(gui, f"{sensor} {name.replace('_', ' ')}", LIMITS[key], value,
-                       fallback=NOISE_FALLBACK[key], factor=4.0)  # fmt: skip
+                       fallback=NOISE_FALLBACK[key], factor=4.0, hint=hint)  # fmt: skip
         on_user_change(h, lambda v: self._patch({"sensors": {sensor: {name: float(v)}}}))
         self.sliders[(sensor, name, None)] = h
 
