@@ -4,7 +4,8 @@ The engine (live changes), scenarios (timed events) and the dashboard all
 describe a change as a nested dict in the preset format, e.g.
 ``{"controller": {"pid": {"position": {"x": {"kp": 8.0}}}}}``. It is merged
 into the current configuration - mappings merge key by key, ``None``
-deletes a key, anything else replaces; in ``reference`` a channel signal of
+deletes a key, :class:`Replace` (``{"model": Replace({})}``) replaces the field
+whole, anything else (lists included) replaces; in ``reference`` a channel signal of
 another ``type`` (``step`` to ``sine``) replaces the old one whole, and
 ``waypoints`` and channel signals replace each other - and the result is
 validated by
@@ -25,18 +26,53 @@ from .errors import PresetError
 from .presets import Preset, preset_from_dict
 
 
+class Replace:
+    """A value in a change that replaces its field whole: ``{"controller": {"model": Replace({})}}``
+    empties the controller's model, where ``{"model": {}}`` would merge nothing into it.
+
+    Use it for vectors and whole sections a control owns (a reference signal of a new type,
+    a rotor list); plain mappings merge key by key.
+    """
+
+    __slots__ = ("value",)
+
+    def __init__(self, value):
+        self.value = value
+
+    def __repr__(self):
+        return f"Replace({self.value!r})"
+
+    def __eq__(self, other):
+        return isinstance(other, Replace) and other.value == self.value
+
+    __hash__ = None
+
+
 def deep_merge(base: dict, change: dict) -> dict:
     """``base`` with ``change`` merged in (the rules of the module docstring)."""
     out = copy.deepcopy(base)
     for key, value in change.items():
         old = out.get(key)
-        if value is None:
+        if isinstance(value, Replace):
+            out[key] = _plain(value.value)
+        elif value is None:
             out.pop(key, None)
         elif isinstance(value, dict) and isinstance(old, dict):
             out[key] = deep_merge(old, value)
         else:
-            out[key] = copy.deepcopy(value)
+            out[key] = _plain(value)
     return out
+
+
+def _plain(value):
+    """``value`` with every :class:`Replace` inside unwrapped (a replaced value is plain data)."""
+    if isinstance(value, Replace):
+        return _plain(value.value)
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return copy.deepcopy(value)
 
 
 def _merge_reference(base: dict, change: dict) -> dict:
@@ -46,6 +82,8 @@ def _merge_reference(base: dict, change: dict) -> dict:
     base = dict(base)
     for c in channels:  # a signal of another type starts from scratch
         new, old = change.get(c), base.get(c)
+        if isinstance(new, Replace):
+            new = new.value
         if isinstance(new, dict) and isinstance(old, dict) and new.get("type", old.get("type")) != old.get("type"):
             base.pop(c)
     return deep_merge(base, change)
@@ -64,13 +102,20 @@ def apply_change(preset: Preset, change: dict) -> Preset:
     """
     if not isinstance(change, dict):
         raise PresetError(f"a change must be a mapping in the preset format, got {type(change).__name__}")
-    current = preset.to_dict()
+    return preset_from_dict(merge_change(preset.to_dict(), change), source=preset.source, check_scenario=False)
+
+
+def merge_change(current: dict, change: dict) -> dict:
+    """The plain data of ``current`` (a preset's ``to_dict()``) with ``change`` merged in, not yet
+    validated: the merge of :func:`deep_merge` plus the reference rules of the module docstring."""
+    if not isinstance(change, dict):
+        raise PresetError(f"a change must be a mapping in the preset format, got {type(change).__name__}")
     merged = deep_merge(current, {k: v for k, v in change.items() if k != "reference"})
     if isinstance(change.get("reference"), dict):
-        merged["reference"] = _merge_reference(current["reference"], change["reference"])
+        merged["reference"] = _merge_reference(current.get("reference", {}), change["reference"])
     elif "reference" in change:
-        merged["reference"] = change["reference"]
-    return preset_from_dict(merged, source=preset.source, check_scenario=False)
+        merged["reference"] = _plain(change["reference"])
+    return merged
 
 
 def true_vehicle_change(preset: Preset, vehicle_change: dict) -> dict:

@@ -242,7 +242,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .changes import add_mass_change, apply_change, deep_merge, rotor_efficiency_change
+from .changes import add_mass_change, apply_change, merge_change, rotor_efficiency_change
 from .errors import PresetError
 from .kernels import closed_loop as kcl
 from .kernels import control as kc
@@ -772,7 +772,7 @@ class Engine:
             raise PresetError(f"a change must be a mapping in the preset format, got {type(changes).__name__}")
         with self._submit_lock:
             base, first = self._base_and_fired()
-            data = deep_merge(base.to_dict(), changes)
+            data = merge_change(base.to_dict(), changes)
             rotors = data.get("vehicle", {}).get("rotors") if isinstance(data.get("vehicle"), dict) else None
             if isinstance(rotors, list) and len(rotors) != base.vehicle.n_rotors:
                 raise PresetError(self._rotor_count_message(base.vehicle.n_rotors, len(rotors)), "vehicle.rotors")
