@@ -5,7 +5,10 @@ describe a change as a nested dict in the preset format, e.g.
 ``{"controller": {"pid": {"position": {"x": {"kp": 8.0}}}}}``. It is merged
 into the current configuration - mappings merge key by key, ``None``
 deletes a key, :class:`Replace` (``{"model": Replace({})}``) replaces the field
-whole, anything else (lists included) replaces; in ``reference`` a channel signal of
+whole, a mapping with integer keys updates those elements of a list
+(``{"vehicle": {"rotors": {2: {"efficiency": 0.5}}}}``: the third rotor, 0-based
+like every Python index; ``{"inertia": {0: {0: 1.7e-5}}}``), anything else (lists
+included) replaces; in ``reference`` a channel signal of
 another ``type`` (``step`` to ``sine``) replaces the old one whole, and
 ``waypoints`` and channel signals replace each other - and the result is
 validated by
@@ -48,19 +51,45 @@ class Replace:
     __hash__ = None
 
 
-def deep_merge(base: dict, change: dict) -> dict:
-    """``base`` with ``change`` merged in (the rules of the module docstring)."""
+def deep_merge(base: dict, change: dict, path: str = "") -> dict:
+    """``base`` with ``change`` merged in (the rules of the module docstring); ``path`` is where
+    ``base`` sits in the preset (for messages)."""
     out = copy.deepcopy(base)
     for key, value in change.items():
         old = out.get(key)
+        where = f"{path}.{key}" if path else str(key)
         if isinstance(value, Replace):
             out[key] = _plain(value.value)
         elif value is None:
             out.pop(key, None)
         elif isinstance(value, dict) and isinstance(old, dict):
-            out[key] = deep_merge(old, value)
+            out[key] = deep_merge(old, value, where)
+        elif isinstance(value, dict) and isinstance(old, list) and _is_index_map(value):
+            out[key] = _merge_elements(old, value, where)
         else:
             out[key] = _plain(value)
+    return out
+
+
+def _is_index_map(value: dict) -> bool:
+    return bool(value) and all(isinstance(k, int) and not isinstance(k, bool) for k in value)
+
+
+def _merge_elements(old: list, change: dict, path: str) -> list:
+    """``old`` with the elements ``change`` names (0-based list positions) merged or replaced."""
+    out = list(old)
+    for i, value in change.items():
+        if not 0 <= i < len(out):
+            raise PresetError(f"element {i} does not exist (the list has {len(out)}, positions 0 to {len(out) - 1})",
+                              path)  # fmt: skip
+        if isinstance(value, dict) and isinstance(out[i], dict):
+            out[i] = deep_merge(out[i], value, f"{path}[{i}]")
+        elif isinstance(value, dict) and isinstance(out[i], list) and _is_index_map(value):
+            out[i] = _merge_elements(out[i], value, f"{path}[{i}]")
+        elif value is None:
+            raise PresetError(f"element {i} cannot be deleted by a change (replace the whole list)", path)
+        else:
+            out[i] = _plain(value)
     return out
 
 
