@@ -426,17 +426,30 @@ def test_stop_joins_promptly(cf, engines):
     assert eng.step(5) == 5
 
 
-@pytest.mark.parametrize("signum, exc", [(signal.SIGTERM, SystemExit), (signal.SIGINT, KeyboardInterrupt)])
-def test_signals_stop_all_engines(cf, engines, signum, exc):
+@pytest.mark.parametrize(
+    "signum, default, exc",
+    [(signal.SIGTERM, signal.SIG_DFL, SystemExit), (signal.SIGINT, signal.default_int_handler, KeyboardInterrupt)],
+    ids=["SIGTERM", "SIGINT"],
+)
+def test_signals_stop_all_engines(cf, engines, signum, default, exc):
+    """With the signal's default disposition of a foreground Python process before it.
+
+    That disposition is set here, not inherited: a process started in the background of a
+    non-interactive shell (``python3 -m pytest &``) inherits SIGINT ignored, and
+    ``install_signal_handlers`` then carries on as that previous handler would (stops the
+    engines, raises nothing), which would make this test depend on how pytest was started.
+    """
     eng = engines(cf)
     eng.start()
-    previous = install_signal_handlers()
+    inherited = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    signal.signal(signum, default)
     try:
+        assert install_signal_handlers()[signum] is default
         with pytest.raises(exc):
             os.kill(os.getpid(), signum)
             for _ in range(1000):  # the handler runs between bytecodes of the main thread
                 time.sleep(0.001)
         assert not eng.alive and eng.status == "stopped"
     finally:
-        for s, h in previous.items():
+        for s, h in inherited.items():
             signal.signal(s, h)
