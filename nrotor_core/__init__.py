@@ -1,6 +1,6 @@
-"""nrotor_core: model, actuators, trim and linearisation of an N-rotor vehicle.
+"""nrotor_core: model, simulate and control an N-rotor vehicle (the course script's chapters 2-4).
 
-The physics of chapters 2 and 4 of the course script. Typical use::
+Typical use::
 
     import nrotor_core as nc
     preset = nc.load_preset("presets/crazyflie2.yaml")
@@ -8,33 +8,53 @@ The physics of chapters 2 and 4 of the course script. Typical use::
     nc.layout_matrix(veh)             # M_layout, eq. 2.17
     nc.equilibrium_thrusts(veh)       # eq. 4.1
     A, B = nc.hover_linearisation(veh)  # eq. 4.8 / A.25
+
+The names below are loaded on first use (PEP 562), so ``import nrotor_core.presets`` or
+``nc.load_preset`` does not import Numba's kernels or python-control; ``nc.simulate`` does.
+The modules, bottom to top: ``errors`` and ``validation``; the section schemas in
+``config/``; the aggregate ``preset``; ``yamlio``; the change language ``changes``; the
+front door ``presets``; the physics (``rotation``, ``actuators``, ``trim``, ``dynamics``,
+``linearisation``) and packing for the kernels (``control/``, ``estimation``); then
+``simulation``, ``engine`` and ``analysis``. No module imports one above it.
 """
 
-from . import _numba_setup  # noqa: F401  (before any kernel is compiled)
-from .actuators import ACTUATORS, ActuationReport, actuation_report, layout_matrix
-from .dynamics import STATE_NAMES, PlantTrajectory, body_torques, integrate, integrate_trajectory, state_derivative
-from .errors import LayoutError, NRotorError, PresetError, SingularityError, TrimError
-from .layouts import evenly_spaced, hexa, octo, quad_plus, quad_x, smiley_octo
-from .linearisation import LinearModel, actuator_model, hover_linearisation, hover_model, inner_model, outer_model
-from .presets import Preset, dump_preset, load_preset, parse_preset, preset_from_dict, vehicle_from_dict
-from .rotation import body_rates_from_euler_rates, euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv, rotation_matrix
-from .trim import FailureCase, TrimResult, equilibrium_thrusts, single_failure_report, torque_ranges, trim
-from .simulation import SimulationResult, simulate, simulate_batch
-from .analysis import Analysis, analyse
-from .engine import Engine
-from .vehicle import Rotor, Vehicle
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "ACTUATORS", "STATE_NAMES", "body_rates_from_euler_rates", "ActuationReport", "Analysis", "Engine", "SimulationResult", "analyse", "simulate",
-    "simulate_batch", "FailureCase", "LayoutError", "LinearModel",
-    "NRotorError", "PlantTrajectory", "Preset", "PresetError", "Rotor", "SingularityError",
-    "TrimError", "TrimResult", "Vehicle", "actuation_report", "actuator_model", "body_torques",
-    "dump_preset", "equilibrium_thrusts", "euler_rate_matrix", "euler_rate_matrix_dot",
-    "euler_rate_matrix_inv", "evenly_spaced", "hexa", "hover_linearisation", "hover_model",
-    "inner_model", "integrate", "integrate_trajectory", "layout_matrix", "load_preset", "octo",
-    "outer_model", "parse_preset", "preset_from_dict", "quad_plus", "quad_x", "rotation_matrix",
-    "single_failure_report", "smiley_octo", "state_derivative", "torque_ranges", "trim",
-    "vehicle_from_dict",
-]  # fmt: skip
+#: public name -> module it lives in
+_EXPORTS = {
+    "actuators": ("ACTUATORS", "ActuationReport", "actuation_report", "layout_matrix"),
+    "dynamics": ("STATE_NAMES", "PlantTrajectory", "body_torques", "integrate", "integrate_trajectory",
+                 "state_derivative"),
+    "errors": ("LayoutError", "NRotorError", "PresetError", "SingularityError", "TrimError"),
+    "layouts": ("evenly_spaced", "hexa", "octo", "quad_plus", "quad_x", "smiley_octo"),
+    "linearisation": ("LinearModel", "actuator_model", "hover_linearisation", "hover_model", "inner_model",
+                      "outer_model"),
+    "presets": ("Preset", "dump_preset", "load_preset", "parse_preset", "preset_from_dict", "vehicle_from_dict"),
+    "rotation": ("body_rates_from_euler_rates", "euler_rate_matrix", "euler_rate_matrix_dot",
+                 "euler_rate_matrix_inv", "rotation_matrix"),
+    "trim": ("FailureCase", "TrimResult", "equilibrium_thrusts", "single_failure_report", "torque_ranges", "trim"),
+    "simulation": ("SimulationResult", "simulate", "simulate_batch"),
+    "analysis": ("Analysis", "analyse"),
+    "engine": ("Engine",),
+    "config.vehicle": ("Rotor", "Vehicle"),
+}  # fmt: skip
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'nrotor_core' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

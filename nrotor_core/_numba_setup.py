@@ -5,7 +5,8 @@ for a package installed into a read-only site-packages. Unless the user has
 chosen a folder with ``NUMBA_CACHE_DIR``, the cache goes to
 ``$XDG_CACHE_HOME/nrotor-lab/numba/<hash>`` (``~/.cache/nrotor-lab/numba/<hash>``).
 
-``<hash>`` digests the source of every kernel module. Numba checks only the
+``<hash>`` digests the source of every kernel module (and of the modules whose
+constants they compile in). Numba checks only the
 timestamp of the file a cached function is defined in, not of the kernels it
 calls from other files, so without it an edited or upgraded kernel could run
 stale machine code. This module must be imported before any kernel is
@@ -17,11 +18,13 @@ import os
 from pathlib import Path
 
 _KERNELS = Path(__file__).parent / "kernels"
+#: modules outside kernels/ whose constants the kernels compile in
+_CONSTANTS = (Path(__file__).parent / "config" / "estimation.py",)
 
 
 def _source_digest() -> str:
     h = hashlib.sha1()
-    for f in sorted(_KERNELS.glob("*.py")):
+    for f in sorted(_KERNELS.glob("*.py")) + list(_CONSTANTS):
         h.update(f.name.encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .vehicle import Vehicle
+from .config.vehicle import Vehicle
 
 #: Names of the four actuators of eq. 2.16, in the row order of M_layout.
 ACTUATORS = ("f_total", "tau_x", "tau_y", "tau_z")

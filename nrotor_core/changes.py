@@ -11,9 +11,13 @@ like every Python index; ``{"inertia": {0: {0: 1.7e-5}}}``), anything else (list
 included) replaces; in ``reference`` a channel signal of
 another ``type`` (``step`` to ``sine``) replaces the old one whole, and
 ``waypoints`` and channel signals replace each other - and the result is
-validated by
-:func:`nrotor_core.presets.preset_from_dict` - exactly the rules a preset
-file obeys.
+validated by :func:`nrotor_core.preset.build_preset` - exactly the rules a
+preset file obeys. :func:`validate` is the one validator of whole presets (files,
+uploads, the API): the schema, then every scenario event applied in turn
+(:func:`check_scenario_chain`), with the line of the field at fault.
+
+A change made during a flight (a live change, a scenario event) may not change the
+number of rotors (:func:`check_rotor_count`): loading a preset may.
 
 Changes of the **true** vehicle (a payload, a damaged propeller) must not
 tell the controller: while ``controller.model`` is empty the controller's
@@ -25,8 +29,10 @@ from __future__ import annotations
 
 import copy
 
+from .config.scenario import Event
 from .errors import PresetError
-from .presets import Preset, preset_from_dict
+from .preset import Preset, build_preset
+from .yamlio import line_of
 
 
 class Replace:
@@ -129,9 +135,7 @@ def apply_change(preset: Preset, change: dict) -> Preset:
     PresetError
         Naming the field path; ``preset`` itself is never modified.
     """
-    if not isinstance(change, dict):
-        raise PresetError(f"a change must be a mapping in the preset format, got {type(change).__name__}")
-    return preset_from_dict(merge_change(preset.to_dict(), change), source=preset.source, check_scenario=False)
+    return build_preset(merge_change(preset.to_dict(), change), source=preset.source)
 
 
 def merge_change(current: dict, change: dict) -> dict:
@@ -175,3 +179,84 @@ def add_mass_change(preset: Preset, dm: float) -> dict:
     if isinstance(dm, bool) or not isinstance(dm, (int, float)):
         raise PresetError(f"must be a number of kg, got {dm!r}", "add_mass")
     return true_vehicle_change(preset, {"mass": preset.vehicle.mass + float(dm)})
+
+
+def check_rotor_count(before: Preset, after: Preset) -> None:
+    """A change during a flight keeps the number of rotors (the kernel's arrays are sized by
+    it; loading a preset, which resets the flight, may change it)."""
+    old, new = before.vehicle.n_rotors, after.vehicle.n_rotors
+    if new != old:
+        raise PresetError(f"a change during a flight cannot change the number of rotors ({old} -> {new}); "
+                          "load a preset with the new layout instead (it starts from its initial state)",
+                          "vehicle.rotors")  # fmt: skip
+
+
+def apply_event(preset: Preset, event: Event) -> Preset:
+    """The configuration after scenario ``event`` (kicks change no configuration: returns ``preset``).
+
+    Rotor numbers in events count from 1 (the course's convention). An event is a change
+    during a flight: it may not change the number of rotors (:func:`check_rotor_count`).
+    """
+    kind, v = event.kind, event.value
+    if kind == "kick":
+        return preset
+    if kind == "rotor_efficiency":
+        change = rotor_efficiency_change(preset, v["rotor"] - 1, v["value"])
+    elif kind == "fail_rotor":
+        change = rotor_efficiency_change(preset, v - 1, 0.0)
+    elif kind == "repair_rotor":
+        change = rotor_efficiency_change(preset, v - 1, 1.0)
+    elif kind == "add_mass":
+        change = add_mass_change(preset, v)
+    elif kind == "vehicle":
+        change = true_vehicle_change(preset, v)
+    else:
+        change = {kind: v}
+    after = apply_change(preset, change)
+    check_rotor_count(preset, after)
+    return after
+
+
+def check_scenario_chain(preset: Preset, raw_events=None) -> None:
+    """Apply every scenario event in time order; a refused one raises with its path
+    ``scenario[i].<action>...`` (``i`` its position in the file, from ``raw_events``)."""
+    order = sorted(range(len(raw_events)), key=lambda i: raw_events[i]["t"]) if raw_events else []
+    current = preset
+    for j, event in enumerate(preset.scenario):
+        where = f"scenario[{order[j] if j < len(order) else j}].{event.kind}"
+        try:
+            current = apply_event(current, event)
+        except PresetError as err:
+            sub = err.path or ""
+            sections = ("controller", "vehicle", "reference", "estimation")
+            suffix = sub[len(event.kind) :] if event.kind in sections and sub.startswith(event.kind) else ""
+            raise PresetError(f"this event (t = {event.t:g} s) cannot be applied: {err.detail}",
+                              where + suffix) from None  # fmt: skip
+
+
+def validate(data, *, source: str | None = None, flyable: bool = True, check_scenario: bool = True) -> Preset:
+    """Validate plain data (as parsed from YAML) into a :class:`~nrotor_core.preset.Preset`.
+
+    The schema of every section and the whole (:func:`~nrotor_core.preset.build_preset`);
+    then, with ``check_scenario``, each scenario event applied in time order to the
+    configuration the previous ones left (:func:`check_scenario_chain`), so an event that
+    would be refused when it fires is reported now, with its path and line.
+    ``flyable=False`` skips :func:`~nrotor_core.preset.check_flyable` (hover and full
+    actuation) and the events, for tools that analyse why a layout cannot fly
+    (``nrotor layout``); nothing may fly such a preset.
+
+    Raises
+    ------
+    PresetError
+        Naming the field path, and its line when ``data`` came from
+        :func:`nrotor_core.yamlio.parse_yaml`.
+    """
+    try:
+        preset = build_preset(data, source=source, flyable=flyable)
+        if check_scenario and flyable:
+            check_scenario_chain(preset, data.get("scenario"))
+        return preset
+    except PresetError as err:
+        if err.line is None and err.path:
+            raise PresetError(err.detail, err.path, line_of(data, err.path)) from None
+        raise

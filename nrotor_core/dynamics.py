@@ -20,7 +20,7 @@ import numpy as np
 from .errors import PresetError
 from .kernels import plant as kp
 from .rotation import euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv, rotation_matrix
-from .vehicle import Vehicle
+from .config.vehicle import Vehicle
 
 #: Names of the 12 states of sec. 3.1.2, in order.
 STATE_NAMES = (

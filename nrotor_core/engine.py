@@ -250,7 +250,7 @@ from .kernels import estimation as ke
 from .kernels import plant as kp
 from .kernels.reference import reference_at
 from .presets import Preset, preset_from_dict
-from .scenario import event_step
+from .config.scenario import event_step
 from .scenario_player import (
     FiredEvent,
     Plan,

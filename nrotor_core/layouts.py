@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 from .errors import PresetError
-from .vehicle import Rotor
+from .config.vehicle import Rotor
 
 
 def evenly_spaced(

@@ -14,7 +14,7 @@ import numpy as np
 
 from .actuators import ACTUATORS, layout_matrix
 from .dynamics import STATE_NAMES
-from .vehicle import Vehicle
+from .config.vehicle import Vehicle
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from .errors import PresetError
-from .scenario import Event, apply_event, event_step
+from .changes import apply_event
+from .config.scenario import Event, event_step
 
 __all__ = ["FiredEvent", "Plan", "PlayState", "ScenarioStatus", "derive_chain", "scenario_status"]
 

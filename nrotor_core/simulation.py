@@ -12,7 +12,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .control.config import controller_vehicle
+from .changes import apply_event
+from .config.controller import controller_vehicle
+from .config.simulation import LIMITS, SimulationConfig, simulation_from_dict  # noqa: F401 - re-exported
 from .control.pack import ControllerArrays, controller_arrays, initial_memory
 from .dynamics import STATE_NAMES
 from .errors import PresetError
@@ -20,18 +22,10 @@ from .estimation import carry_estimator_memory, estimation_arrays, initial_estim
 from .kernels import closed_loop as kcl
 from .kernels import control as kc
 from .kernels import plant as kp
-from .validation import Limit, check_number, check_vector, reject_unknown
+from .kernels.reference import reference_at
+from .metrics import step_metrics
+from .validation import check_number
 
-SIM_KEYS = ("dt", "duration", "initial_state", "start", "ground", "bounds", "touchdown_speed",
-            "touchdown_tilt", "record_every")  # fmt: skip
-INITIAL_KEYS = ("position", "velocity", "attitude", "yaw", "body_rates")
-_LIMITS = {
-    "dt": Limit(1e-5, 0.05, "s"),
-    "duration": Limit(0.0, 3600.0, "s", low_open=True),
-    "bounds": Limit(0.1, 1e5, "m"),
-    "touchdown_speed": Limit(0.0, 100.0, "m/s"),
-    "touchdown_tilt": Limit(0.0, math.pi, "rad"),
-}
 CRASH_REASONS = {
     kcl.CRASH_NONFINITE: "the state became non-finite (diverged)",
     kcl.CRASH_BOUNDS: "left the simulation box (|p| > {bound:g} m): {value:.4g} m",
@@ -40,127 +34,35 @@ CRASH_REASONS = {
 }
 
 
-@dataclass(frozen=True)
-class SimulationConfig:
-    """The ``simulation:`` section.
-
-    Attributes
-    ----------
-    dt : float
-        Plant step [s] (RK4, thrust commands held over a step).
-    duration : float
-        Length of a run [s].
-    position, velocity : (3,) floats
-        Initial position [m] and velocity [m/s], inertial frame.
-    attitude : (3,) floats
-        Initial (roll, pitch, yaw) [rad]; ``initial_state.yaw`` alone sets just yaw.
-    body_rates : (3,) floats
-        Initial body rates [rad/s].
-    start : "hover" or "ground"
-        ``ground`` puts the vehicle on z = 0 at rest, motors off.
-    ground : bool
-        Whether the ground plane z = 0 exists (crash and rest rules).
-    bounds : float
-        Half-width of the box the vehicle must stay in [m].
-    touchdown_speed, touchdown_tilt : float
-        Fastest [m/s] and most tilted [rad] ground contact that is not a crash.
-    record_every : int
-        Keep every n-th step in the result.
-    """
-
-    dt: float = 0.001
-    duration: float = 10.0
-    position: tuple = (0.0, 0.0, 1.0)
-    velocity: tuple = (0.0, 0.0, 0.0)
-    attitude: tuple = (0.0, 0.0, 0.0)
-    body_rates: tuple = (0.0, 0.0, 0.0)
-    start: str = "hover"
-    ground: bool = True
-    bounds: float = 100.0
-    touchdown_speed: float = 1.0
-    touchdown_tilt: float = 0.6
-    record_every: int = 1
-
-    def initial_state(self) -> np.ndarray:
-        """The 12-state at t = 0 (Euler rates from the body rates via eq. 2.13)."""
-        s = np.zeros(12)
-        s[0:3] = self.position
-        s[3:6] = self.velocity
-        s[6:9] = self.attitude
-        x = np.empty(kp.N_X)
-        kp.internal_from_state(s, x)
-        x[10:13] = self.body_rates
-        if self.start == "ground":
-            x[2] = 0.0
-            x[3:6] = 0.0
-            x[10:13] = 0.0
-        out = np.empty(12)
-        kp.state_from_internal(x, out)
-        return out
-
-    def to_dict(self) -> dict:
-        return {
-            "dt": self.dt,
-            "duration": self.duration,
-            "initial_state": {
-                "position": list(self.position),
-                "velocity": list(self.velocity),
-                "attitude": list(self.attitude),
-                "body_rates": list(self.body_rates),
-            },
-            "start": self.start,
-            "ground": self.ground,
-            "bounds": self.bounds,
-            "touchdown_speed": self.touchdown_speed,
-            "touchdown_tilt": self.touchdown_tilt,
-            "record_every": self.record_every,
-        }
+def initial_internal_state(sim: SimulationConfig) -> np.ndarray:
+    """The kernel's 13-state ``[p, v, q, omega]`` at t = 0: the quaternion of the initial
+    Euler angles (sec. 2.3.1) and the body rates as given; ``start: ground`` puts the vehicle
+    at rest on z = 0."""
+    x = np.empty(kp.N_X)
+    x[0:3] = sim.position
+    x[3:6] = sim.velocity
+    kp.euler_to_quaternion(*sim.attitude, x[6:10])
+    x[10:13] = sim.body_rates
+    if sim.start == "ground":
+        x[2] = 0.0
+        x[3:6] = 0.0
+        x[10:13] = 0.0
+    return x
 
 
-def simulation_from_dict(data, path="simulation") -> SimulationConfig:
-    """A :class:`SimulationConfig` from a preset's ``simulation:`` section (every field optional)."""
-    if data is None:
-        return SimulationConfig()
-    if not isinstance(data, dict):
-        raise PresetError("must be a mapping", path)
-    reject_unknown(data, SIM_KEYS, path)
-    kw = {k: check_number(data[k], f"{path}.{k}", lim) for k, lim in _LIMITS.items() if k in data}
-    if "start" in data:
-        if data["start"] not in ("hover", "ground"):
-            raise PresetError(f"must be 'hover' or 'ground', got {data['start']!r}", f"{path}.start")
-        kw["start"] = data["start"]
-    if "ground" in data:
-        if not isinstance(data["ground"], bool):
-            raise PresetError(f"must be true or false, got {data['ground']!r}", f"{path}.ground")
-        kw["ground"] = data["ground"]
-    if "record_every" in data:
-        r = data["record_every"]
-        if isinstance(r, bool) or not isinstance(r, int) or not 1 <= r <= 100000:
-            raise PresetError(f"must be an integer in [1, 100000], got {r!r}", f"{path}.record_every")
-        kw["record_every"] = r
-    init = data.get("initial_state")
-    if init is not None:
-        ipath = f"{path}.initial_state"
-        if not isinstance(init, dict):
-            raise PresetError("must be a mapping", ipath)
-        reject_unknown(init, INITIAL_KEYS, ipath)
-        pos = Limit(-1e4, 1e4, "m")
-        if "position" in init:
-            kw["position"] = check_vector(init["position"], f"{ipath}.position", 3, pos)
-        if "velocity" in init:
-            kw["velocity"] = check_vector(init["velocity"], f"{ipath}.velocity", 3, Limit(-100, 100, "m/s"))
-        if "attitude" in init and "yaw" in init:
-            raise PresetError("give attitude or yaw, not both", ipath)
-        if "attitude" in init:
-            kw["attitude"] = check_vector(init["attitude"], f"{ipath}.attitude", 3, Limit(-math.pi, math.pi, "rad"))
-        if "yaw" in init:
-            kw["attitude"] = (0.0, 0.0, check_number(init["yaw"], f"{ipath}.yaw", Limit(-math.pi, math.pi, "rad")))
-        if "body_rates" in init:
-            kw["body_rates"] = check_vector(init["body_rates"], f"{ipath}.body_rates", 3, Limit(-100, 100, "rad/s"))
-    cfg = SimulationConfig(**kw)
-    if cfg.start == "hover" and cfg.ground and cfg.position[2] < 0.0:
-        raise PresetError(f"starts below the ground (z = {cfg.position[2]:g} m)", f"{path}.initial_state.position")
-    return cfg
+def initial_state(sim: SimulationConfig) -> np.ndarray:
+    """The script's 12-state at t = 0 (Euler rates from the body rates, eq. 2.13)."""
+    out = np.empty(12)
+    kp.state_from_internal(initial_internal_state(sim), out)
+    return out
+
+
+def kick_impulse(vehicle, event):
+    """``(delta_v inertial, delta_omega body)`` of a kick event on ``vehicle``."""
+    v = event.value
+    dv = np.asarray(v["force"], dtype=float) * v["duration"] / vehicle.mass
+    dw = np.linalg.solve(vehicle.inertia, np.asarray(v["torque"], dtype=float) * v["duration"])
+    return dv, dw
 
 
 @dataclass(frozen=True)
@@ -214,8 +116,6 @@ class SimulationResult:
 
     def metrics(self) -> dict:
         """Step-response metrics per channel (see :mod:`nrotor_core.metrics`)."""
-        from .metrics import step_metrics
-
         return step_metrics(self)
 
     def estimation_metrics(self) -> dict:
@@ -293,9 +193,7 @@ def setup_loop(preset, *, vehicle=None, controller=None, reference=None, simulat
     vehicle_c = controller_vehicle(vehicle, controller)
     ctrl = controller_arrays(controller, vehicle_c, sim.dt)
     plant = vehicle.plant_arrays()
-    state0 = sim.initial_state()
-    x0 = np.empty(kp.N_X)
-    kp.internal_from_state(state0, x0)
+    x0 = initial_internal_state(sim)
     mem0 = initial_memory(ctrl, x0[10:13])
     cmd0 = np.zeros(vehicle.n_rotors)
     ref = reference.arrays()
@@ -303,8 +201,6 @@ def setup_loop(preset, *, vehicle=None, controller=None, reference=None, simulat
     meas = np.empty(kc.N_MEAS)
     kcl.measure(x0, np.empty(12), meas)
     r0 = np.empty(4)
-    from .kernels.reference import reference_at
-
     reference_at(ref[0], ref[1], 0.0, r0)
     mem_probe = mem0.copy()
     kc.outer_update(meas, r0, ctrl.cs, ctrl.pid, ctrl.lqr, mem_probe, ctrl.h_outer)
@@ -349,11 +245,9 @@ def simulate(preset, duration: float | None = None, **overrides) -> SimulationRe
         preset's scenario events (:mod:`nrotor_core.scenario`) are applied at
         their times and listed in ``events``.
     """
-    from .scenario import apply_event, kick_impulse
-
     sim = overrides.get("simulation") or preset.simulation
     if duration is not None:
-        sim = replace(sim, duration=check_number(duration, "duration", _LIMITS["duration"]))
+        sim = replace(sim, duration=check_number(duration, "duration", LIMITS["duration"]))
         overrides["simulation"] = sim
     current = preset.replace(**overrides) if overrides else preset
     setup = setup_loop(current)

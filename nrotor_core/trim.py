@@ -20,7 +20,7 @@ from scipy.optimize import linprog, minimize
 
 from .actuators import ACTUATORS, actuation_report, layout_matrix
 from .errors import TrimError
-from .vehicle import Vehicle
+from .config.vehicle import Vehicle
 
 
 @dataclass(frozen=True)

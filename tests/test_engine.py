@@ -21,7 +21,7 @@ import pytest
 import nrotor_core as nc
 from nrotor_core import engine as engine_mod
 from nrotor_core.engine import install_signal_handlers
-from nrotor_core.simulation import simulate
+from nrotor_core.simulation import initial_state, simulate
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets"
 TIMEOUT = 20.0  # s; generous on purpose
@@ -202,7 +202,7 @@ def test_pause_step_resume_reset(cf, engines):
     eng.reset()
     snap = eng.snapshot()
     assert snap.t == 0.0 and snap.k == 0 and eng.status == "paused"
-    np.testing.assert_allclose(snap.state, cf.simulation.initial_state(), atol=1e-15)
+    np.testing.assert_allclose(snap.state, initial_state(cf.simulation), atol=1e-15)
     assert eng.history()["t"].size == 0
     assert any(e.kind == "reset" for e in eng.events)
     # reset while running keeps running

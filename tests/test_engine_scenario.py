@@ -16,7 +16,7 @@ import pytest
 
 import nrotor_core as nc
 from nrotor_core.engine import Ticket
-from nrotor_core.scenario import kick_impulse
+from nrotor_core.simulation import kick_impulse
 from nrotor_core.simulation import simulate
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets"

@@ -444,7 +444,7 @@ def hoverable_vehicles(draw):
 @st.composite
 def estimations(draw):
     """Random valid ``estimation:`` sections (issue 7)."""
-    from nrotor_core import estimation as ne
+    from nrotor_core.config import estimation as ne
 
     vec = lambda lim: st.lists(finite(lim.low, lim.high), min_size=3, max_size=3).map(tuple)  # noqa: E731
     rate = finite(1.0, 10000.0)

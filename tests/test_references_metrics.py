@@ -17,7 +17,7 @@ from scipy.optimize import brentq
 
 import nrotor_core as nc
 from nrotor_core.metrics import channel_metrics
-from nrotor_core.references import Reference, Signal, reference_from_dict
+from nrotor_core.references import Reference, Signal, reference_from_dict, reference_values
 
 
 # ================================================================ references
@@ -28,29 +28,29 @@ def ref_with(channel, data):
 def test_constant_and_bare_number():
     r = reference_from_dict({"x": {"type": "constant", "value": 0.7}, "y": -1.25})
     for t in (0.0, 3.3, 1000.0):
-        x, y, z, yaw = r.at(t)
+        x, y, z, yaw = reference_values(r, t)
         assert (x, y) == (0.7, -1.25)
         assert z == 1.0 and yaw == 0.0  # defaults: hover at 1 m, yaw 0
 
 
 def test_step_is_initial_before_its_time_and_final_from_it_on():
     r = ref_with("z", {"type": "step", "initial": 1.0, "final": 2.5, "time": 2.0})
-    assert r.at(0.0)[2] == 1.0
-    assert r.at(1.999)[2] == 1.0
-    assert r.at(2.0)[2] == 2.5
-    assert r.at(50.0)[2] == 2.5
+    assert reference_values(r, 0.0)[2] == 1.0
+    assert reference_values(r, 1.999)[2] == 1.0
+    assert reference_values(r, 2.0)[2] == 2.5
+    assert reference_values(r, 50.0)[2] == 2.5
 
 
 @pytest.mark.parametrize("t", [0.0, 0.5, 1.0, 1.5, 2.0, 2.7, 13.1])
 def test_sine_is_offset_plus_amplitude_sin_2pi_t_over_T(t):
     o, A, T = 0.3, 0.8, 2.0
     r = ref_with("y", {"type": "sine", "offset": o, "amplitude": A, "period": T})
-    assert r.at(t)[1] == pytest.approx(o + A * math.sin(2 * math.pi * t / T), abs=1e-12)
+    assert reference_values(r, t)[1] == pytest.approx(o + A * math.sin(2 * math.pi * t / T), abs=1e-12)
 
 
 def test_sine_quarter_periods():
     r = ref_with("x", {"type": "sine", "offset": 1.0, "amplitude": 0.5, "period": 4.0})
-    np.testing.assert_allclose(r.at([0.0, 1.0, 2.0, 3.0, 4.0])[:, 0], [1.0, 1.5, 1.0, 0.5, 1.0], atol=1e-12)
+    np.testing.assert_allclose(reference_values(r, [0.0, 1.0, 2.0, 3.0, 4.0])[:, 0], [1.0, 1.5, 1.0, 0.5, 1.0], atol=1e-12)
 
 
 def test_sawtooth_rises_from_offset_minus_amplitude_to_offset_plus_amplitude_then_jumps_back():
@@ -58,15 +58,15 @@ def test_sawtooth_rises_from_offset_minus_amplitude_to_offset_plus_amplitude_the
     r = ref_with("x", {"type": "sawtooth", "offset": o, "amplitude": A, "period": T})
     ts = [0.0, 1.0, 2.0, 3.0, 3.999, 4.0, 5.0, 10.0]
     want = [o - A, o - A / 2, o, o + A / 2, o + A * (2 * 3.999 / 4 - 1), o - A, o - A / 2, o]
-    np.testing.assert_allclose(r.at(ts)[:, 0], want, atol=1e-9)
+    np.testing.assert_allclose(reference_values(r, ts)[:, 0], want, atol=1e-9)
     # linear within a period: constant slope 2 A / T
     t = np.linspace(0.1, 3.9, 50)
-    np.testing.assert_allclose(np.diff(r.at(t)[:, 0]) / np.diff(t), 2 * A / T, rtol=1e-9)
+    np.testing.assert_allclose(np.diff(reference_values(r, t)[:, 0]) / np.diff(t), 2 * A / T, rtol=1e-9)
 
 
 def test_yaw_channel_takes_angles():
     r = ref_with("yaw", {"type": "step", "initial": 0.0, "final": math.pi / 2, "time": 1.0})
-    assert r.at(0.5)[3] == 0.0 and r.at(1.0)[3] == pytest.approx(math.pi / 2)
+    assert reference_values(r, 0.5)[3] == 0.0 and reference_values(r, 1.0)[3] == pytest.approx(math.pi / 2)
 
 
 def test_at_vectorised_matches_scalar():
@@ -77,10 +77,10 @@ def test_at_vectorised_matches_scalar():
         "yaw": 0.3,
     })  # fmt: skip
     ts = np.linspace(0.0, 5.0, 23)
-    many = r.at(ts)
+    many = reference_values(r, ts)
     assert many.shape == (23, 4)
     for k, t in enumerate(ts):
-        np.testing.assert_array_equal(many[k], r.at(float(t)))
+        np.testing.assert_array_equal(many[k], reference_values(r, float(t)))
 
 
 def test_waypoints_hold_from_their_time_until_the_next():
@@ -90,23 +90,23 @@ def test_waypoints_hold_from_their_time_until_the_next():
         {"t": 4.0, "y": 0.25, "z": 2.0, "yaw": -1.0},
     ]})  # fmt: skip
     # the first waypoint holds from t = 0, even though it is timed at 1 s
-    np.testing.assert_array_equal(r.at(0.0), [1.0, 2.0, 3.0, 0.5])
-    np.testing.assert_array_equal(r.at(2.4999), [1.0, 2.0, 3.0, 0.5])
+    np.testing.assert_array_equal(reference_values(r, 0.0), [1.0, 2.0, 3.0, 0.5])
+    np.testing.assert_array_equal(reference_values(r, 2.4999), [1.0, 2.0, 3.0, 0.5])
     # missing fields are 0
-    np.testing.assert_array_equal(r.at(2.5), [-1.0, 0.0, 1.5, 0.0])
-    np.testing.assert_array_equal(r.at(3.9), [-1.0, 0.0, 1.5, 0.0])
-    np.testing.assert_array_equal(r.at(4.0), [0.0, 0.25, 2.0, -1.0])
-    np.testing.assert_array_equal(r.at(1e5), [0.0, 0.25, 2.0, -1.0])
+    np.testing.assert_array_equal(reference_values(r, 2.5), [-1.0, 0.0, 1.5, 0.0])
+    np.testing.assert_array_equal(reference_values(r, 3.9), [-1.0, 0.0, 1.5, 0.0])
+    np.testing.assert_array_equal(reference_values(r, 4.0), [0.0, 0.25, 2.0, -1.0])
+    np.testing.assert_array_equal(reference_values(r, 1e5), [0.0, 0.25, 2.0, -1.0])
 
 
 def test_replace_channel_changes_one_channel_and_drops_waypoints():
     wp = reference_from_dict({"waypoints": [{"t": 0, "x": 5.0, "z": 2.0}]})
     r = wp.replace_channel("y", Signal("constant", {"value": 0.4}))
     assert r.waypoints == ()
-    np.testing.assert_array_equal(r.at(1.0), [0.0, 0.4, 1.0, 0.0])
+    np.testing.assert_array_equal(reference_values(r, 1.0), [0.0, 0.4, 1.0, 0.0])
     base = Reference()
     r2 = base.replace_channel("x", Signal("step", {"initial": 0.0, "final": 1.0, "time": 1.0}))
-    assert base.at(2.0)[0] == 0.0 and r2.at(2.0)[0] == 1.0
+    assert reference_values(base, 2.0)[0] == 0.0 and reference_values(r2, 2.0)[0] == 1.0
 
 
 def test_to_dict_round_trips():

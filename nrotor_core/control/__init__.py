@@ -1,7 +1,11 @@
-"""Control (sec. 4.3): configuration, LQR design, allocation, and packing for the kernels."""
+"""Control (sec. 4.3): LQR design, allocation, and packing the controller for the kernels.
+
+The ``controller:`` section itself (data and checks) is :mod:`nrotor_core.config.controller`;
+its names are re-exported here.
+"""
 
 from .allocation import allocate, allocation_arrays, torque_authority
-from .config import (
+from ..config.controller import (
     CONTINUOUS, ControllerConfig, Limits, LQRConfig, LQRWeights, PIDConfig, PIDGains,
     controller_from_dict, controller_vehicle, decimation, rate_hz,
 )  # fmt: skip

@@ -25,7 +25,7 @@ import numpy as np
 from ..actuators import layout_matrix
 from ..kernels import control as kc
 from ..trim import trim
-from ..vehicle import Vehicle
+from ..config.vehicle import Vehicle
 
 
 def allocation_arrays(vehicle_c: Vehicle) -> np.ndarray:

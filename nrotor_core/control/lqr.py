@@ -27,7 +27,7 @@ import numpy as np
 
 from ..kernels import control as kc
 from ..linearisation import inner_model, outer_model
-from .config import LQR_CHANNELS, LQR_RATE_AXES, LQRConfig
+from ..config.controller import LQR_CHANNELS, LQR_RATE_AXES, LQRConfig
 
 # (states of the 9-state outer model, input column) per channel
 _OUTER_SLICES = {"x": ([0, 3, 7], 2), "y": ([1, 4, 6], 1), "z": ([2, 5], 0), "yaw": ([8], 3)}

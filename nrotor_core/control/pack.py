@@ -7,9 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kernels import control as kc
-from ..vehicle import Vehicle
+from ..config.vehicle import Vehicle
 from .allocation import allocation_arrays, torque_authority
-from .config import CONTINUOUS, PID_GROUPS, ControllerConfig, decimation
+from ..config.controller import CONTINUOUS, PID_GROUPS, ControllerConfig, decimation
 from .lqr import design_gains
 
 

@@ -62,6 +62,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..config.estimation import MAX_LATENCY
 from .plant import B_DRAG_X, B_DRAG_Y, B_DRAG_Z, B_MASS, COS_PITCH_FLOOR, INLINE, R_EFF, state_from_internal
 
 # ---- est indices
@@ -93,7 +94,6 @@ M_KF = 18  # Kalman state per axis [p, v] for x, y, z (6)
 M_P = 24  # Kalman covariance per axis [P_pp, P_pv, P_vv] for x, y, z (9)
 M_EST = 33  # the estimated 12-state [p, p_dot, psi, psi_dot] (12)
 M_RING = 45  # delay line: MAX_LATENCY rows of 6, row 0 the newest sample taken
-MAX_LATENCY = 50
 N_EMEM = M_RING + 6 * MAX_LATENCY
 
 # ---- noise channels (each Gaussian uses hash channels 2c and 2c + 1)

@@ -13,8 +13,9 @@ Each event is a mapping with a time ``t`` [s] and exactly one action::
       - {t: 14.5, estimation: {sensors: {mocap: {latency: 5}}}}     # any estimation field
       - {t: 15.0, kick: {force: [0.05, 0, 0], torque: [0, 0, 0], duration: 0.05}}
 
-Changes of the true vehicle leave the controller's belief as it was (see
-:func:`nrotor_core.changes.true_vehicle_change`). A kick is an impulse:
+Data and checks only: an event is applied to a configuration by
+:func:`nrotor_core.changes.apply_event`. Changes of the true vehicle leave the
+controller's belief as it was (see :func:`nrotor_core.changes.true_vehicle_change`). A kick is an impulse:
 at ``t`` the velocity jumps by ``force * duration / m`` (force in the
 inertial frame, N) and the body rates by ``J^-1 torque * duration`` (torque
 in the body frame, N m).
@@ -24,10 +25,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from .errors import PresetError
-from .validation import Limit, check_number, check_vector, reject_unknown
+from ..errors import PresetError
+from ..validation import Limit, check_number, check_vector, reject_unknown
 
 ACTIONS = ("rotor_efficiency", "fail_rotor", "repair_rotor", "add_mass", "controller", "vehicle", "reference",
            "estimation", "kick")
@@ -61,7 +60,8 @@ class Event:
 
 def scenario_from_dict(data, path: str = "scenario", n_rotors: int | None = None) -> tuple[Event, ...]:
     """Validate a ``scenario:`` list into events sorted by time (the payloads' fields are
-    validated when the event is applied to a configuration, see :func:`apply_event`)."""
+    validated when the event is applied to a configuration, see
+    :func:`nrotor_core.changes.apply_event`)."""
     if data is None:
         return ()
     if not isinstance(data, list):
@@ -130,37 +130,7 @@ def _plain(v):
     return v
 
 
-def apply_event(preset, event: Event):
-    """The configuration after ``event`` (kicks change no configuration: returns ``preset``)."""
-    from .changes import add_mass_change, apply_change, rotor_efficiency_change, true_vehicle_change
-
-    kind, v = event.kind, event.value
-    if kind == "kick":
-        return preset
-    if kind == "rotor_efficiency":
-        change = rotor_efficiency_change(preset, v["rotor"] - 1, v["value"])
-    elif kind == "fail_rotor":
-        change = rotor_efficiency_change(preset, v - 1, 0.0)
-    elif kind == "repair_rotor":
-        change = rotor_efficiency_change(preset, v - 1, 1.0)
-    elif kind == "add_mass":
-        change = add_mass_change(preset, v)
-    elif kind == "vehicle":
-        change = true_vehicle_change(preset, v)
-    else:
-        change = {kind: v}
-    return apply_change(preset, change)
-
-
 def event_step(t: float, dt: float) -> int:
     """The plant step at which an event at ``t`` [s] applies with plant step ``dt``: the
     nearest one, ``round(t / dt)`` (as in :func:`nrotor_core.simulation.simulate` and the engine)."""
     return round(t / dt)
-
-
-def kick_impulse(vehicle, event: Event):
-    """``(delta_v inertial, delta_omega body)`` of a kick event on ``vehicle``."""
-    v = event.value
-    dv = np.asarray(v["force"], dtype=float) * v["duration"] / vehicle.mass
-    dw = np.linalg.solve(vehicle.inertia, np.asarray(v["torque"], dtype=float) * v["duration"])
-    return dv, dw

@@ -1,4 +1,4 @@
-"""The N-rotor vehicle: rigid body, rotors and their actuators (sec. 2.1, 2.2).
+"""The preset's ``vehicle:`` section: rigid body, rotors and their actuators (sec. 2.1, 2.2).
 
 A :class:`Vehicle` describes either the simulated vehicle (the script's
 "_true" parameters) or what a controller believes about it ("_for_controller");
@@ -14,8 +14,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import PresetError
-from .validation import LIMITS, MAX_ROTORS, check_inertia, check_number, check_vector
+from ..errors import PresetError
+from ..validation import LIMITS, MAX_ROTORS, check_inertia, check_number, check_vector, describe_value, reject_unknown
+
+VEHICLE_KEYS = ("mass", "gravity", "inertia", "cog_offset", "body_drag", "motor_time_constant", "rotors")
+VEHICLE_REQUIRED = ("mass", "inertia", "rotors")
+ROTOR_KEYS = ("x", "y", "c", "thrust_min", "thrust_max", "efficiency")
+ROTOR_REQUIRED = ("x", "y", "c", "thrust_max")
 
 
 @dataclass(frozen=True)
@@ -223,3 +228,42 @@ class Vehicle:
         return isinstance(other, Vehicle) and self.to_dict() == other.to_dict()
 
     __hash__ = None
+
+
+# ------------------------------------------------------------------ parsing
+def require_mapping(value, path):
+    """``value`` if it is a mapping, else :class:`PresetError` at ``path``."""
+    if not isinstance(value, dict):
+        raise PresetError(f"must be a mapping of fields, got {describe_value(value)}", path or None)
+    return value
+
+
+def require_keys(mapping, keys, path):
+    """:class:`PresetError` for the first of ``keys`` missing from ``mapping``."""
+    for k in keys:
+        if k not in mapping:
+            raise PresetError(f"missing required field '{k}'", f"{path}.{k}" if path else k)
+
+
+def vehicle_from_dict(data, path: str = "vehicle") -> Vehicle:
+    """A :class:`Vehicle` from the plain data of a preset's ``vehicle:`` section."""
+    data = require_mapping(data, path)
+    reject_unknown(data, VEHICLE_KEYS, path)
+    require_keys(data, VEHICLE_REQUIRED, path)
+    rotors_data = data["rotors"]
+    if not isinstance(rotors_data, list) or not rotors_data:
+        raise PresetError(f"must be a list of at least one rotor, got {rotors_data!r:.60}", f"{path}.rotors")
+    rotors = []
+    for i, r in enumerate(rotors_data):
+        rpath = f"{path}.rotors[{i}]"
+        r = require_mapping(r, rpath)
+        reject_unknown(r, ROTOR_KEYS, rpath)
+        require_keys(r, ROTOR_REQUIRED, rpath)
+        rotors.append(Rotor(**{k: r[k] for k in ROTOR_KEYS if k in r}))
+    kwargs = {k: data[k] for k in VEHICLE_KEYS if k in data and k != "rotors"}
+    try:
+        return Vehicle(rotors=tuple(rotors), **kwargs)
+    except PresetError as err:  # Vehicle names its fields vehicle.*; say where they really are
+        if path != "vehicle" and err.path and err.path.startswith("vehicle"):
+            raise PresetError(err.detail, path + err.path[len("vehicle") :]) from None
+        raise
