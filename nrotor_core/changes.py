@@ -186,9 +186,12 @@ def check_rotor_count(before: Preset, after: Preset) -> None:
     it; loading a preset, which resets the flight, may change it)."""
     old, new = before.vehicle.n_rotors, after.vehicle.n_rotors
     if new != old:
-        raise PresetError(f"a change during a flight cannot change the number of rotors ({old} -> {new}); "
-                          "load a preset with the new layout instead (it starts from its initial state)",
-                          "vehicle.rotors")  # fmt: skip
+        raise PresetError(_rotor_count_message(old, new), "vehicle.rotors")
+
+
+def _rotor_count_message(old: int, new: int) -> str:
+    return (f"a change during a flight cannot change the number of rotors ({old} -> {new}); "
+            "load a preset with the new layout instead (it starts from its initial state)")  # fmt: skip
 
 
 def apply_event(preset: Preset, event: Event) -> Preset:
@@ -212,7 +215,11 @@ def apply_event(preset: Preset, event: Event) -> Preset:
         change = true_vehicle_change(preset, v)
     else:
         change = {kind: v}
-    after = apply_change(preset, change)
+    data = merge_change(preset.to_dict(), change)
+    rotors = data["vehicle"].get("rotors") if isinstance(data.get("vehicle"), dict) else None
+    if isinstance(rotors, list) and len(rotors) != preset.vehicle.n_rotors:
+        raise PresetError(_rotor_count_message(preset.vehicle.n_rotors, len(rotors)), "vehicle.rotors")
+    after = build_preset(data, source=preset.source)
     check_rotor_count(preset, after)
     return after
 

@@ -22,7 +22,7 @@ from .config.simulation import SimulationConfig, simulation_from_dict
 from .config.vehicle import Vehicle, require_keys, require_mapping, vehicle_from_dict
 from .errors import NRotorError, PresetError
 from .trim import trim
-from .validation import reject_unknown
+from .validation import FLIGHT_GRAVITY, check_number, reject_unknown
 
 FORMAT_VERSION = 1
 TOP_LEVEL_KEYS = ("name", "version", "description", "vehicle", "controller", "reference", "simulation", "estimation",
@@ -139,12 +139,16 @@ def build_preset(data, *, source: str | None = None, flyable: bool = True) -> Pr
 
 
 def check_flyable(preset: Preset) -> None:
-    """What every flight needs: the controller's model (with as many rotors as the vehicle,
+    """What every flight needs: gravity (:data:`~nrotor_core.validation.FLIGHT_GRAVITY`, for the
+    vehicle and the controller's model), the controller's model (with as many rotors as the vehicle,
     :func:`~nrotor_core.config.controller.controller_vehicle`) can hover (its trim is the
     feed-forward, eq. 4.9), and the layout actuates thrust and all three torques:
     ``M_layout`` of eq. 2.17 of full rank, counting every rotor whatever its efficiency (a
     failed rotor is a state of the flight, a missing torque a fault of the design)."""
+    check_number(preset.vehicle.gravity, "vehicle.gravity", FLIGHT_GRAVITY)
     vc = controller_vehicle(preset.vehicle, preset.controller)
+    check_number(vc.gravity, "controller.model.gravity" if "gravity" in preset.controller.model else
+                 "vehicle.gravity", FLIGHT_GRAVITY)  # fmt: skip
     try:
         trim(vc)
     except NRotorError as err:

@@ -40,10 +40,11 @@ class Limit:
 #: Allowed range and unit of every numeric field, keyed by its generic path
 #: (``rotor.*`` applies to each entry of ``vehicle.rotors``).
 LIMITS: dict[str, Limit] = {
-    "vehicle.mass": Limit(0.0, 1000.0, "kg", low_open=True),
+    # lower bounds keep the arithmetic finite: 1/m and J^-1 of eq. 2.15 must not overflow
+    "vehicle.mass": Limit(1.0e-4, 1000.0, "kg"),
     "vehicle.gravity": Limit(0.0, 100.0, "m/s^2"),
     "vehicle.inertia": Limit(-1000.0, 1000.0, "kg m^2"),
-    "vehicle.inertia.principal": Limit(0.0, 1000.0, "kg m^2", low_open=True),
+    "vehicle.inertia.principal": Limit(1.0e-10, 1000.0, "kg m^2"),
     "vehicle.cog_offset": Limit(-10.0, 10.0, "m"),
     "vehicle.body_drag": Limit(0.0, 100.0, "N s^2/m^2"),
     "vehicle.motor_time_constant": Limit(0.0, 1.0, "s"),
@@ -57,6 +58,9 @@ LIMITS: dict[str, Limit] = {
 
 #: Most rotors a vehicle may have.
 MAX_ROTORS = 64
+#: Gravity a flight needs [m/s^2]: the controller turns accelerations into tilts by ``a / g``
+#: and hovers against ``m g`` (eq. 4.1); a vehicle on its own may have 0 (torque-free motion).
+FLIGHT_GRAVITY = Limit(0.1, 100.0, "m/s^2")
 
 
 def describe_value(value) -> str:
@@ -131,6 +135,10 @@ def check_inertia(value, path: str = "vehicle.inertia") -> np.ndarray:
             f"{', '.join(f'{e:.4g}' for e in eig)} kg m^2",
             path,
         )
+    principal = LIMITS["vehicle.inertia.principal"]
+    if not (principal.contains(eig[0]) and principal.contains(eig[-1])):
+        raise PresetError(f"principal moments {', '.join(f'{e:.4g}' for e in eig)} kg m^2 must each be in "
+                          f"{principal.describe()}", path)  # fmt: skip
     if eig[0] + eig[1] < eig[2] * (1.0 - 1e-6):
         raise PresetError(
             f"principal moments {', '.join(f'{e:.4g}' for e in eig)} kg m^2 break the rigid-body "

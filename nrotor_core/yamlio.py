@@ -223,7 +223,8 @@ def parse_yaml(text: str | bytes):
 def _constructor_error(err, root) -> PresetError:
     mark = err.problem_mark
     line = mark.line + 1 if mark else None
-    path = _path_at(root, mark)
+    # a bad merge key is already gone from the tree when PyYAML complains: name its mapping
+    path = _path_at(root, mark) or _path_at(root, err.context_mark)
     problem = err.problem or ""
     if "for merging" in problem:
         return PresetError("a merge key '<<' must be followed by a mapping (or a list of mappings) to merge in, "

@@ -116,8 +116,8 @@ MALFORMED = [
          "vehicle.inertia[1]", ["abc", NUMBER]),
     case("cog_offset-text", "  cog_offset: [0.0, 0.0]", "  cog_offset: left", "vehicle.cog_offset", ["left"], [2]),
     # -- ranges: mass > 0, thrust_max > thrust_min >= 0, efficiency in [0, 1], ...
-    case("mass-zero", "  mass: 0.5", "  mass: 0", "vehicle.mass", [], [0]),
-    case("mass-negative", "  mass: 0.5", "  mass: -0.5", "vehicle.mass", [], [-0.5, 0]),
+    case("mass-zero", "  mass: 0.5", "  mass: 0", "vehicle.mass", [], [0, 1e-4]),
+    case("mass-negative", "  mass: 0.5", "  mass: -0.5", "vehicle.mass", [], [-0.5, 1e-4]),
     case("rotor1-thrust_max-below-min", R1,
          R1.replace("thrust_min: 0.0, thrust_max: 4.0", "thrust_min: 3.0, thrust_max: 2.0"),
          "vehicle.rotors[1].thrust_max", ["thrust_min"], [2.0, 3.0]),
@@ -257,6 +257,40 @@ MORE_FIELDS = [
          ["hover"], [4.905, 4], anchor="vehicle:"),
 ]  # fmt: skip
 
+#: Issue 11: values that cannot be physical or that make the arithmetic non-finite, rotor counts
+#: that disagree, and YAML features misused (merge keys, recursive aliases, control characters).
+FIVE_ROTOR_MODEL = "controller:\n  model:\n    rotors: [" + ", ".join([R1, R2, R3, R1, R2]) + "]\n"
+ISSUE_11 = [
+    case("gravity-zero", "  gravity: 9.81", "  gravity: 0", "vehicle.gravity", [], [0, 0.1]),
+    case("gravity-below-flight", "  gravity: 9.81", "  gravity: 0.01", "vehicle.gravity", [], [0.01, 0.1]),
+    case("mass-underflows", "  mass: 0.5", "  mass: 1e-320", "vehicle.mass", [], [1e-4]),
+    case("inertia-underflows", "  inertia: [0.004, 0.004, 0.007]", "  inertia: [1e-300, 1e-300, 1e-300]",
+         "vehicle.inertia*", [], [1e-10]),
+    case("inertia-matrix-underflows", "  inertia: [0.004, 0.004, 0.007]",
+         "  inertia: [[1e-20, 0, 0], [0, 1e-20, 0], [0, 0, 1.5e-20]]", "vehicle.inertia", [], [1e-10]),
+    appended("controller-model-gravity-zero", "controller:\n  model: {gravity: 0.0}\n",
+             "controller.model.gravity", [], [0, 0.1], anchor="model:"),
+    case("kalman-measurement-noise-underflows", "version: 1\n",
+         "version: 1\nestimation:\n  position:\n    estimator: kalman\n    measurement_noise: 1e-200\n",
+         "estimation.position.measurement_noise", [], [1e-6], anchor="    measurement_noise"),
+    case("kalman-process-noise-underflows", "version: 1\n",
+         "version: 1\nestimation:\n  position:\n    estimator: kalman\n    process_noise: 1e-300\n",
+         "estimation.position.process_noise", [], [1e-6], anchor="    process_noise"),
+    appended("controller-model-five-rotors", FIVE_ROTOR_MODEL, "controller.model.rotors",
+             [r"rotors"], [5, 4], anchor="    rotors: ["),
+    appended("scenario-event-changes-rotor-count",
+             "scenario:\n  - t: 1.0\n    vehicle:\n      rotors: [" + ", ".join([R1, R2, R3, R1, R2]) + "]\n",
+             "scenario[0].vehicle", [r"number of rotors"], [4, 5], anchor="      rotors: ["),
+    case("merge-key-not-a-mapping", "  gravity: 9.81\n", "  gravity: 9.81\n  <<: 5\n", "vehicle*",
+         [r"merge"], anchor="<<: 5"),
+    case("recursive-alias", "  cog_offset: [0.0, 0.0]", "  cog_offset: &loop [0.0, *loop]", "vehicle.cog_offset*",
+         [r"recursive"], anchor="cog_offset"),
+    case("nul-byte", "description: a valid quad", "description: a valid \x00quad", None,
+         [r"U\+0000"], anchor="description"),
+    case("bel-byte", R2, R2.replace("efficiency: 1.0", "efficiency: 1.0\x07"), None, [r"U\+0007"]),
+    case("escape-byte", "name: Test quad", "name: Test \x1b[31mquad", None, [r"U\+001B"], anchor="name:"),
+]  # fmt: skip
+
 # ------------------------------------------------------------ duplicate keys
 DUPLICATE_KEYS = [
     pytest.param("  gravity: 9.81\n", "  gravity: 9.81\n  mass: 0.6\n", "mass", "mass: 0.6", id="vehicle-mass"),
@@ -394,6 +428,7 @@ def _tag(id_, template, anchor):
 CORPUS: list[Malformed] = [
     *_from_params(MALFORMED, _field),
     *_from_params(MORE_FIELDS, _field),
+    *_from_params(ISSUE_11, _field),
     *_from_params(DUPLICATE_KEYS, _duplicate),
     *_from_params(UNSAFE_TAGS, _tag),
     *_from_params(NOT_A_MAPPING, lambda id_, text, word: Malformed(f"document-{id_}", text, words=(word,))),

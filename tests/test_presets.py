@@ -456,8 +456,9 @@ def estimations(draw):
     att = ne.AttitudeEstimatorConfig(draw(st.sampled_from(ne.ATTITUDE_ESTIMATORS)),
                                      draw(st.sampled_from(ne.ATTITUDE_SOURCES)),
                                      draw(finite(0, min(100.0, top), exclude_min=True, exclude_max=True)))  # fmt: skip
+    q, r = ne.LIMITS["position.process_noise"], ne.LIMITS["position.measurement_noise"]
     pos = ne.PositionEstimatorConfig(draw(st.sampled_from(ne.POSITION_ESTIMATORS)),
-                                     draw(finite(0, 1000, exclude_min=True)), draw(finite(0, 10, exclude_min=True)),
+                                     draw(finite(q.low, q.high)), draw(finite(r.low, r.high)),
                                      draw(st.booleans()))  # fmt: skip
     return ne.EstimationConfig(draw(st.integers(0, ne.MAX_SEED)), gyro, acc, mocap, att, pos)
 

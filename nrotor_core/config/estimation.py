@@ -57,8 +57,9 @@ LIMITS = {
     "mocap.attitude_noise": Limit(0.0, 1.0, "rad"),
     "mocap.dropout": Limit(0.0, 1.0, ""),  # 1 itself excluded (checked separately)
     "attitude.crossover_hz": Limit(0.0, 100.0, "Hz", low_open=True),
-    "position.process_noise": Limit(0.0, 1000.0, "m/s^2", low_open=True),
-    "position.measurement_noise": Limit(0.0, 10.0, "m", low_open=True),
+    # the Kalman filter's covariances are these squared (times dt^3 for Q): smaller ones underflow to 0/0
+    "position.process_noise": Limit(1.0e-6, 1000.0, "m/s^2"),
+    "position.measurement_noise": Limit(1.0e-6, 10.0, "m"),
 }
 #: longest mocap latency [whole samples]: the length of the kernel's delay line
 MAX_LATENCY = 50
