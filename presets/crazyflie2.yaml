@@ -69,9 +69,10 @@ controller:
       yaw: {Q: [1.0, 1.0e4], R: 8.1e4, integral: true}
   limits: {max_tilt: 0.5, max_rate: 6.0, max_yaw_rate: 3.0}   # rad, rad/s
 
-# Reference generator (sec. 3.1.2): a 1 m step in x at 1 s and a 90 deg yaw step at 5 s.
+# Reference generator (sec. 3.1.2): a 0.5 m step in x at 1 s (x settles apart from z's 1 m,
+# so both traces show) and a 90 deg yaw step at 5 s.
 reference:
-  x: {type: step, initial: 0.0, final: 1.0, time: 1.0}
+  x: {type: step, initial: 0.0, final: 0.5, time: 1.0}
   y: {type: constant, value: 0.0}
   z: {type: constant, value: 1.0}
   yaw: {type: step, initial: 0.0, final: 1.5708, time: 5.0}

@@ -11,6 +11,9 @@ for exact wording.
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 import re
 from pathlib import Path
 
@@ -475,3 +478,39 @@ def presets(draw):
 @given(presets())
 def test_round_trip_random_valid_vehicles(preset):
     assert_round_trip(preset)
+
+
+# ------------------------------------------------------------ special files (issue 11)
+def _load_in_child(path: str, timeout: float = 60.0):
+    """``nc.load_preset(path)`` in a child process: returns (error text or None, seconds); a
+    hang or a run-away read fails the test instead of the whole suite."""
+    code = ("import sys, time, resource, nrotor_core as nc\n"
+            "resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))\n"  # reading /dev/zero to the end dies here
+            "t0 = time.perf_counter()\n"
+            "try:\n    nc.load_preset(sys.argv[1]); print('LOADED')\n"
+            "except nc.PresetError as err:\n    print(err)\n")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code, path], capture_output=True, text=True, timeout=timeout)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip()
+
+
+def test_a_named_pipe_is_refused_at_once(tmp_path):
+    fifo = tmp_path / "preset.yaml"
+    os.mkfifo(fifo)  # no writer: opening it for reading blocks forever unless refused
+    msg = _load_in_child(str(fifo))
+    assert str(fifo) in msg and "named pipe" in msg and "regular file" in msg
+
+
+@pytest.mark.parametrize("path, kind", [("/dev/zero", "device"), ("/dev/null", "device"), ("/", "directory")])
+def test_devices_and_folders_are_refused_without_reading_them(path, kind):
+    msg = _load_in_child(path)
+    assert path in msg and kind in msg and "regular file" in msg
+
+
+def test_an_oversized_file_is_refused_without_reading_it_whole(tmp_path):
+    big = tmp_path / "big.yaml"
+    with open(big, "wb") as f:
+        f.truncate(5 * MIB)  # sparse: 5 MiB of zeros the reader must not take in
+    with pytest.raises(nc.PresetError, match=r"1048576") as exc:
+        nc.load_preset(big)
+    assert exc.value.source == str(big)
