@@ -165,10 +165,12 @@ def true_vehicle_change(preset: Preset, vehicle_change: dict) -> dict:
 
 
 def rotor_efficiency_change(preset: Preset, rotor: int, value: float) -> dict:
-    """Change for rotor ``rotor`` (0-based) of the true vehicle to ``value`` efficiency."""
+    """Change for rotor ``rotor`` (a 0-based Python index; rotor number ``rotor + 1``) of the true
+    vehicle to ``value`` efficiency."""
     n = preset.vehicle.n_rotors
     if isinstance(rotor, bool) or not isinstance(rotor, int) or not 0 <= rotor < n:
-        raise PresetError(f"rotor index must be in [0, {n - 1}], got {rotor!r}", "rotor")
+        raise PresetError(f"rotor index (0-based) must be an integer in [0, {n - 1}] (rotor numbers 1 to {n}), "
+                          f"got {rotor!r}", "rotor")  # fmt: skip
     rotors = preset.vehicle.to_dict()["rotors"]
     rotors[rotor]["efficiency"] = value
     return true_vehicle_change(preset, {"rotors": rotors})

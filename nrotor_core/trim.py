@@ -210,7 +210,8 @@ class FailureCase:
     Attributes
     ----------
     rotor : int
-        0-based index of the failed rotor.
+        0-based index of the failed rotor (a Python index into ``vehicle.rotors``);
+        :attr:`number` is the rotor number people read (from 1).
     can_hover : bool
         Whether thrusts strictly inside the limits of the others still satisfy
         eq. 4.1 (a trim with a rotor at its limit leaves nothing to control with).
@@ -228,6 +229,11 @@ class FailureCase:
     margin: float | None
     full_actuation: bool
     reason: str
+
+    @property
+    def number(self) -> int:
+        """The failed rotor's number as the course, the CLI and the dashboard count: from 1."""
+        return self.rotor + 1
 
 
 def single_failure_report(vehicle: Vehicle) -> list[FailureCase]:

@@ -203,9 +203,15 @@ class Vehicle:
         return dataclasses.replace(self, **changes)
 
     def with_rotor(self, index: int, **changes) -> "Vehicle":
-        """A copy with rotor ``index`` (0-based) changed, e.g. ``with_rotor(2, efficiency=0.0)``."""
-        if not 0 <= index < self.n_rotors:
-            raise PresetError(f"rotor index must be in [0, {self.n_rotors - 1}], got {index}", "vehicle.rotors")
+        """A copy with rotor ``index`` changed, e.g. ``with_rotor(2, efficiency=0.0)``.
+
+        ``index`` is a Python index into :attr:`rotors`, from 0 (``with_rotor(2)`` changes
+        the rotor people call rotor 3: the CLI, the dashboard and scenario events number
+        rotors from 1, as the course does).
+        """
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < self.n_rotors:
+            raise PresetError(f"rotor index (0-based) must be an integer in [0, {self.n_rotors - 1}] (rotor numbers "
+                              f"1 to {self.n_rotors}), got {index!r}", "vehicle.rotors")  # fmt: skip
         rotors = list(self.rotors)
         rotors[index] = dataclasses.replace(rotors[index], **changes)
         return self.replace(rotors=tuple(rotors))
