@@ -37,18 +37,15 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def resolve_preset(arg: str) -> Path:
-    """A file path, or a shipped / saved preset name (with or without ``.yaml``)."""
-    from nrotor_core.userpresets import list_presets
+    """A file path, or a shipped / saved preset name (with or without ``.yaml``).
 
-    p = Path(arg).expanduser()
-    if p.is_file():
-        return p
-    stem = arg.removesuffix(".yaml")
-    for entry in list_presets(SHIPPED_DIR):
-        if entry.name == stem or entry.label == arg:
-            return entry.path
-    names = ", ".join(e.name for e in list_presets(SHIPPED_DIR))
-    raise FileNotFoundError(f"no preset file or preset named '{arg}' (known: {names})")
+    The one resolver every ``nrotor`` command uses too
+    (:func:`nrotor_core.userpresets.resolve_preset`); raises ``nc.PresetError``
+    listing the known names.
+    """
+    from nrotor_core.userpresets import resolve_preset as resolve
+
+    return resolve(arg, SHIPPED_DIR)
 
 
 class _Ticker:

@@ -4,6 +4,8 @@ User presets are YAML files written by :func:`nrotor_core.presets.dump_preset` i
 :func:`user_preset_dir` (``$NROTOR_PRESET_DIR``, else ``~/.config/nrotor-lab/presets``).
 A preset's file name is its name plus ``.yaml``; names are checked so that a name can
 never point outside that folder, and a shipped preset is never overwritten.
+:func:`resolve_preset` turns what a user types (a file, or a shipped or saved preset's
+name) into a file, the same way for every ``nrotor`` command and for ``nrotor-lab``.
 """
 
 from __future__ import annotations
@@ -81,6 +83,54 @@ def list_presets(shipped_dir=SHIPPED_DIR) -> list[PresetEntry]:
     taken = {e.name.lower() for e in shipped}
     user = [e for e in _entries(user_preset_dir(), user=True) if e.name.lower() not in taken]
     return shipped + user
+
+
+def resolve_preset(arg, shipped_dir=SHIPPED_DIR) -> Path:
+    """The preset file that ``arg`` names: a file path, or a shipped or saved preset's name.
+
+    Tried in order: ``arg`` as a file; a preset whose name (or list label, e.g.
+    ``"fast (saved)"``) is ``arg`` with or without ``.yaml``, shipped ones before
+    the user's; the same without regard to case, where that is one preset; ``arg``
+    as something else that exists (a folder: :func:`~nrotor_core.presets.load_preset`
+    then says why it cannot be read).
+
+    Parameters
+    ----------
+    arg : str or os.PathLike
+        What the user typed, e.g. ``presets/hexa_x.yaml``, ``hexa_x`` or ``hexa_x.yaml``.
+    shipped_dir : path, optional
+        Folder of the shipped presets (default :data:`SHIPPED_DIR`).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    PresetError
+        Nothing of that name; the message lists the known names (saved ones
+        marked ``(saved)``).
+    """
+    text = os.fspath(arg)
+    path = Path(text).expanduser()
+    if text and path.is_file():
+        return path
+    entries = list_presets(shipped_dir)
+    known = ", ".join(e.label for e in entries) or "none"
+    if not text:
+        raise PresetError(f"a preset file or name is needed, got an empty text (known: {known})")
+    wanted = {text, text.removesuffix(SUFFIX)}
+    for entry in entries:
+        if entry.name in wanted or entry.label in wanted:
+            return entry.path
+    folded = {text.casefold(), text.casefold().removesuffix(SUFFIX)}
+    matches = [e for e in entries if e.name.casefold() in folded or e.label.casefold() in folded]
+    if len(matches) == 1:
+        return matches[0].path
+    if path.exists():
+        return path
+    raise PresetError(f"no such preset file, and no shipped or saved preset of that name (known: {known})",
+                      source=text)  # fmt: skip
 
 
 def save_user_preset(preset, name: str, overwrite: bool = False, *, shipped_dir=SHIPPED_DIR) -> Path:

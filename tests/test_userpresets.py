@@ -106,3 +106,70 @@ def test_folder_that_is_a_file_is_a_preset_error(tmp_path, monkeypatch, cf):
     monkeypatch.setenv("NROTOR_PRESET_DIR", str(blocker / "presets"))
     with pytest.raises(nc.PresetError, match="cannot save"):
         up.save_user_preset(cf, "x", shipped_dir=PRESETS)
+
+
+# ------------------------------------------------------------------ resolving what a user types
+def test_resolve_a_file_path(user_dir, tmp_path, cf):
+    """A file wins, wherever it is and whatever it is called (even like a shipped preset)."""
+    path = tmp_path / "hexa_x"
+    path.write_text(nc.dump_preset(cf))
+    assert up.resolve_preset(path, PRESETS) == path
+    assert up.resolve_preset(str(PRESETS / "octo_x.yaml"), PRESETS) == PRESETS / "octo_x.yaml"
+
+
+@pytest.mark.parametrize("typed", ["hexa_x", "hexa_x.yaml", "HEXA_X", "Hexa_X.YAML"])
+def test_resolve_a_shipped_name(user_dir, typed):
+    assert up.resolve_preset(typed, PRESETS) == PRESETS / "hexa_x.yaml"
+
+
+@pytest.mark.parametrize("typed", ["my tune", "my tune.yaml", "my tune (saved)", "MY TUNE"])
+def test_resolve_a_saved_name(user_dir, cf, typed):
+    path = up.save_user_preset(cf, "my tune", shipped_dir=PRESETS)
+    assert up.resolve_preset(typed, PRESETS) == path
+    assert nc.load_preset(up.resolve_preset(typed, PRESETS)) == cf
+
+
+def test_a_shipped_name_is_found_before_a_user_file_of_that_name(user_dir, cf):
+    """The list shows the shipped one (a user file named alike is hidden), so the name means that one."""
+    user_dir.mkdir()
+    (user_dir / "octo_x.yaml").write_text(nc.dump_preset(cf))
+    assert up.resolve_preset("octo_x", PRESETS) == PRESETS / "octo_x.yaml"
+
+
+def test_resolve_relative_to_the_working_folder(user_dir, tmp_path, monkeypatch, cf):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "local.yaml").write_text(nc.dump_preset(cf))
+    assert up.resolve_preset("local.yaml", PRESETS) == Path("local.yaml")
+    with pytest.raises(nc.PresetError, match="no such preset file"):
+        up.resolve_preset("local", PRESETS)  # a name is a preset's name, not a file without its suffix
+
+
+@pytest.mark.parametrize("typed", ["hexa", "presets/nothing.yaml", "~/nothing", "crazyflie2 (saved)"])
+def test_unknown_name_lists_every_known_name(user_dir, cf, typed):
+    up.save_user_preset(cf, "fast", shipped_dir=PRESETS)
+    with pytest.raises(nc.PresetError) as info:
+        up.resolve_preset(typed, PRESETS)
+    msg = str(info.value)
+    assert msg.startswith(f"{typed}: no such preset file, and no shipped or saved preset of that name (known: ")
+    known = msg[msg.index("(known: ") + len("(known: ") : -1].split(", ")
+    assert known == [p.stem for p in sorted(PRESETS.glob("*.yaml"), key=lambda p: p.stem.lower())] + ["fast (saved)"]
+
+
+def test_empty_name_is_refused(user_dir):
+    with pytest.raises(nc.PresetError, match="a preset file or name is needed"):
+        up.resolve_preset("", PRESETS)
+
+
+def test_dashboard_resolves_with_the_same_resolver(user_dir, cf):
+    """`nrotor-lab NAME` and `nrotor COMMAND NAME` find the same preset, and fail with the same message."""
+    from app.main import resolve_preset
+
+    saved = up.save_user_preset(cf, "mine", shipped_dir=up.SHIPPED_DIR)
+    for typed in ("hexa_x", "hexa_x.yaml", "mine", str(saved)):
+        assert resolve_preset(typed) == up.resolve_preset(typed)
+    with pytest.raises(nc.PresetError) as dash:
+        resolve_preset("nope")
+    with pytest.raises(nc.PresetError) as core:
+        up.resolve_preset("nope")
+    assert str(dash.value) == str(core.value)
+    assert "mine (saved)" in str(dash.value)
