@@ -26,7 +26,7 @@ from numba.core import event
 
 _KERNELS = Path(__file__).parent / "kernels"
 #: modules outside kernels/ whose constants the kernels compile in
-_CONSTANTS = (Path(__file__).parent / "config" / "estimation.py",)
+_CONSTANTS = (Path(__file__).parent / "config" / "estimation.py", Path(__file__).parent / "config" / "reference.py")
 
 
 def _source_digest() -> str:

@@ -350,3 +350,77 @@ def test_result_metrics_use_the_recorded_channels():
     assert m["z"]["step"] is False and m["z"]["rms_error"] == pytest.approx(0.01)
     assert m["yaw"]["step_time"] == pytest.approx(2.0)
     assert m["yaw"]["settling_time"] == pytest.approx(0.3 * math.log(50), abs=2 * DT)
+
+
+# ------------------------------------------------------------ periodic references (issue 13)
+def _jumps(ref, channel, t):
+    v = reference_values(ref, t)[:, "xyz".index(channel) if channel != "yaw" else 3]
+    return t[1:][np.abs(np.diff(v)) > 1e-12]
+
+
+def test_square_wave_levels_and_edges():
+    o, A, T, duty = 1.0, 0.5, 8.0, 0.25
+    r = reference_from_dict({"z": {"type": "square", "offset": o, "amplitude": A, "period": T, "duty": duty}})
+    t = np.arange(0.0, 40.0, 0.001)  # plant steps k dt, as the kernel sees them
+    want = np.where(np.mod(t + 1e-9 * T, T) < duty * T, o + A, o - A)
+    np.testing.assert_array_equal(reference_values(r, t)[:, 2], want)
+    edges = _jumps(r, "z", t)
+    np.testing.assert_allclose(edges, r.z.step_times(t[-1]), atol=1e-9)
+    assert np.all(np.diff(edges) > 0) and {round(d, 9) for d in np.diff(edges)} == {2.0, 6.0}
+
+
+def test_steps_sequence_repeats_its_values_after_start():
+    values, hold, start = [0.3, -0.2, 0.0], 2.5, 1.0
+    r = reference_from_dict({"yaw": {"type": "steps", "values": values, "hold": hold, "start": start}})
+    t = np.arange(0.0, 30.0, 0.001)
+    v = reference_values(r, t)[:, 3]
+    for tk, vk in zip(t[::97], v[::97]):
+        want = values[-1] if tk < start - 1e-12 else values[int((tk - start) / hold + 1e-9) % len(values)]
+        assert vk == want, tk
+    np.testing.assert_allclose(_jumps(r, "yaw", t), r.yaw.step_times(t[-1]), atol=1e-9)
+
+
+def test_the_repeating_test_of_one_channel_is_a_square_wave_about_its_level():
+    from nrotor_core.config.reference import excitation
+
+    base = reference_from_dict({"x": 0.2, "z": 1.0, "yaw": {"type": "step", "initial": 0, "final": 0.5, "time": 2}})
+    r = excitation(base, "yaw", hold=4.0)
+    t = np.arange(0.0, 24.0, 0.001)
+    v = reference_values(r, t)
+    np.testing.assert_array_equal(v[:, 0], 0.2)  # the others rest where they were
+    np.testing.assert_array_equal(v[:, 2], 1.0)
+    assert set(np.round(v[:, 3], 12)) == {round(0.5 + math.pi / 4, 12), round(0.5 - math.pi / 4, 12)}
+    np.testing.assert_allclose(_jumps(r, "yaw", t), [4.0, 8.0, 12.0, 16.0, 20.0], atol=1e-9)
+
+
+def test_the_repeating_test_of_all_channels_excites_each_in_turn():
+    from nrotor_core.config.reference import EXCITATION_AMPLITUDE, excitation
+
+    r = excitation(Reference(), "all", hold=4.0)
+    t = np.arange(0.0, 64.0, 0.001)
+    v = reference_values(r, t)
+    rest = np.array([0.0, 0.0, 1.0, 0.0])
+    for i, c in enumerate(("x", "y", "z", "yaw")):
+        a = EXCITATION_AMPLITUDE[c]
+        for cycle in (0.0, 32.0):  # period 8 holds
+            t_up, t_down, t_back = cycle + 8 * i, cycle + 8 * i + 4, cycle + 8 * i + 8
+            k = lambda s: int(round(s / 0.001))  # noqa: E731
+            assert v[k(t_up) + 1, i] == rest[i] + a and v[k(t_down) + 1, i] == rest[i] - a
+            if t_back < 64:
+                assert v[k(t_back) + 1, i] == rest[i]
+            others = [j for j in range(4) if j != i]
+            np.testing.assert_array_equal(v[k(t_up) : k(t_back), others], np.tile(rest[others], (k(t_back) - k(t_up), 1)))
+
+
+@pytest.mark.parametrize("signal, path, word", [
+    ({"type": "square", "offset": 0, "amplitude": 0.5, "period": 4, "duty": 0}, "reference.x.duty", "0, 1"),
+    ({"type": "square", "offset": 0, "amplitude": -0.5, "period": 4}, "reference.x.amplitude", "0, 1000"),
+    ({"type": "steps", "values": list(range(40)), "hold": 1}, "reference.x.values", "32"),
+    ({"type": "steps", "values": [], "hold": 1}, "reference.x.values", "1 to 32"),
+    ({"type": "steps", "values": [0, 1], "hold": 0}, "reference.x.hold", "0, 1e+06"),
+    ({"type": "steps", "values": [0, "a"], "hold": 1}, "reference.x.values[1]", "number"),
+])  # fmt: skip
+def test_periodic_references_refuse_bad_fields_with_their_path(signal, path, word):
+    with pytest.raises(nc.PresetError) as exc:
+        reference_from_dict({"x": signal})
+    assert exc.value.path == path and word in str(exc.value)
