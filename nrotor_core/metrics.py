@@ -20,13 +20,14 @@ import numpy as np
 CHANNEL_COLUMNS = {"x": 0, "y": 1, "z": 2, "yaw": 8}
 
 
-def _wrap(a):
+def wrap(a):
+    """Angles wrapped to [-pi, pi)."""
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 def channel_metrics(t, y, r, *, angle=False) -> dict:
     """Metrics of one channel: response ``y`` to reference ``r`` sampled at ``t``."""
-    err = _wrap(r - y) if angle else r - y
+    err = wrap(r - y) if angle else r - y
     out = {"rms_error": float(np.sqrt(np.mean(err**2))) if len(t) else None}
     jumps = np.flatnonzero(np.abs(np.diff(r)) > 1e-9)
     if len(jumps) != 1:
@@ -36,33 +37,49 @@ def channel_metrics(t, y, r, *, angle=False) -> dict:
     d = r1 - r0
     ts, ys = t[k0:] - t0, y[k0:]
     if angle:  # the short way round, as the controller turns (its yaw error is wrapped)
-        d = float(_wrap(d))
+        d = float(wrap(d))
         r0 = r1 - d
-        ys = r1 - _wrap(r1 - ys)
+        ys = r1 - wrap(r1 - ys)
     frac = (ys - r0) / d
-    window = max(0.1 * ts[-1], 0.2)
-    sse = float(np.mean(r1 - ys[ts >= ts[-1] - window]))
+    shape = normalised_metrics(ts, frac)
+    sse = float(np.mean(r1 - ys[ts >= ts[-1] - max(0.1 * ts[-1], 0.2)]))
+    return out | {
+        "step": True,
+        "step_time": float(t0),
+        "step_size": float(d),
+        "rise_time": shape["rise_time"],
+        "overshoot_percent": shape["overshoot_percent"],
+        "settling_time": shape["settling_time"],
+        "steady_state_error": sse,
+    }
+
+
+def normalised_metrics(ts, frac) -> dict:
+    """The shape of a step response normalised to go from 0 to 1 (``frac``, at ``ts`` seconds
+    after the step): ``rise_time`` (10 % to 90 %), ``overshoot_percent``, ``settling_time``
+    (2 %; None if not settled within ``ts``), ``steady_state_error`` (1 - mean over the last
+    10 %, at least 0.2 s) and ``iae`` (integral of ``|1 - frac|`` dt [s], trapezoidal)."""
+    ts, frac = np.asarray(ts, dtype=float), np.asarray(frac, dtype=float)
     rise = None
     i10 = np.flatnonzero(frac >= 0.1)
     i90 = np.flatnonzero(frac >= 0.9)
     if len(i10) and len(i90):
         rise = float(ts[i90[0]] - ts[i10[0]])
-    overshoot = float(max(0.0, np.max(frac) - 1.0) * 100.0)
-    outside = np.flatnonzero(np.abs(ys - r1) > 0.02 * abs(d))
+    outside = np.flatnonzero(np.abs(frac - 1.0) > 0.02)
     if len(outside) == 0:
         settling = 0.0
     elif outside[-1] == len(ts) - 1:
         settling = None  # not settled by the end
     else:
         settling = float(ts[outside[-1] + 1])
-    return out | {
-        "step": True,
-        "step_time": float(t0),
-        "step_size": float(d),
+    err = np.abs(1.0 - frac)
+    tail = frac[ts >= ts[-1] - max(0.1 * ts[-1], 0.2)]
+    return {
         "rise_time": rise,
-        "overshoot_percent": overshoot,
+        "overshoot_percent": float(max(0.0, np.max(frac) - 1.0) * 100.0),
         "settling_time": settling,
-        "steady_state_error": sse,
+        "steady_state_error": float(1.0 - np.mean(tail)),
+        "iae": float(np.sum(0.5 * (err[1:] + err[:-1]) * np.diff(ts))),
     }
 
 

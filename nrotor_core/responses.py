@@ -1,0 +1,107 @@
+"""Step responses of a repeating test, cut out of a flight and made comparable (issue 13).
+
+A repeating test (:func:`nrotor_core.config.reference.excitation`) steps each channel's
+reference again and again. :func:`cut_step_responses` finds every step in a recorded
+reference, cuts the response out from the step to the next one, aligns it at the step
+(``t = 0``) and normalises it to go from 0 (the reference before the step) to 1 (after it),
+so responses to steps of any size and direction, before and after a gain change, overlay on
+one chart with the metrics of :func:`nrotor_core.metrics.normalised_metrics`. Channels are
+x, y, z [m] and yaw [rad] (yaw the short way round, as the controller turns).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config.reference import CHANNELS
+from .config.requirements import StepRequirement
+from .metrics import CHANNEL_COLUMNS, normalised_metrics, wrap
+
+#: smallest reference jump counted as a step [m or rad]
+MIN_STEP = 1e-6
+
+
+@dataclass(frozen=True, eq=False)
+class StepResponse:
+    """One step of a channel and the response to it.
+
+    Attributes
+    ----------
+    channel : str
+        x, y, z or yaw.
+    t0 : float
+        Time of the step [s] (the first sample at the new reference).
+    before, after : float
+        Reference before and after the step [m or rad].
+    t : (K,) array
+        Seconds since the step.
+    y : (K,) array
+        The response normalised: 0 at the reference before the step, 1 after it.
+    complete : bool
+        The next step came (or the response lasted ``hold`` s): the response is whole.
+    metrics : dict
+        :func:`~nrotor_core.metrics.normalised_metrics` of ``(t, y)``.
+    """
+
+    channel: str
+    t0: float
+    before: float
+    after: float
+    t: np.ndarray
+    y: np.ndarray
+    complete: bool
+    metrics: dict
+
+    @property
+    def size(self) -> float:
+        return self.after - self.before
+
+    def meets(self, requirement: StepRequirement) -> bool:
+        """Overshoot and 2 % settling within ``requirement`` (an unsettled response fails)."""
+        m = self.metrics
+        return (m["overshoot_percent"] <= requirement.overshoot and m["settling_time"] is not None
+                and m["settling_time"] <= requirement.settling)  # fmt: skip
+
+
+def cut_step_responses(t, y, r, channel: str, *, hold: float | None = None) -> list[StepResponse]:
+    """Every step of reference ``r`` and the response ``y`` to it, at times ``t`` [s].
+
+    A response runs from its step to the sample before the next step (or the end of the
+    data); it is ``complete`` if a next step came or, with ``hold``, it lasted ``hold`` s.
+    Yaw (``channel == "yaw"``) is unwrapped about the new reference, the short way round.
+    """
+    t, y, r = (np.asarray(a, dtype=float) for a in (t, y, r))
+    if t.size < 2:
+        return []
+    angle = channel == "yaw"
+    dr = wrap(np.diff(r)) if angle else np.diff(r)
+    jumps = np.flatnonzero(np.abs(dr) > MIN_STEP) + 1
+    out = []
+    for j, k0 in enumerate(jumps):
+        k1 = jumps[j + 1] if j + 1 < len(jumps) else t.size
+        if k1 - k0 < 2:
+            continue
+        after = r[k0]
+        size = float(dr[k0 - 1])
+        before = after - size
+        ys = y[k0:k1]
+        if angle:
+            ys = after - wrap(after - ys)
+        ts = t[k0:k1] - t[k0]
+        frac = (ys - before) / size
+        complete = j + 1 < len(jumps) or (hold is not None and ts[-1] >= hold - 1.5 * np.median(np.diff(ts)))
+        out.append(StepResponse(channel, float(t[k0]), float(before), float(after), ts, frac, bool(complete),
+                                normalised_metrics(ts, frac)))  # fmt: skip
+    return out
+
+
+def history_step_responses(history: dict, *, hold: float | None = None) -> dict:
+    """:func:`cut_step_responses` of each channel of an engine history (or a dict with ``t``,
+    ``state`` (K, 12) and ``reference`` (K, 4)): ``{channel: [StepResponse, ...]}``."""
+    out = {}
+    for i, c in enumerate(CHANNELS):
+        out[c] = cut_step_responses(history["t"], history["state"][:, CHANNEL_COLUMNS[c]],
+                                    history["reference"][:, i], c, hold=hold)  # fmt: skip
+    return out
