@@ -7,6 +7,11 @@ reference, cuts the response out from the step to the next one, aligns it at the
 so responses to steps of any size and direction, before and after a gain change, overlay on
 one chart with the metrics of :func:`nrotor_core.metrics.normalised_metrics`. Channels are
 x, y, z [m] and yaw [rad] (yaw the short way round, as the controller turns).
+
+The x and y position loops act in the **heading frame** (the inertial x-y error rotated by
+yaw, Figure 4.3): after a yaw turn an inertial x step is a step of the y loop.
+:func:`history_step_responses` therefore measures x and y in the heading frame of the
+reference yaw at each step, so a channel's responses are always its own loop's.
 """
 
 from __future__ import annotations
@@ -97,11 +102,31 @@ def cut_step_responses(t, y, r, channel: str, *, hold: float | None = None) -> l
     return out
 
 
+def heading_frame(position_xy, yaw) -> np.ndarray:
+    """(K, 2) inertial x-y rotated into the heading frame of ``yaw`` (K,) [rad]: ``R_z(yaw)^T p``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    x, y = position_xy[:, 0], position_xy[:, 1]
+    return np.column_stack([c * x + s * y, -s * x + c * y])
+
+
 def history_step_responses(history: dict, *, hold: float | None = None) -> dict:
     """:func:`cut_step_responses` of each channel of an engine history (or a dict with ``t``,
-    ``state`` (K, 12) and ``reference`` (K, 4)): ``{channel: [StepResponse, ...]}``."""
-    out = {}
-    for i, c in enumerate(CHANNELS):
-        out[c] = cut_step_responses(history["t"], history["state"][:, CHANNEL_COLUMNS[c]],
-                                    history["reference"][:, i], c, hold=hold)  # fmt: skip
+    ``state`` (K, 12) and ``reference`` (K, 4)): ``{channel: [StepResponse, ...]}``, x and y
+    in the heading frame of the reference yaw (held at its value at each step, so that a
+    yaw step is not read as a position step)."""
+    t, state, ref = history["t"], history["state"], history["reference"]
+    out = {c: [] for c in CHANNELS}
+    for i, c in ((2, "z"), (3, "yaw")):
+        out[c] = cut_step_responses(t, state[:, CHANNEL_COLUMNS[c]], ref[:, i], c, hold=hold)
+    if len(t) < 2:
+        return out
+    # segments of constant reference yaw; within each, x and y in its heading frame
+    yaw_edges = np.flatnonzero(np.abs(wrap(np.diff(ref[:, 3]))) > MIN_STEP) + 1
+    bounds = [0, *yaw_edges.tolist(), len(t)]
+    for k0, k1 in zip(bounds[:-1], bounds[1:]):
+        psi = np.full(k1 - k0, ref[k0, 3])
+        p_h = heading_frame(state[k0:k1, 0:2], psi)
+        r_h = heading_frame(ref[k0:k1, 0:2], psi)
+        for j, c in enumerate(("x", "y")):
+            out[c] += cut_step_responses(t[k0:k1], p_h[:, j], r_h[:, j], c, hold=hold)
     return out

@@ -24,10 +24,16 @@ from __future__ import annotations
 
 import control
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from ..kernels import control as kc
 from ..linearisation import inner_model, outer_model
 from ..config.controller import LQR_CHANNELS, LQR_RATE_AXES, LQRConfig
+
+#: the BLAS libraries NumPy and SciPy loaded: the designs are small (at most 4 x 4), and
+#: OpenBLAS's threads cost more to wake (and then spin on a core the Numba kernels need) than
+#: they save, measured 160 ms against 7 ms for one design on a 2-core machine
+_BLAS = ThreadpoolController()
 
 # (states of the 9-state outer model, input column) per channel
 _OUTER_SLICES = {"x": ([0, 3, 7], 2), "y": ([1, 4, 6], 1), "z": ([2, 5], 0), "yaw": ([8], 3)}
@@ -78,8 +84,14 @@ def design_gains(config: LQRConfig, vehicle_c, h_outer=None, h_inner=None) -> np
     """(7, 4) gain table of the kernel, ``h_*`` None for continuous loops.
 
     Rows x, y: ``[k_p, k_v, k_angle, k_int]``; z: ``[k_p, k_v, 0, k_int]``;
-    yaw: ``[k_yaw, 0, 0, k_int]``; rate axes: ``[k_omega, k_int, 0, 0]``.
+    yaw: ``[k_yaw, 0, 0, k_int]``; rate axes: ``[k_omega, k_int, 0, 0]``. The design runs
+    with one BLAS thread (:data:`_BLAS`), whatever the process's setting.
     """
+    with _BLAS.limit(limits=1, user_api="blas"):
+        return _design_gains(config, vehicle_c, h_outer, h_inner)
+
+
+def _design_gains(config: LQRConfig, vehicle_c, h_outer, h_inner) -> np.ndarray:
     models = channel_models(vehicle_c)
     table = np.zeros((7, 4))
     for name, n in LQR_CHANNELS.items():

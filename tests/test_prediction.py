@@ -1,0 +1,67 @@
+"""The ghost response (issue 13): the standard step flown with a candidate change, before applying it."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nrotor_core as nc
+from nrotor_core.changes import apply_change
+from nrotor_core.prediction import STEP_AT, predict_step, standard_step
+
+PRESETS = Path(__file__).resolve().parent.parent / "presets"
+
+
+@pytest.fixture(scope="module")
+def cf():
+    return nc.load_preset(PRESETS / "crazyflie2.yaml")
+
+
+def _pid(channel_gains: dict) -> dict:
+    return {"controller": {"pid": {"position": channel_gains}}}
+
+
+def test_the_prediction_is_the_flight_of_the_candidate_configuration(cf):
+    change = _pid({"x": {"kp": 6.0}})
+    predicted = predict_step(cf, "x", change)
+    run = nc.simulate(standard_step(apply_change(cf, change), "x"))
+    k0 = int(round(STEP_AT / cf.simulation.dt))
+    np.testing.assert_allclose(predicted.t, run.t[k0:] - run.t[k0], atol=1e-12)
+    rest, a = predicted.before, predicted.size
+    assert a == pytest.approx(0.5)
+    # the resting yaw of the preset is 90 deg: the x loop's step is along inertial y (Figure 4.3)
+    psi = cf.reference.yaw.params["final"]
+    p_heading_x = math.cos(psi) * run.states[k0:, 0] + math.sin(psi) * run.states[k0:, 1]
+    np.testing.assert_allclose(predicted.y, (p_heading_x - rest) / a, atol=1e-6)
+
+
+def test_an_x_step_after_a_yaw_turn_is_flown_by_the_x_gains_not_the_y_gains(cf):
+    assert cf.reference.yaw.params["final"] == pytest.approx(math.pi / 2, abs=1e-4)  # rests at 90 deg
+    base = predict_step(cf, "x").y
+    x_changed = predict_step(cf, "x", _pid({"x": {"kp": 3.0}})).y
+    y_changed = predict_step(cf, "x", _pid({"y": {"kp": 3.0}})).y
+    assert np.max(np.abs(x_changed - base)) > 0.05
+    np.testing.assert_allclose(y_changed, base, atol=1e-9)
+
+
+def test_more_derivative_gain_damps_the_overshoot_and_slows_the_rise(cf):
+    light = predict_step(cf, "z", _pid({"z": {"kd": 6.0}})).metrics
+    heavy = predict_step(cf, "z", _pid({"z": {"kd": 24.0}})).metrics
+    assert heavy["overshoot_percent"] < light["overshoot_percent"]
+    assert heavy["rise_time"] > light["rise_time"]
+
+
+def test_an_invalid_candidate_is_refused_with_its_field(cf):
+    with pytest.raises(nc.PresetError) as exc:
+        predict_step(cf, "x", _pid({"x": {"kp": -1.0}}))
+    assert exc.value.path == "controller.pid.position.x.kp"
+
+
+def test_the_lqr_prediction_designs_the_candidate_weights(cf):
+    lqr = {"controller": {"type": "lqr"}}
+    slow = predict_step(cf, "yaw", {"controller": {"type": "lqr", "lqr": {"yaw": {"R": 3.0}}}}).metrics
+    fast = predict_step(cf, "yaw", lqr).metrics
+    assert fast["rise_time"] < slow["rise_time"]
