@@ -57,12 +57,41 @@ SEPARATION_WARNING = 5.0
 
 @dataclass(frozen=True)
 class ChannelAnalysis:
-    """One channel: eigenvalues [1/s, continuous equivalent], stability and margins."""
+    """One channel: eigenvalues [1/s, continuous equivalent], stability and margins.
+
+    Attributes
+    ----------
+    eigenvalues : ndarray
+        Of the channel's closed loop [1/s].
+    stable : bool
+        Every eigenvalue of its sampled closed loop inside the unit circle.
+    gain_margin : float or None
+        python-control's ``stability_margins`` gain margin, a ratio: ``1 / |L|``
+        at the phase crossover (phase of the return ratio ``L`` at -180 deg) whose
+        margin is nearest 1 in the log sense. ``> 1``: the loop tolerates a gain
+        increase by that factor; ``< 1``: a gain-*reduction* margin, the loop goes
+        unstable when its gain is lowered to that factor (conditionally stable).
+        None where the phase never crosses -180 deg (no gain limit found).
+    phase_margin_deg : float or None
+        ``180 + angle(L)`` at the gain crossover (``|L| = 1``) [deg].
+    """
 
     eigenvalues: np.ndarray
     stable: bool
     gain_margin: float | None
     phase_margin_deg: float | None
+
+    @property
+    def gain_margin_db(self) -> float | None:
+        """The gain margin in dB, ``20 log10(gain_margin)``; negative for a gain-reduction margin."""
+        gm = self.gain_margin
+        return float(20.0 * np.log10(gm)) if gm is not None and np.isfinite(gm) and gm > 0 else None
+
+    @property
+    def conditionally_stable(self) -> bool:
+        """Stable, with a gain margin below 0 dB: lowering the loop gain by that margin destabilises it."""
+        db = self.gain_margin_db
+        return bool(self.stable and db is not None and db < 0.0)
 
     def to_dict(self) -> dict:
         return {
@@ -70,6 +99,8 @@ class ChannelAnalysis:
             "stable": bool(self.stable),
             "gain_margin": _finite(self.gain_margin),
             "phase_margin_deg": _finite(self.phase_margin_deg),
+            "gain_margin_db": _finite(self.gain_margin_db),
+            "conditionally_stable": self.conditionally_stable,
         }
 
 
