@@ -21,7 +21,7 @@ import pytest
 from malformed_corpus import CORPUS, Malformed, check_message, corpus_params
 
 import nrotor_core as nc
-from nrotor_core import cli
+from nrotor_core import _numba_setup, cli, userpresets
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
 CRAZYFLIE = PRESETS_DIR / "crazyflie2.yaml"
@@ -51,6 +51,14 @@ def rotors_preset(rotors: list[tuple[float, float, float]], mass=0.5, thrust_max
     return "\n".join(lines) + "\n"
 
 
+@pytest.fixture(autouse=True)
+def quiet_compiles():
+    """A first run compiles the Numba kernels and says so on stderr: not what these tests read."""
+    _numba_setup.show_compile_progress(False)
+    yield
+    _numba_setup.show_compile_progress(True)
+
+
 def run(capsys, *argv):
     """``main(argv)`` in-process: (exit code, stdout, stderr)."""
     rc = cli.main([str(a) for a in argv])
@@ -58,11 +66,20 @@ def run(capsys, *argv):
     return rc, out, err
 
 
+def strict_json(text):
+    """RFC 8259 JSON: NaN, Infinity and -Infinity (which json.dumps writes by default) are refused."""
+
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
 def run_json(capsys, *argv):
     rc, out, err = run(capsys, *argv, "--json")
     assert rc == 0, err
     assert err == ""
-    return json.loads(out)
+    return strict_json(out)
 
 
 def run_bad(capsys, *argv):
@@ -147,9 +164,64 @@ def test_trim_crazyflie_thrusts_are_equal(capsys):
     assert f == pytest.approx(np.full(4, v.mass * v.gravity / 4), rel=1e-12)
 
 
-def test_trim_text_output(capsys):
-    rc, out, err = run(capsys, "trim", CRAZYFLIE)
-    assert rc == 0 and err == "" and out.strip()
+def table_rows(out: str, first: str) -> list[list[str]]:
+    """Rows of the text table whose header starts with ``first``: cells split on runs of 2+ spaces; the
+    table ends at the first line that is not as wide as its rule."""
+    lines = out.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.split() and line.split()[0] == first)
+    rule = lines[start + 1]
+    assert set(rule.replace(" ", "")) == {"-"}, "no rule under the header"
+    rows = []
+    for line in lines[start + 2 :]:
+        if len(line) != len(rule):
+            break
+        rows.append(re.split(r"\s{2,}", line.strip()))
+    return rows
+
+
+NUMBER = r"[-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?"
+# a quad-x whose rotor 1 has the least headroom: m g / 4 = 1.22625 N each, rotor 1 may give 1.3 N
+ROTOR1_LIMITED = """\
+name: Rotor 1 limited
+vehicle:
+  mass: 0.5
+  inertia: [0.004, 0.004, 0.007]
+  rotors:
+    - {x: 0.1, y: -0.1, c: -0.01, thrust_max: 1.3}
+    - {x: -0.1, y: -0.1, c: 0.01, thrust_max: 4.0}
+    - {x: -0.1, y: 0.1, c: -0.01, thrust_max: 4.0}
+    - {x: 0.1, y: 0.1, c: 0.01, thrust_max: 4.0}
+"""
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=SHIPPED_IDS)
+def test_trim_text_output(capsys, path):
+    """The printed table holds the weight (eq. 4.1: the thrusts sum to m g), rotors numbered from 1, each
+    thrust within its printed limits, and the margin is printed in N as the nearest rotor's distance to a limit."""
+    v = nc.load_preset(path).vehicle
+    rc, out, err = run(capsys, "trim", path)
+    assert rc == 0 and err == ""
+    mg = float(re.search(rf"m g = ({NUMBER}) N", out).group(1))
+    assert mg == pytest.approx(v.mass * v.gravity, rel=1e-5)
+    rows = table_rows(out, "rotor")
+    assert [int(r[0]) for r in rows] == list(range(1, v.n_rotors + 1))  # the course numbers rotors from 1
+    f, lo, hi = (np.array([float(r[k]) for r in rows]) for k in (1, 3, 4))
+    assert f.sum() == pytest.approx(v.mass * v.gravity, rel=1e-5)
+    assert np.all(f >= lo - 1e-6 * hi) and np.all(f <= hi * (1 + 1e-6))
+    margin = re.search(rf"margin to the nearest thrust limit: ({NUMBER}) N \(rotors ([\d, ]+)\)", out)
+    assert margin, out
+    assert float(margin.group(1)) == pytest.approx(np.minimum(f - lo, hi - f).min(), rel=1e-4, abs=1e-6 * hi.max())
+
+
+def test_trim_names_the_limiting_rotor_from_1(capsys, tmp_path):
+    """Rotor 1 (the first in the file) has 1.3 N for its 1.22625 N share: the margin is 0.07375 N, at rotor 1."""
+    path = write(tmp_path, ROTOR1_LIMITED)
+    assert run_json(capsys, "trim", path)["limiting_rotors"] == [1]
+    rc, out, err = run(capsys, "trim", path)
+    assert rc == 0 and err == ""
+    assert re.search(r"margin to the nearest thrust limit: 0\.07375 N \(rotors 1\)", out), out
+    rc, out, err = run(capsys, "layout", path)
+    assert rc == 0 and "trim margin: 0.07375 N (rotors at it: 1)" in out, out
 
 
 def test_trim_of_a_vehicle_too_heavy_to_hover_is_bad_input(capsys, tmp_path):
@@ -167,7 +239,37 @@ def test_eom_hover_with_trim_thrusts_is_at_rest(capsys, path):
     state = [0.3, -0.2, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.7, 0.0, 0.0, 0.0]
     d = eom(capsys, path, state, f)
     assert d.shape == (12,)
-    assert np.abs(d).max() < 1e-9
+    # zero by physics, so zero as printed: what rounding leaves (1e-16 of the terms) is not a derivative
+    assert np.all(d == 0.0), d
+
+
+def test_eom_text_prints_zero_to_rounding_as_zero(capsys):
+    """The README example: four equal thrusts of 0.08 N on the level Crazyflie at rest.
+
+    By symmetry (eq. 2.8) every torque is zero, so only d(vz)/dt = (4 x 0.08 N - m g) / m is not zero;
+    the printed table says 0 for the others, not the 1e-16 that rounding leaves in the yaw torque."""
+    v = nc.load_preset(CRAZYFLIE).vehicle
+    rc, out, err = run(capsys, "eom", CRAZYFLIE, "--state", *floats(HOVER_STATE), "--thrusts", *["0.08"] * 4)
+    assert rc == 0 and err == ""
+    values = {name: value for name, value in (line.split() for line in out.splitlines() if line.strip().startswith("d("))}
+    assert len(values) == 12
+    for name, value in values.items():
+        if name == "d(vz)/dt":
+            assert float(value) == pytest.approx((0.32 - v.mass * v.gravity) / v.mass, rel=1e-5)
+        else:
+            assert value == "0", (name, value)
+
+
+def test_eom_rounding_keeps_a_small_real_derivative(capsys):
+    """Rounding to zero is relative to the terms' scale (about g here), so 1 uN of extra thrust, a real
+    acceleration of 1e-6 / m = 3.1e-5 m/s^2 far above the arithmetic's 1e-15 m/s^2, is still printed."""
+    v = nc.load_preset(CRAZYFLIE).vehicle
+    f = np.full(4, v.mass * v.gravity / 4)
+    f[0] += 1e-6
+    d = eom(capsys, CRAZYFLIE, HOVER_STATE, f)
+    assert d[5] == pytest.approx(1e-6 / v.mass, rel=1e-6)
+    assert v.rotors[0].y != 0  # so rotor 1's extra thrust rolls the vehicle
+    assert d[9] == pytest.approx(v.rotors[0].y * 1e-6 / v.inertia[0, 0], rel=1e-6)  # eq. 2.8: tau_x = y_1 df
 
 
 def test_eom_kinematics(capsys):
@@ -350,8 +452,22 @@ def test_layout_shipped_presets(capsys, path):
 
 
 def test_layout_text_output(capsys):
+    """Rotors are numbered from 1 as in the course: M_layout's columns f1..f6 and the failure table's rows."""
+    v = nc.load_preset(HEXA).vehicle
     rc, out, err = run(capsys, "layout", HEXA)
-    assert rc == 0 and err == "" and out.strip()
+    assert rc == 0 and err == ""
+    header = next(line for line in out.splitlines() if line.split()[:1] == ["f1"])
+    assert header.split() == [f"f{i}" for i in range(1, v.n_rotors + 1)]
+    rows = table_rows(out, "rotor")
+    assert [int(r[0]) for r in rows] == list(range(1, v.n_rotors + 1))
+    # the rotors a failure leaves at a limit are named from 1 too (the same numbers as the JSON)
+    data = run_json(capsys, "layout", HEXA)
+    for row, case in zip(rows, data["single_failure"]):
+        assert int(row[0]) == case["rotor"]
+        named = re.search(r"rotor\(s\) ([\d, ]+) at a thrust limit", row[-1])
+        if named:
+            assert all(1 <= int(k) <= v.n_rotors for k in named.group(1).split(", "))
+            assert named.group(1) in case["reason"]
 
 
 # --------------------------------------------------------------- bad input
@@ -427,6 +543,157 @@ def test_usage_errors_exit_2(capsys, argv):
     out, err = capsys.readouterr()
     assert out == ""
     assert err.strip() and "Traceback" not in err
+
+
+# ------------------------------------------------------------ preset names
+ALL_COMMANDS = {**COMMANDS, "simulate": ["--duration", "0.05"], "analyse": []}
+
+
+@pytest.mark.parametrize("command", ALL_COMMANDS)
+def test_every_command_takes_a_shipped_preset_by_name(capsys, command):
+    """`nrotor trim hexa_x` finds the shipped preset as `nrotor-lab hexa_x` does: the same output as its file."""
+    argv = ALL_COMMANDS[command]
+    if command == "eom":
+        argv = ["--state", *floats(HOVER_STATE), "--thrusts", *["1"] * 6]
+    assert run_json(capsys, command, "hexa_x", *argv) == run_json(capsys, command, HEXA, *argv)
+
+
+@pytest.mark.parametrize("name", ["hexa_x.yaml", "HEXA_X", "Hexa_X.yaml"])
+def test_preset_name_with_suffix_or_other_case(capsys, name):
+    assert run_json(capsys, "trim", name) == run_json(capsys, "trim", HEXA)
+
+
+def test_every_command_takes_a_saved_preset_by_name(capsys, tmp_path, monkeypatch):
+    monkeypatch.setenv("NROTOR_PRESET_DIR", str(tmp_path / "mine"))
+    heavy = nc.load_preset(CRAZYFLIE)
+    heavy = heavy.replace(name="heavy", vehicle=heavy.vehicle.replace(mass=0.04))
+    userpresets.save_user_preset(heavy, "heavy cf")
+    for command in ("validate", "trim", "layout", "linearize"):
+        assert run_json(capsys, command, "heavy cf") == run_json(capsys, command, tmp_path / "mine" / "heavy cf.yaml")
+    assert run_json(capsys, "validate", "heavy cf.yaml")["mass"] == 0.04
+    assert sum(run_json(capsys, "trim", "heavy cf")["thrusts"]) == pytest.approx(0.04 * heavy.vehicle.gravity)
+
+
+@pytest.mark.parametrize("command", ALL_COMMANDS)
+def test_unknown_preset_name_lists_the_known_ones(capsys, tmp_path, monkeypatch, command):
+    monkeypatch.setenv("NROTOR_PRESET_DIR", str(tmp_path / "mine"))
+    userpresets.save_user_preset(nc.load_preset(CRAZYFLIE), "my tune")
+    argv = ALL_COMMANDS[command]
+    err = run_bad(capsys, command, "hexa", *argv)
+    assert len(err.splitlines()) == 1
+    assert "No such file or directory" not in err
+    assert "hexa" in err and "no such preset file" in err
+    for name in SHIPPED_IDS:
+        assert re.search(rf"\b{re.escape(name)}\b", err), name
+    assert "my tune (saved)" in err
+
+
+# ---------------------------------------------------------------------- help
+@pytest.mark.parametrize("command", [None, *ALL_COMMANDS])
+def test_help_is_plain_text(capsys, command):
+    """`nrotor --help` and `nrotor COMMAND --help` show no reStructuredText (``x``, :func:`x`, `x`_)."""
+    with pytest.raises(SystemExit) as info:
+        cli.main([command, "--help"] if command else ["--help"])
+    assert info.value.code == 0
+    out, err = capsys.readouterr()
+    assert out.startswith("usage: nrotor") and err == ""
+    assert "`" not in out, out
+    assert not re.search(r":[a-z]+:|\.\. [a-z]+::|\*\*", out), out
+    if command:
+        assert "shipped or saved preset" in " ".join(out.split())  # what PRESET may be
+    else:
+        assert all(c in out for c in ALL_COMMANDS)
+
+
+# ------------------------------------------------------------------ analyse
+def analyse_json(capsys, tmp_path, pitch_gain_factor=1.0):
+    """``nrotor analyse --json`` of the Crazyflie with its pitch attitude gains (kp, ki) scaled."""
+    data = nc.load_preset(CRAZYFLIE).to_dict()
+    pitch = data["controller"]["pid"]["attitude"]["pitch"]
+    for key in ("kp", "ki"):
+        pitch[key] = pitch[key] * pitch_gain_factor
+    path = write(tmp_path, json.dumps(data), f"pitch_x{pitch_gain_factor:g}.yaml")  # JSON is YAML
+    return run_json(capsys, "analyse", path)
+
+
+def test_analyse_gain_margin_in_db_is_a_gain_reduction_margin(capsys, tmp_path):
+    """The x channel's gain margin (loop broken at the pitch-rate command, sec. 4.3) is below 0 dB:
+    a gain-reduction margin. Checked on the loop itself: the pitch attitude PI's gains scale that loop gain,
+    so 25 % more than the margin's reduction keeps x stable and 25 % less destabilises it
+    (python-control's stability_margins: GM = 1 / |L| at the phase crossover, as a ratio)."""
+    data = analyse_json(capsys, tmp_path)
+    x = data["channels"]["x"]
+    gm = x["gain_margin"]
+    assert x["stable"] and 0 < gm < 1
+    assert x["gain_margin_db"] == pytest.approx(20 * math.log10(gm), rel=1e-12)
+    assert x["gain_margin_db"] < 0
+    assert x["conditionally_stable"] is True
+    for name, ch in data["channels"].items():  # the keys scripts already read are still there
+        assert {"eigenvalues", "stable", "gain_margin", "phase_margin_deg"} <= set(ch), name
+        assert ch["conditionally_stable"] == (ch["stable"] and ch["gain_margin"] is not None and ch["gain_margin"] < 1)
+    assert analyse_json(capsys, tmp_path, 1.25 * gm)["channels"]["x"]["stable"] is True
+    assert analyse_json(capsys, tmp_path, 0.8 * gm)["channels"]["x"]["stable"] is False
+
+
+def test_analyse_text_prints_margins_with_units(capsys):
+    data = run_json(capsys, "analyse", CRAZYFLIE)
+    rc, out, err = run(capsys, "analyse", CRAZYFLIE)
+    assert rc == 0 and err == ""
+    assert "gain margin [dB]" in out and "phase margin [deg]" in out
+    rows = {r[0]: r for r in table_rows(out, "channel")}
+    assert set(rows) == set(data["channels"])
+    for name, ch in data["channels"].items():
+        gm_cell, pm_cell = rows[name][2], rows[name][3]
+        if ch["gain_margin"] is None:
+            assert gm_cell == "-"
+        else:
+            db = float(re.match(NUMBER, gm_cell).group(0))
+            assert db == pytest.approx(20 * math.log10(ch["gain_margin"]), abs=0.05)  # dB, not the bare ratio
+        assert float(pm_cell) == pytest.approx(ch["phase_margin_deg"], rel=1e-5)
+        if ch["conditionally_stable"]:
+            note = next(line for line in out.splitlines() if line.startswith(f"{name}: conditionally stable"))
+            assert f"{-20 * math.log10(ch['gain_margin']):.3g} dB" in note and "reduction" in note
+
+
+# --------------------------------------------------------------- strict JSON
+def diverging_preset(tmp_path) -> Path:
+    """A Crazyflie with a tiny inertia (1, 2, 3 mg cm^2: the rigid-body triangle inequality's edge), its four
+    rotors failed at 0.4 s and a 10 kN m torque kick in roll and pitch at 0.5 s, no ground. The kick spins it
+    up to about 1e8 rad/s, where the gyroscopic term of eq. 2.8 (omega x J omega) changes the rates by
+    orders of magnitude within one 1 ms RK4 step: the integration overflows to inf and NaN within steps."""
+    data = nc.load_preset(CRAZYFLIE).to_dict()
+    data["vehicle"]["inertia"] = [1e-6, 2e-6, 3e-6]
+    data["simulation"].update(ground=False, duration=1.0)
+    data["scenario"] = [*({"t": 0.4, "fail_rotor": i} for i in (1, 2, 3, 4)),
+                        {"t": 0.5, "kick": {"force": [0, 0, 0], "torque": [1e4, 1e4, 0], "duration": 0.1}}]  # fmt: skip
+    return write(tmp_path, json.dumps(data), "diverging.yaml")
+
+
+def test_simulate_json_of_a_diverging_flight_is_strict_json(capsys, tmp_path):
+    data = run_json(capsys, "simulate", diverging_preset(tmp_path))  # strict: no NaN or Infinity
+    assert data["crashed"] is True
+    for note in data.get("non_finite", []):  # each replaced value is null where it was
+        node = data
+        for part in re.findall(r"[^.\[\]]+", note["field"]):
+            node = node[int(part)] if isinstance(node, list) else node[part]
+        assert node is None and note["value"] in ("nan", "inf", "-inf")
+
+
+def test_eom_json_of_an_overflowing_state_is_strict_json(capsys, tmp_path):
+    """1e200 m/s with body drag: eq. 2.4's v |v| overflows; the JSON says null and names the field."""
+    data = nc.load_preset(CRAZYFLIE).to_dict()
+    data["vehicle"]["body_drag"] = [0.1, 0.1, 0.1]
+    path = write(tmp_path, json.dumps(data))
+    state = [0.0, 0.0, 1.0, 1e200] + [0.0] * 8
+    out = run_json(capsys, "eom", path, "--state", *map(repr, state), "--thrusts", *["0.08"] * 4)
+    assert out["state_dot"][0] == 1e200  # d px / dt = vx
+    assert out["state_dot"][3] is None
+    assert {"field": "state_dot[3]", "value": "-inf"} in out["non_finite"]
+
+
+@pytest.mark.parametrize("command", ALL_COMMANDS)
+def test_every_command_json_is_strict(capsys, command):
+    run_json(capsys, command, CRAZYFLIE, *ALL_COMMANDS[command])  # run_json parses strictly
 
 
 # ------------------------------------------------ the installed console script
