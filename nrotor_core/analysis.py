@@ -35,7 +35,8 @@ from .kernels import plant as kp
 from .linearisation import inner_model, outer_model
 from .estimation import initial_estimator_memory, noise_free
 from .kernels import estimation as ke
-from .simulation import allocate_records, setup_loop
+from .packing import setup_loop
+from .runner import allocate_records
 
 OUTER_CHANNELS = {"x": [0, 3, 7], "y": [1, 4, 6], "z": [2, 5], "yaw": [8]}
 INNER_AXES = {"roll_rate": 0, "pitch_rate": 1, "yaw_rate": 2}

@@ -260,6 +260,7 @@ from .scenario_player import (
     scenario_status,
 )
 from .simulation import (
+    allocate_records,
     Crash,
     LoopSetup,
     crash_from_status,
@@ -534,7 +535,7 @@ class _Ring:
     def write(self, rec, rows: int, lo, hi):
         if rows <= 0:
             return
-        t, st, ref, cmd, thr, aux, est = rec
+        t, st, ref, cmd, thr, aux, est, *_new = rec
         c = cmd[:rows]
         sat = (c < lo - _SAT_TOL) | (c > hi + _SAT_TOL)
         cap = self.cap
@@ -1401,11 +1402,7 @@ class Engine:
         buf = self._rec_buf
         if buf is None or buf[0].shape[0] < rows or buf[3].shape[1] != a.n_rotors:
             size = max(rows, ROWS_PER_CHUNK)
-            buf = (
-                np.zeros(size), np.zeros((size, 12)), np.zeros((size, 4)),
-                np.zeros((size, a.n_rotors)), np.zeros((size, a.n_rotors)), np.zeros((size, kcl.N_AUX)),
-                np.zeros((size, 12)),
-            )  # fmt: skip
+            buf = allocate_records(size, a.n_rotors)
             self._rec_buf = buf
         return buf
 

@@ -3,12 +3,13 @@
 The engine (:mod:`nrotor_core.engine`) plays a scenario as a *run*: ``play_scenario``
 (or ``load_preset`` / ``reset`` while a run is armed) rewinds to the configuration the
 scenario starts from and arms the events; each fires when the simulated time reaches its
-``t`` (at plant step :func:`~nrotor_core.scenario.event_step`, as in ``simulate``).
+``t`` (at plant step :func:`~nrotor_core.config.scenario.event_step`; the loop runner of
+:mod:`nrotor_core.runner`, which ``simulate`` uses too, fires them).
 
-A configuration event needs :func:`~nrotor_core.simulation.setup_loop` (trim, LQR design:
+A configuration event needs :func:`~nrotor_core.packing.setup_loop` (trim, LQR design:
 up to 0.2 s), which the simulation thread must never wait for. So when a run is armed,
 the caller's thread derives and packs the configuration after *every* remaining event
-(:func:`derive_chain`, with :func:`~nrotor_core.scenario.apply_event`, the one change rule
+(:func:`derive_chain`, with :func:`~nrotor_core.changes.apply_event`, the one change rule
 of :mod:`nrotor_core.changes`): a :class:`Plan`. The simulation thread only swaps in
 ``plan.after(n)`` when the ``n``-th event fires. A live change made while a run is armed
 is applied to the configuration after the events fired so far, and the chain of the
@@ -98,7 +99,7 @@ class Plan:
 
     ``run`` identifies the run (a rewind starts a new one; a live change during the run
     makes a new plan of the same run with ``first`` = the events fired when it was made).
-    The entries are the engine's packed configurations (``_Active``: ``.preset``, ``.version``).
+    The entries are packed configurations (:class:`nrotor_core.packing.Packed`: ``.preset``, ``.version``).
     """
 
     run: int
@@ -143,17 +144,17 @@ def derive_chain(start, events: tuple, first: int, pack: Callable, start_packed=
 
     ``chain[0]`` is ``pack(start)`` (or ``start_packed``, already packed), ``chain[j + 1]``
     the configuration after ``events[first + j]`` applied to ``chain[j]``'s preset with
-    :func:`~nrotor_core.scenario.apply_event`. Runs in the caller's thread.
+    :func:`~nrotor_core.changes.apply_event`. Runs in the caller's thread.
 
     Raises
     ------
     PresetError
-        An event cannot be applied to the configuration it meets (naming the event), or
-        would change the number of rotors (which needs a preset load).
+        An event cannot be applied to the configuration it meets (naming the event;
+        :func:`~nrotor_core.changes.apply_event` also refuses one that would change the
+        number of rotors, which needs a preset load).
     """
     out = [start_packed if start_packed is not None else pack(start)]
     preset = start
-    n_rotors = start.vehicle.n_rotors
     for i in range(first, len(events)):
         e = events[i]
         if e.kind == "kick":  # an impulse, no configuration
@@ -161,8 +162,6 @@ def derive_chain(start, events: tuple, first: int, pack: Callable, start_packed=
             continue
         try:
             preset = apply_event(preset, e)
-            if preset.vehicle.n_rotors != n_rotors:
-                raise PresetError(f"an event cannot change the number of rotors ({n_rotors} -> {preset.vehicle.n_rotors})")
             out.append(pack(preset))
         except PresetError as err:
             raise PresetError(f"event {i + 1} of {len(events)} (t = {e.t:g} s, {e.describe()}) cannot be applied: {err}",

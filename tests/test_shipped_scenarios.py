@@ -170,11 +170,14 @@ def test_rate_drop_crashes_only_after_the_rate_analyse_calls_unstable():
     kicks = [e.t for e in p.scenario if e.kind == "kick"]
     last_stable_kick = max(k for k in kicks if k < t_unstable)
     assert x[(t > t_unstable - 0.5) & (t < t_unstable)].max() < 0.5 * x[(t > last_stable_kick) & (t < last_stable_kick + 0.5)].max()
+    # at the unstable rate, once the push's own transient (its stable modes) has died out the
+    # remaining oscillation grows: the last second before the next change is well above the
+    # motion 1.5 to 2.5 s after the push
     first_unstable_kick = min(k for k in kicks if k > t_unstable)
-    window = (t > first_unstable_kick) & (t < first_unstable_kick + 0.5)
+    settled = (t > first_unstable_kick + 1.5) & (t < first_unstable_kick + 2.5)
     end = changes[first_bad][0] if first_bad < len(changes) else r.crash.time
-    late = (t > end - 0.5) & (t < end)
-    assert x[late].max() > 3.0 * x[window].max()
+    late = (t > end - 1.0) & (t < end)
+    assert x[late].max() > 3.0 * x[settled].max()
 
 
 class _quiet:
@@ -237,12 +240,18 @@ def test_flip_through_pitch_90_deg_jumps_the_euler_angles_not_the_motion():
     R = np.array([rotation_matrix(a) for a in s[:, 6:9]])
     dR = np.abs(np.diff(R, axis=0)).max(axis=(1, 2))
     assert dR[j] < 0.1 and dR[after_kick[1:]].max() < 0.1
-    # and the body rates (eq. 2.10 from the recorded Euler rates) have no jump there either:
-    # the change per 1 ms step stays at the controller's angular acceleration
-    w = np.array([np.ravel(body_rates_from_euler_rates(a, b)) for a, b in zip(s[:, 6:9], s[:, 9:12])])
+    # and the body rates (recorded as the kernel integrates them) have no jump there either:
+    # once the kick (spread over its 10 ms) is over, the change per 1 ms step stays at the
+    # controller's angular acceleration
+    w = r.body_rates
     dw = np.abs(np.diff(w, axis=0)).max(axis=1)
-    assert dw[j] < 1.0 and dw[after_kick[1:]].max() < 1.0
+    after_push = t[1:] > kick.t + kick.value["duration"] + 1e-9
+    assert dw[j] < 1.0 and dw[after_push].max() < 1.0
     assert w[j, 1] > 30.0  # still pitching fast through vertical
+    # away from pitch 90 deg eq. 2.10 from the recorded Euler rates gives the same body rates
+    level = np.abs(s[:, 7]) < math.radians(60.0)
+    w_euler = np.array([np.ravel(body_rates_from_euler_rates(a, b)) for a, b in zip(s[level, 6:9], s[level, 9:12])])
+    np.testing.assert_allclose(w_euler, w[level], rtol=0, atol=1e-9)
     # the Euler pitch rate, by contrast, flips sign there (pitch turns back below 90 deg)
     assert s[j, 10] > 30.0 and s[j + 1, 10] < -30.0
     # what the file claims next: the Euler-angle controller answers with a real heading turn ...
