@@ -35,8 +35,9 @@ vehicle:
 
 # Control (script sec. 4.3): cascaded, decoupled. PID gains are in acceleration units
 # (position: m/s^2 per m; attitude: rad/s per rad; rate: rad/s^2 per rad/s), so they read
-# the same on any vehicle. Tuned for 1 m steps in x, y, z and a 90 deg yaw step with
-# < 10 % overshoot and < 3 s 2 % settling (checked in tests/test_closed_loop.py).
+# the same on any vehicle. Tuned for 1 m steps in x, y, z and a 90 deg yaw step, and for the
+# +-0.5 m / 45 deg steps of the repeating test below, with < 10 % overshoot and < 3 s 2 %
+# settling (checked in tests/test_closed_loop.py and tests/test_prediction.py).
 controller:
   type: pid                  # pid | lqr
   inner_rate_hz: 500         # gyro rate of the course's Crazyflie firmware (sec. 4.3.2)
@@ -44,8 +45,10 @@ controller:
   model: {}                  # the controller's belief = the true vehicle; e.g. {mass: 0.030}
   pid:
     position:
-      x: {kp: 10.0, ki: 0.5, kd: 5.0}
-      y: {kp: 10.0, ki: 0.5, kd: 5.0}
+      # ki 0.1: enough to remove a CoG offset's drift; 0.5 wound up while the tilt limit held
+      # a 0.5 m step and crept back for > 4 s (2 % settling missed in the repeating test)
+      x: {kp: 10.0, ki: 0.1, kd: 5.0}
+      y: {kp: 10.0, ki: 0.1, kd: 5.0}
       z: {kp: 64.0, ki: 24.0, kd: 12.0}
     attitude:
       roll: {kp: 10.0, ki: 10.0}
@@ -69,13 +72,23 @@ controller:
       yaw: {Q: [1.0, 1.0e4], R: 8.1e4, integral: true}
   limits: {max_tilt: 0.5, max_rate: 6.0, max_yaw_rate: 3.0}   # rad, rad/s
 
-# Reference generator (sec. 3.1.2): a 0.5 m step in x at 1 s (x settles apart from z's 1 m,
-# so both traces show) and a 90 deg yaw step at 5 s.
+# Reference generator (sec. 3.1.2): the repeating standard test, "excite all in turn"
+# (the Reference tab rebuilds it): x, y, z, then yaw each step +0.5 m (+45 deg) for 4 s and
+# -0.5 m (-45 deg) for 4 s about hover at (0, 0, 1), yaw 0, while the others hold; the cycle
+# repeats every 32 s, so a changed gain shows in the next step of its channel.
 reference:
-  x: {type: step, initial: 0.0, final: 0.5, time: 1.0}
-  y: {type: constant, value: 0.0}
-  z: {type: constant, value: 1.0}
-  yaw: {type: step, initial: 0.0, final: 1.5708, time: 5.0}
+  x:   {type: steps, values: [0.5, -0.5, 0, 0, 0, 0, 0, 0], hold: 4.0, initial: 0.0}
+  y:   {type: steps, values: [0, 0, 0.5, -0.5, 0, 0, 0, 0], hold: 4.0, initial: 0.0}
+  z:   {type: steps, values: [1, 1, 1, 1, 1.5, 0.5, 1, 1], hold: 4.0, initial: 1.0}
+  yaw: {type: steps, values: [0, 0, 0, 0, 0, 0, 0.7853981633974483, -0.7853981633974483], hold: 4.0,
+        initial: 0.0}
+
+# What each step response must meet (the dashboard draws it; 'Suggest gains' aims for it).
+requirements:
+  x:   {overshoot: 10, settling: 3.0}
+  y:   {overshoot: 10, settling: 3.0}
+  z:   {overshoot: 10, settling: 3.0}
+  yaw: {overshoot: 10, settling: 3.0}
 
 simulation:
   dt: 0.001                  # s, RK4 plant step
