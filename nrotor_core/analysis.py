@@ -23,7 +23,7 @@ fastest outer one (sec. 4.3.2 asks for 5-10; below 5 warns).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import control
 import numpy as np
@@ -75,12 +75,25 @@ class ChannelAnalysis:
         None where the phase never crosses -180 deg (no gain limit found).
     phase_margin_deg : float or None
         ``180 + angle(L)`` at the gain crossover (``|L| = 1``) [deg].
+    z_eigenvalues : ndarray
+        The eigenvalues of the sampled channel loop in the z-plane (``exp(lambda h)``).
+    sample_time : float
+        ``h`` [s], the channel loop's update period.
+    omega : ndarray
+        Frequencies of :attr:`loop_response` [rad/s], up to Nyquist ``pi / h``.
+    loop_response : ndarray
+        The return ratio ``L(exp(j omega h))`` with the loop broken at the channel's input
+        (the Bode plot; the margins are read off it).
     """
 
     eigenvalues: np.ndarray
     stable: bool
     gain_margin: float | None
     phase_margin_deg: float | None
+    z_eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+    sample_time: float = 0.0
+    omega: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    loop_response: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
 
     @property
     def gain_margin_db(self) -> float | None:
@@ -313,16 +326,26 @@ def _loop_analysis(Ad, Bd, controller, mem0, h, channels, inputs, n_plant):
         mu_c = np.linalg.eigvals(Jl[np.ix_(idx, idx)])
         lam = _continuous(mu_c, h)
         stable = bool(np.all(np.abs(mu_c) < 1.0))
-        gm, pm = _margins(Ad, Bd, Jc, n_plant, n_u, live, inputs[name], h)
-        out[name] = ChannelAnalysis(np.sort_complex(lam), stable, gm, pm)
+        gm, pm, omega, resp = _margins(Ad, Bd, Jc, n_plant, n_u, live, inputs[name], h)
+        out[name] = ChannelAnalysis(np.sort_complex(lam), stable, gm, pm, np.sort_complex(mu_c), h, omega, resp)
     return out
 
 
+#: frequency points of the margins' response, log-spaced from MARGIN_OMEGA_MIN to Nyquist
+#: (python-control's stability_margins interpolates between them; 150 points give the
+#: margins of 4000 to about 1e-5 relative)
+MARGIN_POINTS = 150
+MARGIN_OMEGA_MIN = 1e-3  # rad/s
+
+
 def _margins(Ad, Bd, Jc, n_plant, n_u, live, col, h):
-    """Gain and phase margin with the loop broken at input ``col`` (the other inputs open).
+    """``(gain margin, phase margin [deg], omega, L)`` with the loop broken at input ``col``
+    (the other inputs open); ``L`` is the return ratio at ``omega`` [rad/s].
 
     ``Jc`` linearises the controller, ``[u; mem'] = Jc [y; mem]``; only the
-    memory slots in ``live`` that evolve are kept.
+    memory slots in ``live`` that evolve are kept, and of the open loop only the states the
+    input reaches and the output sees (:func:`_structural_part`: the other channels' states,
+    exactly decoupled at hover, add nothing but cost).
     """
     mem_idx = np.array([j - n_plant for j in live if j >= n_plant], dtype=int)
     rows_u = np.arange(n_u)
@@ -335,18 +358,55 @@ def _margins(Ad, Bd, Jc, n_plant, n_u, live, col, h):
     A = np.block([[Ad, np.zeros((n_plant, m))], [Bc, Ac]])
     B = np.vstack([Bd[:, [col]], np.zeros((m, 1))])
     C = np.hstack([Dc[[col], :], Cc[[col], :]])
+    omega = np.logspace(np.log10(MARGIN_OMEGA_MIN), np.log10(np.pi / h), MARGIN_POINTS)
+    keep = _structural_part(A, B, C)
+    if keep.size == 0:
+        return None, None, omega, np.zeros(omega.size, complex)
+    A, B, C = A[np.ix_(keep, keep)], B[keep], C[:, keep]
     # the controller's linearisation is u = C x (positive sign); the return ratio is -C (zI - A)^-1 B
     # margins from the frequency response evaluated on the state-space form (a transfer
-    # function of this realisation has many near-cancelling poles and zeros at z = 0)
-    sys = control.ss(A, B, -C, np.zeros((1, 1)), h)
-    omega = np.logspace(-3, np.log10(np.pi / h), 4000)
+    # function of this realisation has many near-cancelling poles and zeros at z = 0 and 1)
+    resp = _frequency_response(A, B, -C, omega, h)
     try:
-        resp = control.frequency_response(sys, omega)
-        mag, phase = np.abs(resp.complex).ravel(), np.unwrap(np.angle(resp.complex).ravel())
+        mag, phase = np.abs(resp), np.unwrap(np.angle(resp))
         gm, pm, _, _, _, _ = control.stability_margins((mag, phase * 180.0 / np.pi, omega))
     except Exception:  # noqa: BLE001 - margins are informative; None says "not computable"
-        return None, None
-    return (float(gm) if np.isfinite(gm) else None), (float(pm) if np.isfinite(pm) else None)
+        return None, None, omega, resp
+    return (float(gm) if np.isfinite(gm) else None), (float(pm) if np.isfinite(pm) else None), omega, resp
+
+
+def _frequency_response(A, B, C, omega, h) -> np.ndarray:
+    """``C (z I - A)^-1 B`` at ``z = exp(j omega h)``, all frequencies in one stacked solve.
+
+    The same numbers as python-control's ``frequency_response`` of ``ss(A, B, C, 0, h)``
+    (checked in the tests), which without Slycot solves one frequency at a time in Python.
+    """
+    z = np.exp(1j * omega * h)
+    n = A.shape[0]
+    M = z[:, None, None] * np.eye(n) - A[None, :, :]
+    return (C @ np.linalg.solve(M, np.broadcast_to(B, (omega.size, n, 1)).astype(complex)))[:, 0, 0]
+
+
+def _structural_part(A, B, C) -> np.ndarray:
+    """Indices of the states that the input reaches and the output sees, by the sparsity of
+    ``(A, B, C)`` (a state outside them does not change the transfer function)."""
+    nz = np.abs(A) > 0.0
+
+    def closure(start, forward):
+        seen = set(start)
+        todo = list(start)
+        while todo:
+            j = todo.pop()
+            nxt = np.flatnonzero(nz[:, j]) if forward else np.flatnonzero(nz[j, :])
+            for i in nxt:
+                if i not in seen:
+                    seen.add(i)
+                    todo.append(i)
+        return seen
+
+    reached = closure(np.flatnonzero(np.abs(B[:, 0]) > 0.0).tolist(), True)
+    seen = closure(np.flatnonzero(np.abs(C[0]) > 0.0).tolist(), False)
+    return np.array(sorted(reached & seen), dtype=int)
 
 
 def analyse(preset, **overrides) -> Analysis:

@@ -189,3 +189,17 @@ def test_linear_model_predicts_small_deviation_response(asym_quad):
         assert np.max(np.abs(nonlin - lin)) < 0.05 * np.max(np.abs(lin))
         mismatch.append(np.max(np.abs(nonlin - lin)))
     assert 3.0 < mismatch[0] / mismatch[1] < 5.0
+
+
+def test_the_margins_frequency_response_is_python_controls():
+    """analysis._frequency_response (one stacked solve) gives python-control's numbers."""
+    import control
+
+    from nrotor_core.analysis import _frequency_response
+
+    rng = np.random.default_rng(3)
+    A = 0.9 * np.eye(5) + 0.05 * rng.standard_normal((5, 5))
+    B, C = rng.standard_normal((5, 1)), rng.standard_normal((1, 5))
+    omega = np.logspace(-2, np.log10(np.pi / 0.01), 50)
+    want = control.frequency_response(control.ss(A, B, C, np.zeros((1, 1)), 0.01), omega).complex.ravel()
+    np.testing.assert_allclose(_frequency_response(A, B, C, omega, 0.01), want, rtol=1e-12)
