@@ -79,10 +79,11 @@ def kernel_args(su):
 
 def numpy_loop(ncl_loop):
     """The NumPy loop (ideal estimation only) behind the kernel's signature: it takes no ``emem``
-    nor ``est`` and records no estimate, which for ideal estimation is the true state."""
+    nor ``est`` and records no estimate, which for ideal estimation is the true state, nor the
+    body rates and attitude reference (compared only for the kernel's own rows)."""
 
     def loop(x, motor, cmd, mem, emem, k0, n, dt, *rest):
-        args, record_every, recs, rec_est, status = rest[:16], rest[17], rest[18:24], rest[24], rest[25]
+        args, record_every, recs, rec_est, status = rest[:16], rest[17], rest[18:24], rest[24], rest[-1]
         if rest[16][0] != 0.0:
             raise ValueError("the NumPy closed loop has ideal estimation only")
         rows = ncl_loop(x, motor, cmd, mem, k0, n, dt, *args, record_every, *recs, status)
@@ -105,7 +106,9 @@ def run_chunks(np, sim, loop, su, chunks, record_every=1):
         k += m
         if status[0] != 0:
             break
-    return {"rows": rows, "status": status, "rec": [a[:rows] for a in rec], "final": [x, motor, cmd, mem]}
+    # the rows the NumPy loop records too, and the controller's memory (not the loop's own slots)
+    return {"rows": rows, "status": status, "rec": [a[:rows] for a in rec[:7]],
+            "final": [x, motor, cmd, mem[: sim.kcl.M_ATT_REF]]}  # fmt: skip
 
 
 def agreement_cases(nc, Reference, Signal, preset):

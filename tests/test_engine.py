@@ -19,7 +19,9 @@ import numpy as np
 import pytest
 
 import nrotor_core as nc
-from nrotor_core import engine as engine_mod
+from nrotor_core import runner as runner_mod
+from nrotor_core.changes import apply_change
+from nrotor_core.config.reference import Reference
 from nrotor_core.engine import install_signal_handlers
 from nrotor_core.simulation import initial_state, simulate
 
@@ -145,8 +147,9 @@ def test_invalid_change_is_rejected_and_the_running_configuration_stays(cf, engi
         eng.submit({"controller": {"pid": {"position": {"x": {"kp": -1.0}}}}})
     with pytest.raises(nc.PresetError, match="did you mean"):
         eng.submit({"controller": {"pid": {"positon": {}}}})
+    hexa = nc.load_preset(PRESETS / "hexa_x.yaml").vehicle.to_dict()["rotors"]  # a valid layout of 6
     with pytest.raises(nc.PresetError, match="number of rotors"):
-        eng.submit({"vehicle": {"rotors": [{"x": 0.03, "y": 0.0, "c": 0.006, "thrust_max": 0.15}] * 3}})
+        eng.submit({"vehicle": {"rotors": hexa, "mass": 2.0, "inertia": [0.02, 0.02, 0.04]}})
     with pytest.raises(nc.PresetError, match="speed"):
         eng.set_speed(20.0)
     with pytest.raises(nc.PresetError):
@@ -248,12 +251,14 @@ def test_history_is_decimated_and_bounded(cf, engines):
     assert 1.0 <= h["t"][-1] - h["t"][0] < 1.2
     last = eng.history(seconds=0.5)
     assert last["t"][0] == pytest.approx(2.49) and last["t"][-1] == h["t"][-1]
-    assert set(h) == {"t", "state", "reference", "commands", "thrusts", "internals", "saturated", "estimate"}
+    assert set(h) == {"t", "state", "reference", "commands", "thrusts", "internals", "saturated", "estimate",
+                      "body_rates", "attitude_reference"}
 
 
 # ------------------------------------------------------------------- events
 def test_kick_changes_velocity_and_rates_by_the_impulse(cf, engines):
-    a, b, c = engines(cf), engines(cf), engines(cf)
+    hover = cf.replace(reference=Reference())  # at rest: no gyroscopic coupling in the step
+    a, b, c = engines(hover), engines(hover), engines(hover)
     for e in (a, b, c):
         e.step(101)  # step 101 is no controller update: the response is the plant's alone
     f, tq, d = np.array([0.02, -0.01, 0.03]), np.array([1e-5, 0.0, -2e-5]), 0.001  # one plant step
@@ -325,7 +330,7 @@ def test_destabilising_gains_end_in_a_crash_with_the_reason(cf, engines):
     eng.set_speed(10.0)
     eng.start()
     assert wait_until(lambda: eng.snapshot().t > 0.2)
-    eng.submit({"controller": {"pid": {"rate": {"roll": {"kp": 5000.0}, "pitch": {"kp": 5000.0}}}}})
+    eng.submit({"controller": {"outer_rate_hz": 2}})  # far below the separation: unstable (nc.analyse)
     assert wait_until(lambda: eng.status == "crashed")
     crash = eng.crash
     assert crash is not None and crash.reason and crash.time > 0.2
@@ -339,7 +344,7 @@ def test_destabilising_gains_end_in_a_crash_with_the_reason(cf, engines):
     assert eng.resume() is False and eng.step(10) == 0 and eng.status == "crashed"
     time.sleep(0.05)
     assert eng.snapshot().k == snap.k
-    eng.submit({"controller": {"pid": {"rate": {"roll": {"kp": 80.0}, "pitch": {"kp": 80.0}}}}}).wait(TIMEOUT)
+    eng.submit({"controller": {"outer_rate_hz": 100}}).wait(TIMEOUT)
     eng.reset()
     assert eng.status == "paused" and eng.crash is None and eng.snapshot().t == 0.0
     assert eng.resume()
@@ -347,29 +352,35 @@ def test_destabilising_gains_end_in_a_crash_with_the_reason(cf, engines):
     assert eng.status == "running"
 
 
-def test_non_finite_divergence_keeps_a_finite_state(cf, engines, monkeypatch):
-    """A kernel that reports a non-finite state: crash with the reason, last finite state shown."""
-    eng = engines(cf)
-    eng.step(300)
-    good = eng.snapshot()
+def diverging(cf):
+    """Body drag with a 50 ms step and spinning start: explicit RK4 blows up to NaN within 0.1 s."""
+    return apply_change(cf, {
+        "vehicle": {"body_drag": [1.0, 1.0, 1.0]},
+        "simulation": {"dt": 0.05, "ground": False, "bounds": 1e5,
+                       "initial_state": {"position": [0, 0, 1], "body_rates": [100, 100, 100]}},
+    })  # fmt: skip
 
-    def diverging(x, motor, cmd, mem, emem, k0, n, dt, *rest):
-        rec_t, rec_state, status = rest[-8], rest[-7], rest[-1]
-        x[:] = np.nan  # the first step of this chunk diverged
-        rec_t[0], rec_state[0] = (k0 + 1) * dt, np.nan
-        status[:] = (engine_mod.kcl.CRASH_NONFINITE, (k0 + 1) * dt, 0.0)
-        return 1
 
-    monkeypatch.setattr(engine_mod.kcl, "closed_loop", diverging)
-    assert eng.step(1000) == 1
+def test_non_finite_divergence_keeps_a_finite_state(cf, engines):
+    """A flight that diverges to NaN: crash with the reason, the last finite state shown, and
+    nothing non-finite in the snapshot or the history; the same rows as simulate()."""
+    p = diverging(cf)
+    ref = simulate(p, duration=5.0)
+    assert ref.crash is not None and "non-finite" in ref.crash.reason
+    eng = engines(p, record_hz=1000.0)
+    assert eng.step(100) < 100
     assert eng.status == "crashed" and "non-finite" in eng.crash.reason
-    assert eng.crash.time == pytest.approx(0.301)
+    assert eng.crash.time == pytest.approx(ref.crash.time)
     snap = eng.snapshot()
-    assert snap.k == 300 and np.all(np.isfinite(snap.state))
-    np.testing.assert_array_equal(snap.state, good.state)
+    numbers = [snap.state, snap.quaternion, snap.body_rates, snap.reference, snap.commands, snap.thrusts,
+               snap.internals, snap.integrators, snap.estimate]  # fmt: skip
+    assert all(np.all(np.isfinite(v)) for v in numbers)
+    assert snap.t == pytest.approx(ref.t[-1]) and snap.t < eng.crash.time
     h = eng.history()
-    assert all(np.all(np.isfinite(v)) for v in h.values())
-    assert h["t"][-1] == pytest.approx(0.295)
+    assert all(np.all(np.isfinite(v)) for k, v in h.items() if k != "attitude_reference")
+    np.testing.assert_array_equal(h["state"], ref.states)
+    np.testing.assert_array_equal(h["t"], ref.t)
+    assert [e.kind for e in eng.events].count("crash") == 1
 
 
 def test_exception_in_the_simulation_thread_is_reported(cf, engines):
@@ -397,19 +408,19 @@ def test_exception_inside_a_chunk_restores_the_step_boundary(cf, engines, monkey
     eng = engines(cf)
     eng.step(123)
     before = eng.snapshot()
-    real = engine_mod.kcl.closed_loop
+    real = runner_mod.kcl.closed_loop
 
     def broken(x, motor, *args):
         x[:] = np.nan  # half-way through a chunk
         raise FloatingPointError("kernel failed")
 
-    monkeypatch.setattr(engine_mod.kcl, "closed_loop", broken)
+    monkeypatch.setattr(runner_mod.kcl, "closed_loop", broken)
     assert eng.step(10) == 0
     assert eng.status == "error" and "kernel failed" in eng.error
     after = eng.snapshot()
     assert after.k == before.k
     np.testing.assert_array_equal(after.state, before.state)
-    monkeypatch.setattr(engine_mod.kcl, "closed_loop", real)
+    monkeypatch.setattr(runner_mod.kcl, "closed_loop", real)
     eng.reset()
     assert eng.step(10) == 10
 

@@ -16,7 +16,8 @@ import pytest
 
 import nrotor_core as nc
 from nrotor_core.engine import Ticket
-from nrotor_core.simulation import kick_impulse
+from nrotor_core.engine.commands import Step
+from nrotor_core.runner import kick_impulse
 from nrotor_core.simulation import simulate
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets"
@@ -115,28 +116,35 @@ def test_kick_event_goes_the_way_of_a_live_kick_with_the_same_total_impulse(cf, 
     p = with_scenario(cf, [{"t": 0.5, "kick": kick}])
     eng = engines(p)
     applied = []
-    inner = eng._apply_kicks
+    runner = eng._sim.runner
+    inner = runner._apply_pulses
 
-    def spy(a, t0, t1):  # total velocity / body-rate change the kicks add
-        before = eng._x[3:6].copy(), eng._x[10:13].copy()
-        inner(a, t0, t1)
-        applied.append((eng._x[3:6] - before[0], eng._x[10:13] - before[1]))
+    def spy():  # velocity / body-rate change the pulses add at each boundary
+        before = runner.x[3:6].copy(), runner.x[10:13].copy()
+        active = inner()
+        if active:
+            applied.append((runner.k, runner.x[3:6] - before[0], runner.x[10:13] - before[1]))
+        return active
 
-    eng._apply_kicks = spy
+    runner._apply_pulses = spy
     eng.step(1000)
     dv, dw = kick_impulse(p.vehicle, p.scenario[0])
-    np.testing.assert_allclose(sum(a[0] for a in applied), dv, rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(sum(a[1] for a in applied), dw, rtol=1e-12, atol=1e-15)
-    assert len(applied) >= 10  # spread over the kick's duration, as a live kick is
+    # one equal share at each of the 50 plant steps of its 50 ms, from the event's step on
+    assert [k for k, _, _ in applied] == list(range(500, 550))
+    np.testing.assert_allclose(sum(a[1] for a in applied), dv, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(sum(a[2] for a in applied), dw, rtol=1e-12, atol=1e-15)
+    for _, a, b in applied:
+        np.testing.assert_allclose(a, dv / 50, rtol=1e-12, atol=1e-18)
+        np.testing.assert_allclose(b, dw / 50, rtol=1e-12, atol=1e-18)
     # the same as a live kick at the same step
     live = engines(cf)
     live.step(500)
     live.kick(**kick)
     live.step(500)
     np.testing.assert_array_equal(eng.history()["state"], live.history()["state"])
-    # and close to simulate's instantaneous impulse once it is over
-    ref = simulate(p, duration=1.0)
-    assert np.abs(eng.snapshot().state[:6] - ref.states[1000, :6]).max() < 2e-3
+    # and simulate() flies the same kick: the same rows
+    ref = simulate(replace(p, simulation=replace(p.simulation, record_every=5)), duration=1.0)
+    np.testing.assert_array_equal(eng.history()["state"], ref.states[:200])
 
 
 # ------------------------------------------------------------- play / stop / reset
@@ -218,7 +226,6 @@ def test_no_scenario_changes_nothing(cf, engines):
     b.step(1000)
     np.testing.assert_array_equal(a.history()["state"], b.history()["state"])
     assert not [e for e in a.events if e.kind == "scenario"]
-    assert a._chunk_steps(a._active, None) == b._chunk_steps(b._active, None)
 
 
 def test_a_scenario_that_cannot_be_applied_is_refused_when_armed(cf, engines):
@@ -260,7 +267,7 @@ def test_change_made_before_an_event_fires_but_applied_after_keeps_both(cf, engi
     eng.step(100)
     with eng._run_lock:  # hold the simulation: both requests wait in the inbox, in this order
         step = Ticket(eng, "step")
-        eng._post(("step", step, 200))  # reaches event 1 (t = 0.2)
+        eng._post(Step(step, 200))  # reaches event 1 (t = 0.2)
         ch = eng.submit({"controller": {"pid": {"position": {"x": {"kp": 7.0}}}}})
         assert not step.done and not ch.done
     assert eng._service(ch, TIMEOUT) and step.done and ch.done
@@ -312,13 +319,13 @@ def test_lqr_events_are_packed_before_play_returns_never_in_the_simulation_threa
     p = with_scenario(cf, lqr_events)
     eng = engines(cf)
     calls = []
-    inner = eng._pack
+    inner = eng._configurator.pack
 
     def spy(preset, version):
         calls.append(threading.get_ident())
         return inner(preset, version)
 
-    eng._pack = spy
+    eng._configurator.pack = spy
     eng.start()  # real time: 1 kHz plant steps
     eng.load_preset(p)
     packed_on_load = len(calls)
@@ -330,7 +337,7 @@ def test_lqr_events_are_packed_before_play_returns_never_in_the_simulation_threa
     assert packed_on_play == 2 * packed_on_load
     assert _wait(lambda: len(eng.scenario_status().fired) == len(lqr_events))
     assert eng.status == "running"
-    engine_thread = eng._thread.ident
+    engine_thread = eng._worker.thread.ident
     assert engine_thread not in calls and len(calls) == packed_on_play
     assert eng.preset.controller.type == "lqr" and eng.preset.controller.lqr.x.R == 4.0
     for f, e in zip(eng.scenario_status().fired, p.scenario):

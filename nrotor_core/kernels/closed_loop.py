@@ -151,22 +151,24 @@ def attitude_reference(meas, ref, cs, pid, mem, int_x, int_y, att):
 
 @njit(**INLINE)
 def _outputs_finite(mem, cmd):
-    """The controller's held outputs ``omega_ref``, ``f_total``, ``tau`` and the commands are finite."""
+    """The controller's held outputs ``omega_ref``, ``f_total``, ``tau`` and the commands are finite.
+
+    One test of their sum (a NaN or an infinity makes it non-finite; finite values this
+    loop produces are far from overflowing a sum), cheaper than one per value."""
+    total = 0.0
     for a in range(N_AUX):
-        if not math.isfinite(mem[kc.M_OMEGA_REF + a]):
-            return False
+        total += mem[kc.M_OMEGA_REF + a]
     for i in range(cmd.shape[0]):
-        if not math.isfinite(cmd[i]):
-            return False
-    return True
+        total += cmd[i]
+    return math.isfinite(total)
 
 
 @njit(**INLINE)
 def _meas_finite(meas):
+    total = 0.0
     for j in range(kc.N_MEAS):
-        if not math.isfinite(meas[j]):
-            return False
-    return True
+        total += meas[j]
+    return math.isfinite(total)
 
 
 @njit(**INLINE)

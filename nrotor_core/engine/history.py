@@ -1,0 +1,68 @@
+"""The history ring: the rows the kernel recorded, kept for the last ``history_seconds``.
+
+One writer (the simulation thread), lock-free readers. The writer copies each chunk's
+rows (a :class:`nrotor_core.runner.Records`) into a preallocated ring holding at least
+``keep`` rows and publishes its row count after writing; a reader drops the oldest rows
+that may have been overwritten while it copied (the ring has spare rows for that, so in
+practice nothing is dropped). A reset starts a new ring.
+
+Keys (:meth:`HistoryRing.read`), one row per recorded step, oldest first: ``t`` (K,),
+``state`` (K, 12), ``reference`` (K, 4), ``commands`` (K, N), ``thrusts`` (K, N),
+``saturated`` (K, N) bool, ``internals`` (K, 7), ``estimate`` (K, 12), ``body_rates``
+(K, 3) and ``attitude_reference`` (K, 3), as :class:`nrotor_core.simulation.SimulationResult`
+has them (with plural names): the rows are the runner's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..runner import RECORD_NAMES, Records, allocate_records
+
+__all__ = ["HISTORY_KEYS", "HistoryRing", "ROWS_PER_CHUNK"]
+
+#: most rows one chunk writes into the history (chunks are shortened to fit)
+ROWS_PER_CHUNK = 256
+HISTORY_KEYS = RECORD_NAMES + ("saturated",)
+
+
+class HistoryRing:
+    """Preallocated ring of decimated rows (module notes)."""
+
+    def __init__(self, keep: int, n_rotors: int):
+        self.keep = keep
+        self.cap = keep + ROWS_PER_CHUNK + 16
+        arrays = allocate_records(self.cap, n_rotors)
+        self.arrays = dict(zip(RECORD_NAMES, arrays))
+        self.arrays["saturated"] = np.zeros((self.cap, n_rotors), dtype=bool)
+        self.count = 0  # rows ever written; published after the rows
+
+    def write(self, records: Records) -> None:
+        rows = records.rows
+        if rows <= 0:
+            return
+        cap = self.cap
+        i0 = self.count % cap
+        first = min(rows, cap - i0)
+        for name, src in records.columns().items():
+            a = self.arrays[name]
+            a[i0 : i0 + first] = src[:first]
+            if first < rows:
+                a[: rows - first] = src[first:rows]
+        self.count += rows
+
+    def read(self, seconds: float | None) -> dict:
+        """The last ``seconds`` of rows (all kept when None), copies, by :data:`HISTORY_KEYS`."""
+        cap = self.cap
+        c1 = self.count
+        start = c1 - min(c1, self.keep)
+        if seconds is not None and c1 > start:
+            t_all = self.arrays["t"][np.arange(start, c1) % cap]
+            start += int(np.searchsorted(t_all, t_all[-1] - seconds - 1e-9, side="left"))
+        idx = np.arange(start, c1) % cap
+        out = {name: a[idx] for name, a in self.arrays.items()}
+        # rows a concurrent write may have overwritten while we copied (oldest first)
+        drop = self.count + ROWS_PER_CHUNK - cap - start
+        if drop > 0:
+            out = {name: a[drop:] for name, a in out.items()}
+        return out
