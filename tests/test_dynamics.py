@@ -462,3 +462,21 @@ def test_integrate_rejects_bad_motor_thrust0(crazyflie):
         nc.integrate(crazyflie, np.zeros(12), np.zeros((5, 4)), 1e-3, motor_thrust0=np.zeros(3))
     with pytest.raises(nc.PresetError):
         nc.integrate(crazyflie, np.zeros(12), np.zeros((5, 4)), 1e-3, motor_thrust0=[0.1, np.nan, 0.1, 0.1])
+
+
+def test_thrust_acts_along_the_attitude_whatever_the_quaternions_norm(crazyflie):
+    """At the RK4 stages the quaternion is not unit: the force must still be R(q/|q|) f e3
+    (eq. 2.5), not scaled by |q|^2 (a huge angular rate once threw the vehicle 1e18 m in one step)."""
+    from nrotor_core.kernels import plant as kp
+
+    body, J, J_inv, _rotors = crazyflie.plant_arrays()
+    q = np.array([0.9, 0.1, -0.3, 0.2])
+    q /= np.linalg.norm(q)
+    R = nc.rotation_matrix(np.array(kp.quaternion_to_euler(*q)))
+    want = R @ np.array([0.0, 0.0, 0.5]) / crazyflie.mass - np.array([0.0, 0.0, crazyflie.gravity])
+    for scale in (1.0, 3.0, 1e-3):
+        x = np.zeros(13)
+        x[6:10] = scale * q
+        dx = np.empty(13)
+        kp.rigid_body_derivative(x, 0.5, 0.0, 0.0, 0.0, body, J, J_inv, dx)
+        np.testing.assert_allclose(dx[3:6], want, rtol=1e-12, atol=1e-12)

@@ -95,16 +95,19 @@ def rigid_body_derivative(x, f_total, tau_x, tau_y, tau_z, body, J, J_inv, dx):
     singular at pitch +-90 deg.
     """
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    # rotation body -> inertial, (I)R(B) of eq. 2.3, from the quaternion
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r01 = 2.0 * (qx * qy - qw * qz)
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    # rotation body -> inertial, (I)R(B) of eq. 2.3, of the quaternion's direction: at the
+    # RK4 stages q is not unit (it is renormalised after the step), and 2 / |q|^2 in place
+    # of 2 keeps R a rotation there; for a unit q the factor is exactly 2
+    s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
+    r00 = 1.0 - s * (qy * qy + qz * qz)
+    r01 = s * (qx * qy - qw * qz)
+    r02 = s * (qx * qz + qw * qy)
+    r10 = s * (qx * qy + qw * qz)
+    r11 = 1.0 - s * (qx * qx + qz * qz)
+    r12 = s * (qy * qz - qw * qx)
+    r20 = s * (qx * qz - qw * qy)
+    r21 = s * (qy * qz + qw * qx)
+    r22 = 1.0 - s * (qx * qx + qy * qy)
     vx, vy, vz = x[3], x[4], x[5]
     # body-frame velocity (R^T v) and the drag force on it, eq. 2.4
     ub = r00 * vx + r10 * vy + r20 * vz
