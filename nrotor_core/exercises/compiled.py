@@ -15,6 +15,7 @@ this is the interface it will call.
 from __future__ import annotations
 
 import re
+import types
 from dataclasses import dataclass, field
 
 import numba
@@ -67,49 +68,78 @@ def numba_memory(values: dict | None = None):
 
 
 _LOCATION = re.compile(r'File "([^"]+)", line (\d+)')
+_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 
 
 def numba_reason(err: BaseException, source: str | None = None) -> str:
     """Numba's reason for not compiling, on one line, with the line of the student's file."""
-    text = str(err)
+    text = _ANSI.sub("", str(err))
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
-    skip = ("Failed in ", "During: ", "File ", "^", "- Resolution failure", "No implementation of function",
-            "Internal error", "Rewrite", "Resolution failure")  # fmt: skip
-    reason = next((ln for ln in lines if not ln.startswith(skip) and not ln.startswith(">")), None)
+    skip = ("Failed in ", "During: ", "File ", "^", "- Resolution failure", "Internal error", "Rewrite",
+            "Resolution failure", "This error may have been caused", "For more information", "Documentation")  # fmt: skip
+    reason = None
+    for i, ln in enumerate(lines):
+        if ln.startswith(skip) or ln.startswith(">"):
+            continue
+        reason = ln
+        if ln.endswith("found for signature:") and i + 1 < len(lines):
+            reason = f"{ln} {lines[i + 1]}"
+        break
     reason = reason or (lines[0] if lines else type(err).__name__)
     where = ""
     for path, line in _LOCATION.findall(text):
         if source is None or path == source:
             where = f" (line {line})"
             break
-    return escape_text(f"{reason[:200]}{where}")
+    return escape_text(f"{reason[:240]}{where}")
 
 
-def try_njit(funcs: dict, run, source: str | None = None) -> NumbaVariant:
-    """Compile each of ``funcs`` (``{name: python function}``) with ``numba.njit`` and run them.
+def jit_module_functions(module) -> dict:
+    """``{name: numba dispatcher}`` for every function defined in ``module``'s own file.
 
-    ``run(functions) -> list of arrays`` calls the functions given on the sample inputs (the
-    same call for the Python and the compiled functions, each with fresh inputs); the results
-    are compared to :data:`AGREEMENT_RTOL`.
+    Each function is rebuilt on one shared copy of the module's globals in which the
+    module's functions are the compiled ones, so a function that calls a helper of the same
+    file (``allocate``, ``body_rates``, ``translation``...) calls the compiled helper.
+    Dispatchers compile on their first call.
     """
-    names = tuple(funcs)
+    shared = dict(vars(module))
+    own = {n: f for n, f in vars(module).items()
+           if isinstance(f, types.FunctionType) and f.__module__ == module.__name__}  # fmt: skip
+    for name, f in own.items():
+        clone = types.FunctionType(f.__code__, shared, f.__name__, f.__defaults__, f.__closure__)
+        shared[name] = numba.njit(clone)
+    return {n: shared[n] for n in own}
+
+
+def try_njit(module, names, run, source: str | None = None) -> NumbaVariant:
+    """Compile the functions ``names`` of ``module`` with ``numba.njit`` and run them.
+
+    ``run(functions, compiled) -> list of arrays`` calls the functions given (``{name:
+    callable}``) on the sample inputs, the same call for the plain-Python and the compiled
+    functions (``compiled`` says which, e.g. to pass a :func:`numba_memory`), each with fresh
+    inputs; the results are compared to :data:`AGREEMENT_RTOL`.
+    """
+    names = tuple(names)
+    python = {n: getattr(module, n) for n in names}
     try:
-        compiled = {n: numba.njit(f) for n, f in funcs.items()}
+        jitted = jit_module_functions(module)
+        compiled = {n: jitted[n] if n in jitted else numba.njit(python[n]) for n in names}
     except Exception as err:  # noqa: BLE001 - Numba's errors have no common base worth naming
         return NumbaVariant(names, False, None, f"numba.njit refused it: {describe_exception(err)}")
     try:
-        fast = run(compiled)
+        fast = run(compiled, True)
     except Exception as err:  # noqa: BLE001 - a typing error, an unsupported feature, a runtime error
-        return NumbaVariant(names, False, None, f"does not compile with Numba, so it runs in plain Python: "
+        return NumbaVariant(names, False, None, "does not compile with Numba, so it runs in plain Python: "
                                                 f"{numba_reason(err, source)}")  # fmt: skip
     try:
-        slow = run(funcs)
+        slow = run(python, False)
     except Exception as err:  # noqa: BLE001 - reported, not raised
         return NumbaVariant(names, True, None, f"compiled, but the plain-Python call failed: {describe_exception(err)}",
                             compiled)  # fmt: skip
     agrees = all(np.allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), rtol=AGREEMENT_RTOL,
                              atol=AGREEMENT_RTOL * max(1.0, float(np.max(np.abs(b))) if np.size(b) else 1.0))
-                 for a, b in zip(fast, slow))  # fmt: skip
+                 for a, b in zip(fast, slow, strict=True))  # fmt: skip
     message = f"{', '.join(names)} compiled with Numba" + (
-        " and agrees with the plain-Python run" if agrees else ", but its results differ from the plain-Python run")
+        " and agrees with the plain-Python run" if agrees else ", but its results differ from the plain-Python run"
+    )
     return NumbaVariant(names, True, agrees, message, compiled)

@@ -232,13 +232,13 @@ class Pieces:
     omega: np.ndarray  # (K, 3) = T psi_dot
 
     @classmethod
-    def build(cls, states, thrusts, params) -> "Pieces":
+    def build(cls, states, thrusts, params) -> Pieces:
         """From the cases: ``states`` (K, 12), ``thrusts`` (K sequences, one per rotor), ``params``
         (K :class:`~nrotor_core.exercises.params.EomParams`)."""
         states = np.asarray(states, dtype=float)
         psi, psi_dot = states[:, 6:9], states[:, 9:12]
         sums = np.array([[f.sum(), f @ p.layout[0], f @ p.layout[1], f @ p.layout[2],
-                          np.abs(f) @ np.abs(p.layout).sum(axis=0)] for f, p in zip(thrusts, params)])  # fmt: skip
+                          np.abs(f) @ np.abs(p.layout).sum(axis=0)] for f, p in zip(thrusts, params, strict=True)])  # fmt: skip
         R = np.array([rotation_matrix(a) for a in psi])
         T = np.array([euler_rate_matrix(a) for a in psi])
         return cls(
@@ -248,7 +248,7 @@ class Pieces:
             J=np.array([p.inertia for p in params]), J_inv=np.array([p.inertia_inv for p in params]),
             R=R, R_extrinsic=_rx(psi[:, 0]) @ _ry(psi[:, 1]) @ _rz(psi[:, 2]),
             T=T, T_inv=np.array([euler_rate_matrix_inv(a) for a in psi]),
-            T_dot=np.array([euler_rate_matrix_dot(a, d) for a, d in zip(psi, psi_dot)]),
+            T_dot=np.array([euler_rate_matrix_dot(a, d) for a, d in zip(psi, psi_dot, strict=True)]),
             omega=_mv(T, psi_dot),
         )  # fmt: skip
 
@@ -349,11 +349,11 @@ _TORQUE_SLOTS = (TAU_X, TAU_Y, TAU_Z)
 PIPELINES = {
     "translation": Pipeline("translation", translation, (ROTATION, GRAVITY, MASS)),
     "torques": Pipeline("torques", torques, _TORQUE_SLOTS),
-    "body_rates_derivative": Pipeline("body_rates_derivative", body_rates_derivative,
-                                      _TORQUE_SLOTS + (INERTIA, GYRO)),  # fmt: skip
+    "body_rates_derivative": Pipeline("body_rates_derivative", body_rates_derivative, _TORQUE_SLOTS + (INERTIA, GYRO)),
     "rotation": Pipeline("rotation", rotation, _TORQUE_SLOTS + (INERTIA, GYRO, GYRO_OMEGA, EULER, TDOT)),
-    "rotation_matrix": Pipeline("rotation_matrix", rotation_matrix_piece,
-                                (Slot(ROTATION.name, ROTATION.piece, ROTATION.variants[:4]),)),  # fmt: skip
+    "rotation_matrix": Pipeline(
+        "rotation_matrix", rotation_matrix_piece, (Slot(ROTATION.name, ROTATION.piece, ROTATION.variants[:4]),)
+    ),
     "t_matrix": Pipeline("t_matrix", t_matrix_piece, (T_MATRIX,)),
     "t_inverse": Pipeline("t_inverse", t_inverse_piece, (T_INVERSE,)),
     "t_derivative": Pipeline("t_derivative", t_derivative_piece, (T_DERIVATIVE,)),
@@ -388,12 +388,16 @@ def recognise(got, pieces: Pieces, pipeline: Pipeline, rtol: float, max_mistakes
         found = []
         for chosen in itertools.combinations(slots, n):
             for variants in itertools.product(*(s.variants[1:] for s in chosen)):
-                choice = {s.name: v.key for s, v in zip(chosen, variants)}
+                choice = {s.name: v.key for s, v in zip(chosen, variants, strict=True)}
                 if not _valid(choice):
                     continue
                 value, scale = pipeline.evaluate(pieces, choice)
                 if np.all(relative_errors(got, value, scale) <= rtol):
-                    found.append(tuple(Mistake(f"{s.name}.{v.key}", s.piece, v.text) for s, v in zip(chosen, variants)))
+                    found.append(
+                        tuple(
+                            Mistake(f"{s.name}.{v.key}", s.piece, v.text) for s, v in zip(chosen, variants, strict=True)
+                        )
+                    )
         if found:
             return found
     return []

@@ -133,9 +133,10 @@ def make_cases(vehicles, seed: int = SEED) -> list[Case]:
 # ----------------------------------------------------------------------------- report
 @dataclass(frozen=True)
 class Worst:
-    """The component and case where a block disagrees most."""
+    """The component and case where a block disagrees most (``index``: the case's place in the check's cases)."""
 
     component: str
+    index: int
     vehicle: str
     family: str
     inputs: str
@@ -189,12 +190,10 @@ class BlockResult:
             return [f"  {self.name} ({self.equation}): ok (largest relative error {self.max_error:.2g})"]
         out = [f"  {self.name} ({self.equation}): WRONG, {self.worst.describe()}"]
         if len(self.mistakes) == 1:
-            for m in self.mistakes[0]:
-                out.append(f"    mistake: {m.text}")
+            out += [f"    mistake: {m.text}" for m in self.mistakes[0]]
         elif self.mistakes:
             out.append("    it matches any of these mistakes:")
-            for combo in self.mistakes:
-                out.append("    - " + "; and ".join(m.text for m in combo))
+            out += ["    - " + "; and ".join(m.text for m in combo) for combo in self.mistakes]
         else:
             out.append(f"    fails on: {', '.join(self.failing.get('families', []))} states; vehicles: "
                        f"{', '.join(self.failing.get('vehicles', []))} (no common mistake reproduces it)")  # fmt: skip
@@ -398,8 +397,10 @@ def _order_mistakes(fn: _Function, block: _Block, got_block, expected, cases, rt
                 states[:, cols],
                 f"full_state_dot[{block.columns.start}:{block.columns.stop}] holds {name} itself: it is the "
                 f"derivative of the state, {_FULL_ORDER}")  # fmt: skip
-    candidates[f"zero.{block.name}"] = (np.zeros_like(got_block),
-                                        f"{block.name} is zero: it is not computed yet ({block.equation})")
+    candidates[f"zero.{block.name}"] = (
+        np.zeros_like(got_block),
+        f"{block.name} is zero: it is not computed yet ({block.equation})",
+    )
     scale = np.maximum(_kinematic_scale(expected[:, block.columns]), 1.0)
     for key, (value, text) in candidates.items():
         if np.all(relative_errors(got_block, value, scale) <= rtol):
@@ -419,14 +420,20 @@ def _hints(fail_cases: np.ndarray, cases, descriptions: dict) -> tuple[dict, tup
         hints.append("it is wrong at level attitude without rotation: look at the thrust and torque terms "
                      "(eq. 2.4, 2.8), not at the rotation matrices")  # fmt: skip
     elif "yawed" in families or "tilted" in families:
-        hints.append("right at level attitude, wrong when " + ("yawed" if "yawed" in families else "tilted")
-                     + ": look at how the attitude enters, (I)R(B) of eq. 2.3 and T(psi) of eq. 2.11, 2.13")
+        hints.append(
+            "right at level attitude, wrong when "
+            + ("yawed" if "yawed" in families else "tilted")
+            + ": look at how the attitude enters, (I)R(B) of eq. 2.3 and T(psi) of eq. 2.11, 2.13"
+        )
     elif families == ["spinning"]:
         hints.append("right while the vehicle does not turn, wrong when it does: look at the rate terms, "
                      "omega x J omega (eq. 2.8) and T_dot(psi, psi_dot) psi_dot (eq. 2.14, A.6)")  # fmt: skip
     if vehicles and len(vehicles) < len(all_vehicles):
-        hints.append("wrong only on " + "; ".join(f"{v} ({descriptions.get(v, '')})" for v in vehicles)
-                     + ": what is special about it?")
+        hints.append(
+            "wrong only on "
+            + "; ".join(f"{v} ({descriptions.get(v, '')})" for v in vehicles)
+            + ": what is special about it?"
+        )
     return {"families": families, "vehicles": vehicles}, tuple(hints)
 
 
@@ -444,10 +451,8 @@ def _check_function(fn: _Function, func, source, cases, pieces, expected, descri
     for block in fn.blocks:
         exp = expected[:, block.columns]
         mine = got[:, block.columns]
-        if block.pipeline is None:
-            scale = _kinematic_scale(exp)
-        else:
-            scale = PIPELINES[block.pipeline].evaluate(pieces, {})[1]
+        pipeline = PIPELINES.get(block.pipeline)
+        scale = _kinematic_scale(exp) if pipeline is None else pipeline.evaluate(pieces, {})[1]
         err = relative_errors(mine, exp, scale)
         max_err = float(np.max(err))
         if max_err <= rtol:
@@ -456,7 +461,7 @@ def _check_function(fn: _Function, func, source, cases, pieces, expected, descri
         k, j = np.unravel_index(int(np.argmax(err)), err.shape)
         _args, shown = _arguments(fn, cases[k], pieces.omega[k])
         inputs = ", ".join(f"{n} = [{', '.join(f'{v:.6g}' for v in np.ravel(a))}]" for n, a in shown.items())
-        worst = Worst(block.components[j], cases[k].vehicle, cases[k].family, inputs, float(exp[k, j]),
+        worst = Worst(block.components[j], int(k), cases[k].vehicle, cases[k].family, inputs, float(exp[k, j]),
                       float(mine[k, j]), float(err[k, j]))  # fmt: skip
         mistakes = _order_mistakes(fn, block, mine, expected, cases, rtol)
         if not mistakes and block.pipeline is not None:
@@ -543,14 +548,14 @@ def numba_eom(source, preset=None) -> NumbaVariant:
         The file does not load or has no ``state_derivative`` of the right signature.
     """
     module = load_exercise(source)
-    func = require_function(module, "state_derivative", ("full_state", "thrusts", "params"))
+    require_function(module, "state_derivative", ("full_state", "thrusts", "params"))
     cases = [c for c in make_cases(_setup(preset)) if c.family == "spinning"][::97]
 
-    def run(functions):
+    def run(functions, _compiled):
         f = functions["state_derivative"]
         return [np.asarray(f(c.state.copy(), c.thrusts.copy(), writable(c.params)), dtype=float) for c in cases]
 
-    return try_njit({"state_derivative": func}, run, source_name(module))
+    return try_njit(module, ("state_derivative",), run, source_name(module))
 
 
 __all__ = ["FAMILIES", "FUNCTION_NAMES", "N_CASES_PER_VEHICLE", "RTOL", "BlockResult", "Case", "EomReport",

@@ -242,8 +242,11 @@ def call_checked(func, name: str, args: tuple, shape: tuple, *, source: str, sho
     except NotImplementedError as err:
         frame = _student_frame(err, source)
         where = f" ({frame.name} raises NotImplementedError)" if frame and frame.name != name else ""
-        raise ExerciseError(f"{name} is not written yet{where}: write it and delete the `raise "
-                            "NotImplementedError` line", source, frame.lineno if frame else None) from None
+        raise ExerciseError(
+            f"{name} is not written yet{where}: write it and delete the `raise NotImplementedError` line",
+            source,
+            frame.lineno if frame else None,
+        ) from None
     except Exception as err:  # noqa: BLE001 - whatever the student's code raises is reported
         frame = _student_frame(err, source)
         inside = f" in {frame.name}" if frame and frame.name not in (name, "<module>") else ""

@@ -153,7 +153,7 @@ def read_gain_specs(module) -> dict:
     if raw is None:
         return {}
     line = definition_lines(module).get("PARAMS")
-    form = "name: (default, min, max, unit), e.g. \"kp_z\": (64.0, 0.0, 200.0, \"1/s^2\")"
+    form = 'name: (default, min, max, unit), e.g. "kp_z": (64.0, 0.0, 200.0, "1/s^2")'
     if not isinstance(raw, dict):
         raise ExerciseError(f"PARAMS must be a dict {{{form}}}, got {type(raw).__name__}", source, line)
     specs = {}
