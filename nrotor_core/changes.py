@@ -28,6 +28,7 @@ writes the fields being changed, at their old values, into the model.
 from __future__ import annotations
 
 import copy
+import re
 
 from .config.scenario import Event
 from .errors import PresetError
@@ -266,6 +267,13 @@ def validate(data, *, source: str | None = None, flyable: bool = True, check_sce
             check_scenario_chain(preset, data.get("scenario"))
         return preset
     except PresetError as err:
+        rotor = _ROTOR_POSITION.search(err.path or "")
+        if rotor and "rotor " not in err.detail:  # [2] is a list position; people call it rotor 3
+            detail = f"{err.detail} (rotor {int(rotor.group(1)) + 1}: list positions count from 0)"
+            raise PresetError(detail, err.path, err.line or line_of(data, err.path), err.source) from None
         if err.line is None and err.path:
             raise PresetError(err.detail, err.path, line_of(data, err.path)) from None
         raise
+
+
+_ROTOR_POSITION = re.compile(r"(?<![A-Za-z_])rotors\[(\d+)\]")

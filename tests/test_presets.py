@@ -35,6 +35,7 @@ from malformed_corpus import (
     NOT_A_MAPPING,
     OVER_SIZE_TEXT,
     R1,
+    R2,
     R3,
     UNSAFE_TAGS,
     VALUE_NAMED,
@@ -514,3 +515,10 @@ def test_an_oversized_file_is_refused_without_reading_it_whole(tmp_path):
     with pytest.raises(nc.PresetError, match=r"1048576") as exc:
         nc.load_preset(big)
     assert exc.value.source == str(big)
+
+
+def test_a_rotor_field_message_names_the_rotor_as_people_count_it():
+    text = mutate(R2, R2.replace("thrust_max: 4.0", "thrust_max: -1"))
+    with pytest.raises(nc.PresetError) as exc:
+        nc.parse_preset(text)
+    assert exc.value.path == "vehicle.rotors[2].thrust_max" and "rotor 3" in str(exc.value)
