@@ -50,6 +50,9 @@ from malformed_corpus import (
 )
 
 import nrotor_core as nc
+from nrotor_core.validation import LIMITS
+
+MASS_LIMIT = LIMITS["vehicle.mass"]
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
 SHIPPED = sorted(PRESETS_DIR.glob("*.yaml"))
@@ -431,6 +434,7 @@ def hoverable_vehicles(draw):
                 eff = draw(st.one_of(st.just(1.0), finite(0.5, 1.0)))
                 rotors.append(nc.Rotor(x=cog[0] + sign_p * px, y=cog[1] + sign_p * py, c=sign_c * c,
                                        thrust_min=t_min, thrust_max=t_max, efficiency=eff))  # fmt: skip
+    assume(MASS_LIMIT.contains(len(rotors) * f / g))
     vehicle = nc.Vehicle(
         mass=len(rotors) * f / g,
         gravity=g,
