@@ -1,13 +1,34 @@
-"""Shared vehicles for the physics tests.
+"""Shared vehicles for the physics tests, and the test tiers.
 
 Every vehicle is immutable, so the fixtures are session-scoped. The presets
 are read from ``presets/`` next to this folder; the other vehicles are built
 here from explicit numbers so the tests know their geometry independently of
 the code under test.
+
+Tiers (markers registered in pyproject.toml), decided per test file by
+:func:`tier_of` when the tests are collected, so a new file lands in one
+without being told:
+
+* ``browser``: the file imports tests/browser.py (or playwright), or the test
+  or one of its fixtures imports it inside a function: headless Chromium
+  against the real dashboard server;
+* ``engine``: the file is named ``test_engine*``, ``test_app*`` or
+  ``test_dashboard*``, or uses tests/servers.py: the real-time engine thread,
+  the dashboard server in-process;
+* ``fast``: everything else (model, control, presets, estimation, CLI),
+  except the few files in :data:`SLOW_FILES`, measured too costly for it
+  (they go to ``engine``).
+
+A test that carries one of these markers itself keeps it. ``python3 -m pytest
+-m fast`` runs one tier; plain ``python3 -m pytest`` runs all three.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
+import re
+import types
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +51,66 @@ FULL_INERTIA = np.array(
 
 #: CoG offset of the asymmetric vehicles, relative to the geometric centre [m].
 COG_OFFSET = (0.03, -0.02)
+
+
+TIERS = ("fast", "engine", "browser")
+ENGINE_FILES = ("test_engine", "test_app", "test_dashboard")  # name prefixes
+#: Files that would be fast by the rules but cost too much CPU for that tier (measured with a warm
+#: Numba cache, CPU seconds of the file's tests and their subprocesses, 2-core development box).
+SLOW_FILES = {
+    "test_readme.py": "engine",  # ~24 s: the README's Python block and each of its commands in a subprocess
+    "test_shipped_scenarios.py": "engine",  # ~12 s: every demonstration scenario flown to its end, PID and LQR
+}
+
+
+#: an import of tests/browser.py or of playwright, anywhere in a function's source
+_BROWSER_IMPORT = re.compile(r"^\s*(?:from|import)\s+(?:browser|playwright)\b", re.M)
+
+
+@functools.cache
+def _imports_browser(func) -> bool:
+    try:
+        return bool(_BROWSER_IMPORT.search(inspect.getsource(func)))
+    except (OSError, TypeError):  # no source to read
+        return False
+
+
+def _needs_browser(item) -> bool:
+    """Whether the test, or a fixture it uses (directly or not), imports the browser inside a function."""
+    funcs = [getattr(item, "function", None)]
+    info = getattr(item, "_fixtureinfo", None)
+    if info is not None:
+        funcs += [d.func for defs in info.name2fixturedefs.values() for d in defs]
+    return any(f is not None and _imports_browser(f) for f in funcs)
+
+
+def _uses(module: types.ModuleType, packages: set[str]) -> bool:
+    """Whether ``module`` imported one of ``packages`` or a name defined in one."""
+    for value in vars(module).values():
+        where = value.__name__ if isinstance(value, types.ModuleType) else getattr(value, "__module__", None)
+        if isinstance(where, str) and where.partition(".")[0] in packages:
+            return True
+    return False
+
+
+def tier_of(path: Path, module: types.ModuleType | None = None) -> str:
+    """The tier of every test in the test file at ``path`` (see the module docstring)."""
+    if module is not None and _uses(module, {"browser", "playwright"}):
+        return "browser"
+    if path.name.startswith(ENGINE_FILES) or (module is not None and _uses(module, {"servers"})):
+        return "engine"
+    return SLOW_FILES.get(path.name, "fast")
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects by marker
+def pytest_collection_modifyitems(items):
+    tiers: dict[Path, str] = {}
+    for item in items:
+        if any(item.get_closest_marker(t) for t in TIERS):
+            continue
+        if item.path not in tiers:
+            tiers[item.path] = tier_of(item.path, getattr(item, "module", None))
+        item.add_marker("browser" if _needs_browser(item) else tiers[item.path])
 
 
 def load_vehicle(filename: str) -> nc.Vehicle:
