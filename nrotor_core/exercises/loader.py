@@ -122,9 +122,10 @@ def load_exercise(source) -> types.ModuleType:
 
 
 def describe_exception(err: BaseException) -> str:
-    """``TypeName: message`` of an exception, on one line (the message shortened)."""
-    message = str(err).strip().splitlines()
-    text = f"{type(err).__name__}: {message[0]}" if message else type(err).__name__
+    """``TypeName: message`` of an exception (the message shortened; its line breaks and control
+    characters are escaped where the text is shown, :func:`~nrotor_core.errors.escape_text`)."""
+    message = str(err).strip()
+    text = f"{type(err).__name__}: {message}" if message else type(err).__name__
     return text if len(text) <= 300 else text[:297] + "..."
 
 
