@@ -88,7 +88,11 @@ _CONTROLLER = {
     "inner_rate_hz": ("inner loop rate", "Hz"),
     "outer_rate_hz": ("outer loop rate", "Hz"),
 }
-_LIMITS = {"max_tilt": ("max tilt", "rad"), "max_rate": ("max rate", "rad/s"), "max_yaw_rate": ("max yaw rate", "rad/s")}
+_LIMITS = {
+    "max_tilt": ("max tilt", "rad"),
+    "max_rate": ("max rate", "rad/s"),
+    "max_yaw_rate": ("max yaw rate", "rad/s"),
+}
 _SENSORS = {"gyro": "gyro", "accelerometer": "accelerometer", "mocap": "motion capture"}
 _SENSOR_FIELDS = {"rate_hz": "rate", "noise": "noise", "bias": "bias", "bias_walk": "bias walk",
                   "position_noise": "position noise", "attitude_noise": "attitude noise", "latency": "latency",
@@ -171,7 +175,9 @@ def _element_words(section: str, path: tuple) -> tuple[str, str]:
     name = str(base[-1]) if base else ""
     if name == "inertia":
         axes = "".join(_AXES[i] if i < 3 else str(i) for i in idx)
-        return (words.replace("inertia", f"J{axes}") if len(idx) == 1 else words.replace("inertia", f"inertia J{axes}")), unit
+        return (
+            words.replace("inertia", f"J{axes}") if len(idx) == 1 else words.replace("inertia", f"inertia J{axes}")
+        ), unit
     if name == "efficiency":
         return words.replace("rotor efficiencies", f"rotor {idx[0] + 1} efficiency"), unit
     if name in ("cog_offset", "body_drag", "bias") and len(idx) == 1 and idx[0] < 3:
