@@ -13,7 +13,9 @@ import multiprocessing as mp
 import time
 
 import nrotor_core as nc
+from nrotor_core.describe import number_text
 
+from .context import plain
 from .panels.analysis import format_analysis
 
 
@@ -34,23 +36,25 @@ def analyse_function():
 
 def trim_text(vehicle) -> tuple[str, str]:
     """Markdown: the trim margin of ``vehicle`` (eq. 4.1) and which single failures it survives."""
+    from nrotor_core.trim import single_failure_report, trim  # nc.trim is also the module's name
+
     try:
-        t = nc.trim(vehicle)
+        t = trim(vehicle)
         limiting = ", ".join(str(i + 1) for i in t.limiting)
         can = t.margin > 1e-9 * vehicle.weight
         verdict = "**can hover**" if can else "**cannot hover with margin** (a rotor sits at its limit)"
-        trim = (f"Trim (eq. 4.1): {verdict}; margin **{t.margin:.4g} N** to the nearest thrust limit "
-                f"(rotor {limiting}); thrusts {', '.join(f'{f:.3g}' for f in t.thrusts)} N.")  # fmt: skip
+        trim = (f"Trim (eq. 4.1): {verdict}; margin **{number_text(t.margin)} N** to the nearest thrust limit "
+                f"(rotor {limiting}); thrusts {', '.join(number_text(f, 3) for f in t.thrusts)} N.")  # fmt: skip
     except nc.NRotorError as err:
-        trim = f"Trim (eq. 4.1): **cannot hover**: {err}"
+        trim = f"Trim (eq. 4.1): **cannot hover**: {plain(err)}"
     try:
         rows = ["| if rotor fails | can hover | margin (N) |", "|---|---|---|"]
-        for c in nc.single_failure_report(vehicle):
-            margin = "–" if c.margin is None else f"{c.margin:.3g}"
+        for c in single_failure_report(vehicle):
+            margin = "–" if c.margin is None else number_text(c.margin, 3)
             rows.append(f"| {c.rotor + 1} | {'yes' if c.can_hover else 'no'} | {margin} |")
         failures = "One more failure (sec. 2.6.2 b iii):\n\n" + "\n".join(rows)
     except nc.NRotorError as err:
-        failures = f"failure analysis unavailable: {err}"
+        failures = f"failure analysis unavailable: {plain(err)}"
     return trim, failures
 
 
@@ -67,7 +71,7 @@ def compute(preset_data: dict, with_trim: bool) -> dict:
             text = format_analysis(fn(preset))
             out["analysis"] = text + f"\n\n(computed in {(time.perf_counter() - t0) * 1e3:.0f} ms)"
         except Exception as err:  # noqa: BLE001 - shown, not raised
-            out["analysis"] = f"analysis unavailable: {type(err).__name__}: {err}"
+            out["analysis"] = f"analysis unavailable: {type(err).__name__}: {plain(err)}"
     if with_trim:
         out["trim"], out["failures"] = trim_text(preset.vehicle)
     return out

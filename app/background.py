@@ -1,10 +1,12 @@
 """Slow numbers for display, off the GUI callbacks, the render loop and the simulation thread.
 
-Closed-loop analysis (``nc.analyse``, seconds) and the true vehicle's trim margin
-(``nc.trim``, ``nc.single_failure_report``) run in a child process
-(:mod:`app.analysis_job`); the step metrics of the last step
-(``nrotor_core.metrics.channel_metrics`` on the engine's history, milliseconds) in this
-module's thread.
+Closed-loop analysis (``nc.analyse``, seconds) runs in a child process
+(:mod:`app.analysis_job`). The true vehicle's trim margin and failure table
+(``nc.trim``, ``nc.single_failure_report``, milliseconds) are computed in this module's
+thread as soon as the configuration version brings another true vehicle (a scenario's
+rotor failure shows within a poll, never behind a running analysis), and the Rotors tab
+says when the vehicle has crashed. The step metrics of the last step
+(``nrotor_core.metrics.channel_metrics`` on the engine's history) are computed here too.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import time
 
 import numpy as np
 
-from .analysis_job import AnalysisProcess, compute
+from .analysis_job import AnalysisProcess, compute, trim_text
 from .panels.analysis import format_steps
 from .plots import history_view
 
@@ -53,13 +55,14 @@ def last_step_metrics(hist: dict) -> tuple[dict, float]:
 
 
 class Background:
-    """Slow display numbers: analysis and trim when the configuration changes, step metrics each second.
+    """Slow display numbers: trim at once and analysis (debounced) when the configuration changes,
+    step metrics each second.
 
-    Analysis and trim run in :class:`~app.analysis_job.AnalysisProcess` (another process, so
-    they never hold this process's GIL); if it cannot start or dies, they run in this thread.
+    Analysis runs in :class:`~app.analysis_job.AnalysisProcess` (another process, so it never
+    holds this process's GIL); if it cannot start or dies, it runs in this thread.
     """
 
-    POLL_S = 0.25
+    POLL_S = 0.1
     DEBOUNCE_S = 0.3
     STEPS_EVERY_S = 1.0
 
@@ -71,6 +74,8 @@ class Background:
         self._worker = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="nrotor-lab-background", daemon=True)
+        #: configuration version whose true vehicle the Rotors tab's trim shows (tests)
+        self.trim_version: int | None = None
 
     def start(self):
         if self.use_process:
@@ -88,15 +93,29 @@ class Background:
 
     def _show(self, texts: dict) -> None:
         self.analysis_panel.show_analysis(texts["analysis"])
-        if "trim" in texts:
-            self.rotors_panel.show_trim(texts["trim"], texts["failures"])
+
+    def _trim(self, version: int, vehicle, shown: dict | None) -> dict:
+        """The trim and failure table of ``vehicle`` (plain data ``shown`` last time)."""
+        data = vehicle.to_dict()
+        if data != shown:
+            self.rotors_panel.show_trim(*trim_text(vehicle))
+        self.trim_version = version
+        return data
 
     def _run(self):
-        shown_cfg, shown_vehicle = None, None  # what the panels show or are being computed for
+        shown_cfg = None  # what the analysis shows or is being computed for
+        shown_vehicle, trim_version, data, data_version = None, None, None, None
         changed_at = None
         next_steps = 0.0
         while not self._stop.wait(self.POLL_S):
             try:
+                cfg = self.engine.configuration
+                if cfg.version != trim_version:
+                    shown_vehicle = self._trim(cfg.version, cfg.preset.vehicle, shown_vehicle)
+                    trim_version = cfg.version
+                show_crash = getattr(self.rotors_panel, "show_crash", None)
+                if show_crash is not None:
+                    show_crash(self.engine.crash)
                 if self._worker is not None:
                     try:
                         texts = self._worker.poll()
@@ -107,16 +126,16 @@ class Background:
                     if texts:
                         self._show(texts)
                 busy = self._worker is not None and self._worker.busy
-                data = self.engine.preset.to_dict()
+                if cfg.version != data_version:
+                    data, data_version = cfg.preset.to_dict(), cfg.version
                 if data != shown_cfg and not busy:
                     changed_at = changed_at or time.monotonic()
                     if shown_cfg is None or time.monotonic() - changed_at >= self.DEBOUNCE_S:
-                        with_trim = data["vehicle"] != shown_vehicle
-                        shown_cfg, shown_vehicle, changed_at = data, data["vehicle"], None
+                        shown_cfg, changed_at = data, None
                         if self._worker is not None:
-                            self._worker.send(data, with_trim)
+                            self._worker.send(data, False)
                         else:
-                            self._show(compute(data, with_trim))
+                            self._show(compute(data, False))
                 now = time.monotonic()
                 if now >= next_steps:
                     next_steps = now + self.STEPS_EVERY_S

@@ -1,19 +1,58 @@
-"""Slider ranges and labels from the validation rules (:data:`nrotor_core.validation.LIMITS`).
+"""Slider ranges, labels and shown digits from the validation rules (:data:`nrotor_core.validation.LIMITS`).
 
 A control may never offer a value the validation would refuse, so every range is
 the field's :class:`~nrotor_core.validation.Limit` (open lower ends are moved in by
 one step). Where a Limit is far wider than anything useful on one vehicle (a mass
 of up to 1000 kg for a 32 g Crazyflie), the slider shows the part of it around the
-preset's value, ``[low, factor x value]``; loading another preset re-centres it.
+preset's value, ``[low, factor x value]``; a value outside it, or loading another
+preset, re-centres it.
+
+Units are written in one notation everywhere (:func:`nrotor_core.describe.unit_text`:
+``m/s²``, ``kg m²``), and a control shows at least :data:`SIGNIFICANT` significant digits
+of its value (viser shows a fixed number of decimals, its ``precision``: 1.66e-5 kg m²
+needs eight to read 0.0000166).
 """
 
 from __future__ import annotations
 
 import math
 
+from nrotor_core.describe import unit_text
 from nrotor_core.validation import LIMITS, Limit
 
-__all__ = ["LIMITS", "Limit", "add_number", "add_slider", "configure_slider", "label", "nice_ceil", "span"]
+__all__ = ["LIMITS", "Limit", "add_number", "add_slider", "configure_slider", "decimals", "label", "nice_ceil",
+           "show_digits", "span"]  # fmt: skip
+
+#: significant digits every numeric control shows of its value
+SIGNIFICANT = 4
+#: most decimals a control shows (a value below 10^-(MAX_DECIMALS - SIGNIFICANT) shows fewer digits)
+MAX_DECIMALS = 15
+
+
+def decimals(*values: float) -> int:
+    """Decimals that show every one of ``values`` to :data:`SIGNIFICANT` significant digits
+    (and a step exactly): 1.66e-5 -> 8, 0.032 -> 5, 500 -> 0."""
+    out = 0
+    for v in values:
+        if v is None or not math.isfinite(v) or v == 0:
+            continue
+        v = abs(float(v))
+        need = SIGNIFICANT - 1 - math.floor(math.log10(v))
+        # fewer when the value has fewer digits: 0.5 needs 1, not 4
+        while need > 0 and round(v, need - 1) == v:
+            need -= 1
+        out = max(out, need)
+    return min(out, MAX_DECIMALS)
+
+
+def show_digits(handle, *values: float) -> None:
+    """Give a viser slider or number enough decimals for its value and step (and ``values``)."""
+    try:
+        want = decimals(handle.value, handle.step, *values)
+        if handle.precision != want:
+            handle.precision = want
+    except (AttributeError, TypeError):
+        pass
 
 
 def nice_ceil(x: float) -> float:
@@ -56,8 +95,9 @@ def span(limit: Limit, nominal: float, *, fallback: float = 1.0, factor: float =
 
 
 def label(name: str, unit: str) -> str:
-    """``"mass (kg)"``; a dimensionless field says ``(-)`` so that every control shows its unit."""
-    return f"{name} ({unit or '-'})"
+    """``"mass (kg)"``, ``"J x (kg m²)"``; a dimensionless field says ``(-)`` so that every control
+    shows its unit, in the one notation of :func:`nrotor_core.describe.unit_text`."""
+    return f"{name} ({unit_text(unit) if unit else '-'})"
 
 
 def _clip(value: float, lo: float, hi: float) -> float:
@@ -72,23 +112,29 @@ def add_slider(gui, name: str, limit: Limit, value: float, *, unit: str | None =
     handle = gui.add_slider(label(name, limit.unit if unit is None else unit), min=lo, max=hi, step=step,
                             initial_value=_clip(value, lo, hi), hint=hint)  # fmt: skip
     handle._nrotor_span = {"limit": limit, "fallback": fallback, "factor": factor, "full": full}
+    show_digits(handle)
     return handle
 
 
-def configure_slider(handle, value: float) -> None:
-    """Re-centre a slider made by :func:`add_slider` on a new nominal ``value`` and show it."""
-    opts = getattr(handle, "_nrotor_span", None)
-    if opts is None:
-        return
-    limit = opts["limit"]
-    lo, hi, step = span(limit, value, fallback=opts["fallback"], factor=opts["factor"], full=opts["full"])
-    if limit.contains(float(value)):
-        hi = max(hi, float(value))
-    if (handle.min, handle.max, handle.step) != (lo, hi, step):
-        handle.min, handle.max, handle.step = lo, hi, step
+def configure_slider(handle, value: float, *, recentre: bool = True) -> None:
+    """Show ``value`` in a slider made by :func:`add_slider`; re-centre its range on it
+    (``recentre``, or when the value lies outside the range shown) and give it enough digits."""
     from .state import set_quietly
 
-    set_quietly(handle, _clip(value, lo, hi))
+    opts = getattr(handle, "_nrotor_span", None)
+    if opts is None:
+        set_quietly(handle, value)
+        return
+    limit = opts["limit"]
+    value = float(value)
+    if recentre or not handle.min <= value <= handle.max:
+        lo, hi, step = span(limit, value, fallback=opts["fallback"], factor=opts["factor"], full=opts["full"])
+        if limit.contains(value):
+            hi = max(hi, value)
+        if (handle.min, handle.max, handle.step) != (lo, hi, step):
+            handle.min, handle.max, handle.step = lo, hi, step
+    show_digits(handle, value)
+    set_quietly(handle, _clip(value, handle.min, handle.max))
 
 
 def add_number(gui, name: str, limit: Limit, value: float, *, unit: str | None = None, hint: str | None = None,
@@ -97,5 +143,7 @@ def add_number(gui, name: str, limit: Limit, value: float, *, unit: str | None =
     lo = limit.low
     if limit.low_open:
         lo = limit.low + (step or 1e-12)
-    return gui.add_number(label(name, limit.unit if unit is None else unit), initial_value=_clip(value, lo, limit.high),
-                          min=lo, max=limit.high, step=step, hint=hint)  # fmt: skip
+    handle = gui.add_number(label(name, limit.unit if unit is None else unit), initial_value=_clip(value, lo, limit.high),
+                            min=lo, max=limit.high, step=step, hint=hint)  # fmt: skip
+    show_digits(handle)
+    return handle

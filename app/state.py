@@ -1,4 +1,4 @@
-"""Between the GUI and the engine: coalescing, ordering and binding.
+"""Between the GUI and the engine: coalescing and ordering of requests.
 
 GUI callbacks never talk to the engine directly. They translate an event into a
 request and hand it to :class:`Submitter`, whose one worker thread passes requests
@@ -7,20 +7,20 @@ takes milliseconds, an LQR redesign tens of them), new requests pile up and are
 **merged**: a burst of 50 slider events becomes one or two engine changes carrying
 the latest value, never a queue of stale ones.
 
-Three kinds of request:
+Two kinds of request:
 
-* ``patch(dict)``: a nested dict in the preset format, merged into the pending patch
-  (:func:`deep_merge`: mappings merge, anything else replaces) and sent with
-  ``Engine.submit``. No ``type`` keys and no ``None`` values: the engine's merge gives
-  those special meanings (use ``replace``).
-* ``replace(path, value)``: a whole subtree replaced, e.g. a reference signal whose type
-  changes (a merge would keep the old type's fields) or ``controller.model`` emptied. Built
-  on ``engine.preset.to_dict()`` and sent with ``Engine.submit_preset``.
+* ``patch(change)``: a change in the engine's change language (:mod:`nrotor_core.changes`:
+  the preset format, element updates ``{"rotors": {2: {...}}}``, ``Replace(value)`` for a
+  field replaced whole, ``None`` to delete a key), merged into the pending change
+  (:func:`deep_merge`) and sent with ``Engine.submit``, which merges it into the newest
+  submitted configuration. The Submitter never builds a change on a configuration itself.
 * ``call(key, fn)``: any other engine action (``set_rotor_efficiency``, ``pause``, a
-  preset load...).
+  preset load...); only the latest pending call per key waits to be sent.
 
-Only the latest request per key (a replaced path, a call's key) waits to be sent; requests
-reach the engine in the order they were made.
+Requests reach the engine in the order they were made. Each gets a sequence number
+(:meth:`Submitter.patch` and :meth:`~Submitter.call` return it); :meth:`Submitter.outcome`
+says whether it was applied (and in which configuration version) or refused, which is how
+the controls (:mod:`app.bindings`) know when to show the engine's value again.
 """
 
 from __future__ import annotations
@@ -29,57 +29,54 @@ import copy
 import logging
 import threading
 import time
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import nrotor_core as nc
+from nrotor_core import changes as nchanges
+from nrotor_core.changes import Replace
 
 log = logging.getLogger("nrotor-lab")
 
+#: outcomes kept for :meth:`Submitter.outcome` (older ones count as applied)
+OUTCOMES_KEPT = 4096
+
 
 def deep_merge(base: dict, patch: dict) -> dict:
-    """Two pending patches as one: mappings merge key by key, anything else replaces.
+    """Two pending changes as one, so that sending the result does what sending both in turn does.
 
-    Deliberately plainer than :func:`nrotor_core.changes.deep_merge` (which the engine applies
-    to what it receives): combining requests must not lose any of them, so no ``type`` or
-    ``None`` rules here. Requests that replace a subtree use :meth:`Submitter.replace`.
+    Mappings (element updates included) merge key by key; a later ``Replace`` or plain value
+    replaces; a later mapping merges *into* a pending ``Replace`` (the field stays replaced
+    whole, with the later elements in it; :func:`nrotor_core.changes.deep_merge`'s rules);
+    ``None`` (delete) replaces whatever was pending.
     """
     out = dict(base)
     for key, value in patch.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = deep_merge(out[key], value)
+        old = out.get(key)
+        if isinstance(value, dict) and isinstance(old, dict):
+            out[key] = deep_merge(old, value)
+        elif isinstance(value, dict) and isinstance(old, Replace):
+            merged = nchanges.deep_merge({"v": copy.deepcopy(old.value)}, {"v": value})["v"]
+            out[key] = Replace(merged)
         else:
             out[key] = copy.deepcopy(value)
     return out
 
 
-def set_path(tree: dict, path: tuple, value) -> dict:
-    """``tree`` with ``tree[path[0]][path[1]]... = value`` (dicts made on the way)."""
-    node = tree
-    for key in path[:-1]:
-        if not isinstance(node.get(key), dict):
-            node[key] = {}
-        node = node[key]
-    node[path[-1]] = copy.deepcopy(value)
-    return tree
-
-
 @dataclass
-class _Replace:
-    path: tuple
-    value: Any
-
-    @property
-    def key(self):
-        return ("replace", self.path)
+class _Patch:
+    change: dict
+    seqs: list = field(default_factory=list)
 
 
 @dataclass
 class _Call:
     key: Any
     fn: Callable[[], Any]
+    what: str | None
+    seqs: list = field(default_factory=list)
 
 
 class Submitter:
@@ -105,37 +102,55 @@ class Submitter:
         self._t_first: float | None = None
         self._busy = False
         self._stopping = False
+        self._outcomes: OrderedDict = OrderedDict()  # seq -> (ok, version or None)
+        self._done_through = 0  # every request up to this sequence number has an outcome
         #: seconds from the first GUI event of a batch to the engine applying it
         self.latencies: deque = deque(maxlen=500)
         self.last_latency: tuple[float, float] | None = None  # (first event, applied), perf_counter
-        self.events_in = 0  # requests received
-        self.changes_out = 0  # engine.submit / submit_preset calls made
+        self.events_in = 0  # requests received (also the last sequence number given)
+        self.changes_out = 0  # engine.submit calls made
         self._thread = threading.Thread(target=self._run, name="nrotor-lab-submitter", daemon=True)
         self._thread.start()
 
     # ------------------------------------------------------------ requests
-    def patch(self, patch: dict) -> None:
-        """Deep-merge ``patch`` (preset format) into the pending change."""
+    def patch(self, change: dict) -> int:
+        """Merge ``change`` (the change language) into the pending change; its sequence number."""
         with self._cond:
-            if self._items and isinstance(self._items[-1], dict):
-                self._items[-1] = deep_merge(self._items[-1], patch)
+            seq = self._next_seq()
+            if self._items and isinstance(self._items[-1], _Patch):
+                last = self._items[-1]
+                last.change = deep_merge(last.change, change)
+                last.seqs.append(seq)
             else:
-                self._items.append(copy.deepcopy(patch))
+                self._items.append(_Patch(deep_merge({}, change), [seq]))
             self._wake()
+            return seq
 
-    def replace(self, path: tuple, value) -> None:
-        """Replace the subtree at ``path`` (e.g. ``("reference", "x")``) with ``value``."""
-        self._add(_Replace(tuple(path), copy.deepcopy(value)))
-
-    def call(self, key, fn: Callable[[], Any]) -> None:
-        """Run ``fn()`` in the worker; a pending call with the same ``key`` is dropped."""
-        self._add(_Call(key, fn))
-
-    def _add(self, item) -> None:
+    def call(self, key, fn: Callable[[], Any], what: str | None = None) -> int:
+        """Run ``fn()`` in the worker; a pending call with the same ``key`` is dropped (this one
+        takes its place and its sequence numbers). ``what``: how a refusal is announced."""
         with self._cond:
-            self._items = [it for it in self._items if isinstance(it, dict) or it.key != item.key]
-            self._items.append(item)
+            seq = self._next_seq()
+            item = _Call(key, fn, what, [seq])
+            kept = []
+            for it in self._items:
+                if isinstance(it, _Call) and it.key == key:
+                    item.seqs[:0] = it.seqs
+                else:
+                    kept.append(it)
+            self._items = kept + [item]
             self._wake()
+            return seq
+
+    def outcome(self, seq: int) -> tuple[bool, int | None] | None:
+        """What became of request ``seq``: None while pending, ``(True, version)`` once the
+        engine applied it (``version``: the configuration version that has it, or None if the
+        request was no configuration change), ``(False, None)`` if it was refused."""
+        with self._cond:
+            got = self._outcomes.get(seq)
+            if got is not None:
+                return got
+            return (True, None) if seq <= self._done_through else None
 
     def flush(self, timeout: float = 5.0) -> bool:
         """Wait until every request so far has been handed to the engine (tests, shutdown)."""
@@ -155,8 +170,11 @@ class Submitter:
         self._thread.join(2.0)
 
     # ------------------------------------------------------------ internals
-    def _wake(self) -> None:
+    def _next_seq(self) -> int:
         self.events_in += 1
+        return self.events_in
+
+    def _wake(self) -> None:
         if self._t_first is None:
             self._t_first = time.perf_counter()
         self._cond.notify_all()
@@ -174,7 +192,13 @@ class Submitter:
             try:
                 t_applied = None
                 for item in items:
-                    t = self._handle(item)
+                    ok, version, t = self._handle(item)
+                    with self._cond:
+                        for seq in item.seqs:
+                            self._outcomes[seq] = (ok, version)
+                        while len(self._outcomes) > OUTCOMES_KEPT:
+                            self._outcomes.popitem(last=False)
+                        self._done_through = max(self._done_through, max(item.seqs))
                     t_applied = t if t is not None else t_applied
                 if t_applied is not None and t_first is not None:
                     self.latencies.append(t_applied - t_first)
@@ -184,29 +208,29 @@ class Submitter:
                     self._busy = False
                     self._cond.notify_all()
 
-    def _handle(self, item) -> float | None:
-        """Hand one request to the engine; ``perf_counter`` time it was applied, None if refused."""
+    def _handle(self, item) -> tuple[bool, int | None, float | None]:
+        """Hand one request to the engine: ``(applied, configuration version, perf_counter time
+        it was applied)``; ``(False, None, None)`` if refused."""
         try:
             if isinstance(item, _Call):
-                change = item.fn()
-            elif isinstance(item, _Replace):
-                tree = set_path(self._engine.preset.to_dict(), item.path, item.value)
-                change = self._engine.submit_preset(nc.preset_from_dict(tree))
-                self.changes_out += 1
+                result = item.fn()
             else:
-                change = self._engine.submit(item)
+                result = self._engine.submit(item.change)
                 self.changes_out += 1
-            wait = getattr(change, "wait", None)  # a Change/Ticket: wait until the sim thread has it
+            wait = getattr(result, "wait", None)  # a Change/Ticket: wait until the sim thread has it
             if wait is not None:
                 wait(self.APPLY_WAIT_S)
-            applied = getattr(change, "applied", None)
-            return applied if applied is not None else time.perf_counter()
+            version = getattr(result, "version", None)
+            version = version if isinstance(version, int) else None
+            applied = getattr(result, "applied", None)
+            return True, version, applied if applied is not None else time.perf_counter()
         except nc.NRotorError as err:
-            self._on_error(err, "change refused")
+            what = item.what if isinstance(item, _Call) and item.what else "change refused"
+            self._on_error(err, what)
         except Exception as err:
             log.exception("engine request failed")
             self._on_error(err, "engine request failed")
-        return None
+        return False, None, None
 
 
 def on_user_change(handle, fn: Callable[[Any], None]) -> None:
@@ -219,7 +243,7 @@ def on_user_change(handle, fn: Callable[[Any], None]) -> None:
     """
 
     async def _cb(event) -> None:
-        if event.client is None:  # set from Python (syncing the GUI to a preset): not an edit
+        if event.client is None:  # set from Python (showing the engine's configuration): not an edit
             return
         fn(handle.value)
 

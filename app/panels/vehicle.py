@@ -1,24 +1,28 @@
 """Vehicle tab: the true (simulated) vehicle's mass, CoG offset, inertia, drag, motor lag and layout.
 
-Changing the true vehicle does not change what the controller believes: the first edit of
-a field pins the controller's model at its old value (``controller.model``, by
-:func:`nrotor_core.changes.true_vehicle_change`, the rule the engine's events use), so a
-student sees the effect of a model mismatch. 'match the true vehicle' (Controller tab)
-undoes that.
+Each control is bound to one field of ``vehicle:`` (:mod:`app.bindings`); a vector's
+controls send one element each (``{"vehicle": {"inertia": {0: {0: v}}}}`` on a full 3x3
+inertia, whose off-diagonal terms stay). Changing the true vehicle does not change what
+the controller believes: the first edit of a field the controller's model does not
+override yet pins the model at the field's old value (``controller.model``, the rule of
+:func:`nrotor_core.changes.true_vehicle_change` that the engine's events use), so a student
+sees the effect of a model mismatch. 'match the true vehicle' (Controller tab) undoes that.
 """
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import numpy as np
 
 import nrotor_core as nc
-from nrotor_core.changes import true_vehicle_change
+from nrotor_core.changes import Replace
+from nrotor_core.describe import number_text, unit_text
 from nrotor_core.validation import LIMITS
 
-from ..ranges import add_slider, configure_slider
-from ..state import on_user_change
+from ..bindings import change_at
+from ..context import plain
 
 
 def _drag_fallback(vehicle) -> float:
@@ -26,32 +30,55 @@ def _drag_fallback(vehicle) -> float:
     return vehicle.weight / 25.0
 
 
+def true_vehicle_field_change(view, name: str, element: tuple, value) -> dict:
+    """``vehicle.<name>`` (or one element of it) set to ``value``; if the controller's model does
+    not override ``name`` yet, it is pinned at the field's value in ``view`` (the controller
+    keeps believing the vehicle it had)."""
+    change = {"vehicle": change_at((name, *element), value)}
+    if name not in view.preset.controller.model:
+        old = copy.deepcopy(view.at(("vehicle", name)))
+        change["controller"] = {"model": {name: Replace(old) if isinstance(old, list) else old}}
+    return change
+
+
+def inertia_element(view, i: int) -> tuple:
+    """Where the i-th principal moment sits in ``vehicle.inertia``: ``(i,)`` in 3 principal values,
+    ``(i, i)`` in a 3x3 matrix (its off-diagonal terms are left as they are)."""
+    J = view.at(("vehicle", "inertia"))
+    return (i, i) if isinstance(J[0], list) else (i,)
+
+
 class VehiclePanel:
     def __init__(self, ctx):
         self.ctx = ctx
         gui = ctx.gui
-        v = ctx.preset.vehicle
+        b = ctx.bindings
+        v = b.view.preset.vehicle
         L = float(np.max(np.hypot(*v.positions.T)))
         gui.add_markdown("The simulated (true) vehicle. The controller keeps its own model of it "
                          "(Controller tab, 'controller's model').")  # fmt: skip
-        self.mass = add_slider(gui, "mass", LIMITS["vehicle.mass"], v.mass)
-        on_user_change(self.mass, lambda val: self._send("mass", float(val)))
-        self.cog = [add_slider(gui, f"CoG offset {a}", LIMITS["vehicle.cog_offset"], v.cog_offset[i], fallback=0.5 * L)
+
+        def scalar(name, label, limit, **kw):
+            return b.slider(("vehicle", name), label, limit,
+                            write=lambda val, view: true_vehicle_field_change(view, name, (), float(val)), **kw)  # fmt: skip
+
+        def element(name, i, label, limit, **kw):
+            return b.slider(("vehicle", name, i), label, limit,
+                            write=lambda val, view: true_vehicle_field_change(view, name, (i,), float(val)), **kw)  # fmt: skip
+
+        self.mass = scalar("mass", "mass", LIMITS["vehicle.mass"])
+        self.cog = [element("cog_offset", i, f"CoG offset {a}", LIMITS["vehicle.cog_offset"], fallback=0.5 * L)
                     for i, a in enumerate("xy")]  # fmt: skip
-        for h in self.cog:
-            on_user_change(h, lambda _v: self._send("cog_offset", [float(x.value) for x in self.cog]))
-        J = np.diag(v.inertia)
-        self.J = [add_slider(gui, f"J{a}", LIMITS["vehicle.inertia.principal"], float(J[i])) for i, a in enumerate("xyz")]
-        for h in self.J:
-            on_user_change(h, lambda _v: self._send("inertia", [float(x.value) for x in self.J]))
+        self.J = [b.slider(("vehicle", "inertia", i), f"J{a}", LIMITS["vehicle.inertia.principal"],
+                           read=lambda view, i=i: float(view.preset.vehicle.inertia[i, i]),
+                           write=lambda val, view, i=i: true_vehicle_field_change(
+                               view, "inertia", inertia_element(view, i), float(val)))
+                  for i, a in enumerate("xyz")]  # fmt: skip
         self.full_inertia_md = gui.add_markdown("", visible=False)
-        self.drag = [add_slider(gui, f"body drag {a}", LIMITS["vehicle.body_drag"], v.body_drag[i],
-                                fallback=_drag_fallback(v)) for i, a in enumerate("xyz")]  # fmt: skip
-        for h in self.drag:
-            on_user_change(h, lambda _v: self._send("body_drag", [float(x.value) for x in self.drag]))
-        self.tau = add_slider(gui, "motor time constant", LIMITS["vehicle.motor_time_constant"], v.motor_time_constant,
-                              fallback=0.05, factor=4.0)  # fmt: skip
-        on_user_change(self.tau, lambda val: self._send("motor_time_constant", float(val)))
+        self.drag = [element("body_drag", i, f"body drag {a}", LIMITS["vehicle.body_drag"], fallback=_drag_fallback(v))
+                     for i, a in enumerate("xyz")]  # fmt: skip
+        self.tau = scalar("motor_time_constant", "motor time constant", LIMITS["vehicle.motor_time_constant"],
+                          fallback=0.05, factor=4.0)  # fmt: skip
 
         with gui.add_folder("rotor layout", expand_by_default=True):
             self.layouts = self._layouts()
@@ -61,8 +88,9 @@ class VehiclePanel:
                                                hint="replace the rotors (positions, spins, limits) by the preset's")  # fmt: skip
             self.apply_layout.on_click(lambda _e: self._use_layout(self.layout.value))
             self.layout_md = gui.add_markdown("")
+        self._scale = None
         ctx.syncers.append(self.sync)
-        self._show_layout(v)
+        self.sync(b.view.preset)
 
     def _layouts(self) -> dict[str, Path]:
         out = {}
@@ -75,13 +103,15 @@ class VehiclePanel:
 
     # ------------------------------------------------------------ requests
     def _send(self, field: str, value) -> None:
-        """A change of the true vehicle that leaves the controller's belief as it was."""
-        self.ctx.submitter.patch(true_vehicle_change(self.ctx.engine.preset, {field: value}))
+        """``vehicle.<field>`` set whole to ``value``, the controller's belief left as it was."""
+        value = Replace(list(value)) if isinstance(value, (list, tuple)) else value
+        self.ctx.submitter.patch(true_vehicle_field_change(self.ctx.bindings.view, field, (), value))
 
     def _use_layout(self, name: str) -> None:
         """Fly with the rotors of another preset; the rest of the vehicle stays.
 
-        Same rotor count: a change in flight. Another count: ``Engine.load_preset`` (a change
+        Same rotor count: a change in flight (the rotor list replaced, the controller's per-rotor
+        beliefs about the old rotors dropped). Another count: ``Engine.load_preset`` (a change
         may not change the number of rotors), which restarts the flight.
         """
         path = self.layouts.get(name)
@@ -91,46 +121,50 @@ class VehiclePanel:
 
         def run():
             rotors = nc.load_preset(path).vehicle.to_dict()["rotors"]
-            p = eng.preset
-            tree = p.to_dict()
+            cfg = eng.configuration
+            if len(rotors) == cfg.preset.vehicle.n_rotors:
+                change = eng.submit({"vehicle": {"rotors": Replace(rotors)},
+                                     "controller": {"model": {"rotors": None, "efficiency": None}}})  # fmt: skip
+                change.wait(2.0)
+                self.ctx.notify("Vehicle", f"now flying the rotor layout of {path.stem}")
+                return change
+            tree = cfg.preset.to_dict()
             tree["vehicle"]["rotors"] = rotors
-            # the controller's per-rotor beliefs were about the old rotors: drop them
             tree["controller"]["model"].pop("rotors", None)
             tree["controller"]["model"].pop("efficiency", None)
-            new = nc.preset_from_dict(tree)
-            if len(rotors) == p.vehicle.n_rotors:
-                eng.submit_preset(new).wait(2.0)
-                self.ctx.notify("Vehicle", f"now flying the rotor layout of {path.stem}")
-            else:
-                eng.load_preset(new)
-                self.ctx.notify("Vehicle", f"{len(rotors)} rotors from {path.stem}: the flight restarted")
-            self.ctx.sync_all(eng.preset)
+            change = eng.load_preset(nc.preset_from_dict(tree))
+            self.ctx.notify("Vehicle", f"{len(rotors)} rotors from {path.stem}: the flight restarted")
+            return change
 
-        self.ctx.submitter.call("layout", run)
+        self.ctx.submitter.call("layout", run, what="rotor layout not applied")
 
     # ------------------------------------------------------------ showing
-    def _show_layout(self, v) -> None:
+    def sync(self, preset) -> None:
+        """What is not a bound control: the rotor table, the full-inertia note, and slider spans
+        that scale with the vehicle (its size, its weight)."""
+        v = preset.vehicle
+        scale = (float(np.max(np.hypot(*v.positions.T))), _drag_fallback(v))
+        if scale != self._scale:
+            self._scale = scale
+            for h in self.cog:
+                h._nrotor_span["fallback"] = 0.5 * scale[0]
+            for h in self.drag:
+                h._nrotor_span["fallback"] = scale[1]
         rows = ["| rotor | x (m) | y (m) | c (m) | thrust (N) |", "|---|---|---|---|---|"]
         for i, r in enumerate(v.rotors):
-            rows.append(f"| {i + 1} | {r.x:.4g} | {r.y:.4g} | {r.c:+.3g} | {r.thrust_min:g} - {r.thrust_max:g} |")
-        self.layout_md.content = f"Current: {v.n_rotors} rotors.\n\n" + "\n".join(rows)
+            rows.append(f"| {i + 1} | {number_text(r.x)} | {number_text(r.y)} | {r.c:+.3g} | "
+                        f"{number_text(r.thrust_min)} - {number_text(r.thrust_max)} |")  # fmt: skip
+        text = f"Current: {v.n_rotors} rotors.\n\n" + "\n".join(rows)
+        if self.layout_md.content != text:
+            self.layout_md.content = text
         J = v.inertia
-        full = np.count_nonzero(J - np.diag(np.diag(J))) > 0
-        self.full_inertia_md.visible = bool(full)
+        full = bool(np.count_nonzero(J - np.diag(np.diag(J))) > 0)
+        if self.full_inertia_md.visible != full:
+            self.full_inertia_md.visible = full
         if full:
-            self.full_inertia_md.content = "The inertia is a full matrix; these sliders set its diagonal only."
-
-    def sync(self, preset) -> None:
-        v = preset.vehicle
-        L = float(np.max(np.hypot(*v.positions.T)))
-        configure_slider(self.mass, v.mass)
-        for h, x in zip(self.cog, v.cog_offset):
-            h._nrotor_span["fallback"] = 0.5 * L
-            configure_slider(h, x)
-        for h, x in zip(self.J, np.diag(v.inertia)):
-            configure_slider(h, float(x))
-        for h, x in zip(self.drag, v.body_drag):
-            h._nrotor_span["fallback"] = _drag_fallback(v)
-            configure_slider(h, x)
-        configure_slider(self.tau, v.motor_time_constant)
-        self._show_layout(v)
+            off = ", ".join(f"J{a}{b} {number_text(J[i, j])}" for (i, a), (j, b) in (((0, "x"), (1, "y")), ((0, "x"), (2, "z")),
+                                                                                  ((1, "y"), (2, "z"))))  # fmt: skip
+            text = (f"The inertia is a full matrix; these sliders set its diagonal, the off-diagonal terms stay "
+                    f"({plain(off)} {unit_text('kg m^2')}).")  # fmt: skip
+            if self.full_inertia_md.content != text:
+                self.full_inertia_md.content = text
