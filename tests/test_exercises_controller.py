@@ -335,6 +335,13 @@ def test_gains_from_outside_must_be_declared_and_in_range(pid_file, cf):
         check_controller(pid_file, cf, gains={"kp_q": 1.0})
 
 
+def test_bad_arguments_name_the_field_and_its_range(pid_file, cf):
+    with pytest.raises(ExerciseError, match=r"^hold: must be in \(0, 60\] s, got -1$"):
+        check_controller(pid_file, cf, hold=-1)
+    with pytest.raises(ExerciseError, match=r"^channels: must be among x, y, z, yaw, got 'roll'$"):
+        check_controller(pid_file, cf, channels=("roll",))
+
+
 def test_a_file_with_no_controller_says_what_to_define(tmp_path, cf):
     report = check_controller(_write(tmp_path, "empty.py", "X = 1\n"), cf)
     assert "defines neither controller(" in report.error and "nrotor exercise new controller" in report.error

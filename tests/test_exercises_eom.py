@@ -13,7 +13,7 @@ import types
 import numpy as np
 import pytest
 
-from nrotor_core.exercises import EomParams, catalogue, check_eom, numba_eom
+from nrotor_core.exercises import EomParams, ExerciseError, catalogue, check_eom, numba_eom
 from nrotor_core.exercises.eom_check import FAMILIES, check_vehicles, make_cases
 
 # ----------------------------------------------------------------------------- the student's pieces, from the script
@@ -89,6 +89,8 @@ def student(*mistakes: str, equivalent: bool = False) -> types.ModuleType:
             R = R.T
         if "rotation.extrinsic" in bad:
             R = Rx(roll) @ Ry(pitch) @ Rz(yaw)
+        if "rotation.extrinsic_transposed" in bad:
+            R = (Rx(roll) @ Ry(pitch) @ Rz(yaw)).T
         if "rotation.not_rotated" in bad:
             R = np.eye(3)
         g_used = 9.81 if "gravity.hard_coded" in bad else g
@@ -136,6 +138,8 @@ def student(*mistakes: str, equivalent: bool = False) -> types.ModuleType:
             E = T_of(roll, pitch)
         if "euler_map.none" in bad:
             E = np.eye(3)
+        if "euler_map.transposed" in bad:
+            E = T_inv_of(roll, pitch).T
         t_dot_term = T_dot_of(roll, pitch, psi_dot[0], psi_dot[1]) @ psi_dot
         if "t_dot.missing" in bad:
             t_dot_term = np.zeros(3)
@@ -205,6 +209,11 @@ def test_hover_cases_are_an_equilibrium_of_the_students_correct_model():
         np.testing.assert_allclose(out, 0.0, atol=1e-9)
 
 
+def test_a_tolerance_outside_its_range_is_refused_naming_it():
+    with pytest.raises(ExerciseError, match=r"^rtol: must be in \(0, 0.001\], got 0.1$"):
+        check_eom(student(), rtol=0.1)
+
+
 def test_a_preset_adds_its_vehicle_to_the_check():
     report = check_eom(student(), "hexa_x")
     assert report.passed
@@ -216,6 +225,7 @@ def test_a_preset_adds_its_vehicle_to_the_check():
 PLANTED = {
     "rotation.transposed": "p_ddot",
     "rotation.extrinsic": "p_ddot",
+    "rotation.extrinsic_transposed": "p_ddot",
     "rotation.not_rotated": "p_ddot",
     "gravity.sign": "p_ddot",
     "gravity.no_mass": "p_ddot",
@@ -235,6 +245,7 @@ PLANTED = {
     "body_rates.psi_dot": "psi_ddot",
     "euler_map.T": "psi_ddot",
     "euler_map.none": "psi_ddot",
+    "euler_map.transposed": "psi_ddot",
     "t_dot.missing": "psi_ddot",
     "t_dot.sign": "psi_ddot",
 }
@@ -328,13 +339,20 @@ def blocks_student(*mistakes: str, written=None) -> types.ModuleType:
         return R_intrinsic(roll, pitch, yaw)
 
     def euler_rate_matrix(psi):
-        return T_inv_of(psi[0], psi[1]) if "t_matrix.inverse" in bad else T_of(psi[0], psi[1])
+        if "t_matrix.inverse" in bad:
+            return T_inv_of(psi[0], psi[1])
+        return T_of(psi[0], psi[1]).T if "t_matrix.transposed" in bad else T_of(psi[0], psi[1])
 
     def euler_rate_matrix_inv(psi):
+        if "t_inverse.not_inverted" in bad:
+            return T_of(psi[0], psi[1])
         return T_inv_of(psi[0], psi[1]).T if "t_inverse.transposed" in bad else T_inv_of(psi[0], psi[1])
 
     def euler_rate_matrix_dot(psi, psi_dot):
-        return T_dot_of(psi[0], psi[1], psi_dot[0], psi_dot[1])
+        T_dot = T_dot_of(psi[0], psi[1], psi_dot[0], psi_dot[1])
+        if "t_derivative.transposed" in bad:
+            return T_dot.T
+        return -T_dot if "t_derivative.sign" in bad else T_dot
 
     def body_torques(thrusts, params):
         x, y, c = params.layout
@@ -400,6 +418,29 @@ def test_each_block_is_checked_on_its_own():
     r = {f.name: f for f in report.functions}
     assert [m.key for m in r["euler_rate_matrix"].blocks[0].mistakes[0]] == ["t_matrix.inverse"]
     assert [m.key for m in r["euler_rate_matrix_inv"].blocks[0].mistakes[0]] == ["t_inverse.transposed"]
+
+
+BLOCK_PLANTED = {
+    "t_matrix.inverse": "euler_rate_matrix",
+    "t_matrix.transposed": "euler_rate_matrix",
+    "t_inverse.not_inverted": "euler_rate_matrix_inv",
+    "t_inverse.transposed": "euler_rate_matrix_inv",
+    "t_derivative.transposed": "euler_rate_matrix_dot",
+    "t_derivative.sign": "euler_rate_matrix_dot",
+}
+
+
+@pytest.mark.parametrize("mistake", sorted(BLOCK_PLANTED))
+def test_each_mistake_in_the_matrices_of_sec_2_3_is_named_in_its_block(mistake):
+    report = check_eom(blocks_student(mistake))
+    r = {f.name: f for f in report.functions}
+    (block,) = r[BLOCK_PLANTED[mistake]].blocks
+    assert [[m.key for m in combo] for combo in block.mistakes] == [[mistake]]
+    assert r["body_torques"].passed and r["translation"].passed
+
+
+def test_every_recognised_mistake_has_a_planted_test():
+    assert {m.key for m in catalogue()} == set(PLANTED) | set(BLOCK_PLANTED)
 
 
 def test_unwritten_blocks_say_so_and_written_ones_are_checked():

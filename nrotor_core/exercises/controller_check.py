@@ -51,6 +51,7 @@ from ..packing import initial_internal_state, initial_state
 from ..prediction import STEP_AT, standard_step
 from ..references import reference_values
 from ..responses import StepResponse, history_step_responses
+from ..validation import Limit
 from .compiled import NumbaVariant, numba_memory, try_njit
 from .loader import (
     ExerciseError,
@@ -67,6 +68,8 @@ from .params import controller_params, gain_values, read_gain_specs, resolve, wr
 MISMATCH_FACTOR = 1.2
 #: length of the mismatch hover [s]
 MISMATCH_DURATION = 8.0
+#: how long a standard step may be held [s]
+HOLD_LIMIT = Limit(0.0, 60.0, "s", low_open=True)
 #: the steady-state error allowed at the end of the mismatch hover, as a fraction of each channel's standard step
 MISMATCH_BAND = 0.02
 
@@ -569,10 +572,12 @@ def check_controller(source, preset, *, gains: dict | None = None, hold: float =
     PresetError
         ``preset`` names no valid preset.
     ExerciseError
-        ``gains`` names an undeclared parameter or a value outside its range, or a channel
-        is unknown.
+        ``gains`` names an undeclared parameter or a value outside its range, a channel is
+        unknown, or ``hold`` is outside :data:`HOLD_LIMIT`.
     """
     p = resolve(preset)
+    if isinstance(hold, bool) or not isinstance(hold, (int, float)) or not HOLD_LIMIT.contains(float(hold)):
+        raise ExerciseError(f"hold: must be in {HOLD_LIMIT.describe()}, got {hold!r:.20}")
     for c in channels:
         if c not in CHANNELS:
             raise ExerciseError(f"channels: must be among {', '.join(CHANNELS)}, got {c!r:.20}")

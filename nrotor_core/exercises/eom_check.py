@@ -45,6 +45,7 @@ from ..dynamics import STATE_NAMES, body_torques
 from ..dynamics import state_derivative as reference_state_derivative
 from ..errors import escape_text
 from ..trim import equilibrium_thrusts
+from ..validation import Limit
 from .compiled import NumbaVariant, try_njit
 from .diagnosis import PIPELINES, Mistake, Pieces, recognise, relative_errors
 from .loader import ExerciseError, call_checked, has_function, load_exercise, require_function, source_name
@@ -52,6 +53,8 @@ from .params import EomParams, eom_params, resolve, writable
 
 #: relative tolerance of the check (of each component, relative to the size of its equation's terms)
 RTOL = 1e-9
+#: the tolerances a check may be asked for
+RTOL_LIMIT = Limit(0.0, 1e-3, "", low_open=True)
 #: states and thrust sets per vehicle, by family
 FAMILY_COUNTS = {"hover": 1, "level": 40, "yawed": 40, "tilted": 119, "spinning": 200}
 N_CASES_PER_VEHICLE = sum(FAMILY_COUNTS.values())
@@ -515,7 +518,11 @@ def check_eom(source, preset=None, *, rtol: float = RTOL) -> EomReport:
     ------
     PresetError
         ``preset`` names no preset or is invalid.
+    ExerciseError
+        ``rtol`` is outside :data:`RTOL_LIMIT`.
     """
+    if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not RTOL_LIMIT.contains(float(rtol)):
+        raise ExerciseError(f"rtol: must be in {RTOL_LIMIT.describe()}, got {rtol!r:.20}")
     vehicles = _setup(preset)
     name = str(source) if not hasattr(source, "__name__") else source_name(source)
     try:
