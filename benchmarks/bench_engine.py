@@ -24,6 +24,7 @@ target). Run from the repository root::
 
     python3 benchmarks/bench_engine.py               # 60 s at 1x, 30 s at 10x
     python3 benchmarks/bench_engine.py --seconds 20  # shorter, noisier
+    python3 benchmarks/bench_engine.py --quick       # 20 s at 1x, 10 s at 10x
 """
 
 from __future__ import annotations
@@ -62,7 +63,8 @@ def correctness_check(preset) -> bool:
     rows = h["t"].size
     ok = rows == 400 and all(
         np.array_equal(h[a], getattr(ref, b)[:rows])
-        for a, b in (("t", "t"), ("state", "states"), ("commands", "commands"), ("thrusts", "thrusts"))
+        for a, b in (("t", "t"), ("state", "states"), ("commands", "commands"), ("thrusts", "thrusts"),
+                     ("body_rates", "body_rates"))
     )
     eng.stop()
     return ok
@@ -150,9 +152,12 @@ def verdict(ok: bool) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="wall time at 1x (10x runs half as long, 5..30 s)")
+    ap.add_argument("--quick", action="store_true", help="as --seconds 20")
     ap.add_argument("--nice", type=int, default=None,
                     help="nice value for the engine thread (Engine(priority=...)); default: leave it")  # fmt: skip
     args = ap.parse_args(argv)
+    if args.quick:
+        args.seconds = 20.0
     preset = nc.load_preset(PRESET)
 
     print("correctness: engine stepped in uneven chunks vs simulate(), 2000 steps ...", end=" ", flush=True)

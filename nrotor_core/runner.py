@@ -136,9 +136,17 @@ class Records:
         return out
 
     def _commit(self, end: int, packed: Packed) -> None:
-        c = self.arrays[3][self.rows : end]
-        self.saturated[self.rows : end] = (c < packed.lo - _SAT_TOL) | (c > packed.hi + _SAT_TOL)
+        if end > self.rows:
+            c = self.arrays[3][self.rows : end]
+            sat = self.saturated[self.rows : end]
+            np.less(c, packed.lo - _SAT_TOL, out=sat)
+            sat |= c > packed.hi + _SAT_TOL
         self.rows = end
+
+    def tails(self) -> tuple:
+        """The record arrays from the first free row on (the arrays themselves while empty)."""
+        r = self.rows
+        return self.arrays if r == 0 else tuple(a[r:] for a in self.arrays)
 
 
 @dataclass(frozen=True)
@@ -325,15 +333,20 @@ class LoopRunner:
 
     def _kernel(self, x, motor, cmd, mem, emem, k0, m, records: Records, every: int, status) -> int:
         p = self.packed
-        tails = tuple(a[records.rows :] for a in records.arrays)
-        return kcl.closed_loop(x, motor, cmd, mem, emem, k0, m, p.dt, *p.setup.kernel_args(), every, *tails, status)
+        return kcl.closed_loop(x, motor, cmd, mem, emem, k0, m, p.dt, *p.setup.kernel_args(), every,
+                               *records.tails(), status)  # fmt: skip
 
     def _run(self, m: int, records: Records) -> int:
         """One kernel call of ``m`` steps from the current boundary; returns the steps done."""
         p = self.packed
         k0 = self.k
-        self._backup = (k0, records.rows, self.x.copy(), self.motor.copy(), self.cmd.copy(), self.mem.copy(),
-                        self.emem.copy())  # fmt: skip
+        b = self._backup
+        if b is None or b[4].shape != self.motor.shape:
+            b = self._backup = [0, 0, self.x.copy(), self.mem.copy(), self.motor.copy(), self.cmd.copy(),
+                                self.emem.copy()]  # fmt: skip
+        else:
+            b[2][:], b[3][:], b[4][:], b[5][:], b[6][:] = self.x, self.mem, self.motor, self.cmd, self.emem
+        b[0], b[1] = k0, records.rows
         st = self._status
         st[:] = 0.0
         rows = self._kernel(self.x, self.motor, self.cmd, self.mem, self.emem, k0, m, records, p.record_every, st)
@@ -376,7 +389,7 @@ class LoopRunner:
         ``records`` drops the rows recorded since."""
         if self._backup is None:
             return
-        k, rows, x, motor, cmd, mem, emem = self._backup
+        k, rows, x, mem, motor, cmd, emem = self._backup
         self.k = k
         self.x[:], self.motor[:], self.cmd[:], self.mem[:], self.emem[:] = x, motor, cmd, mem, emem
         if records is not None:

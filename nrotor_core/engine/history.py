@@ -35,6 +35,7 @@ class HistoryRing:
         arrays = allocate_records(self.cap, n_rotors)
         self.arrays = dict(zip(RECORD_NAMES, arrays))
         self.arrays["saturated"] = np.zeros((self.cap, n_rotors), dtype=bool)
+        self._targets = tuple(self.arrays[name] for name in HISTORY_KEYS)  # in the order of Records
         self.count = 0  # rows ever written; published after the rows
 
     def write(self, records: Records) -> None:
@@ -44,8 +45,7 @@ class HistoryRing:
         cap = self.cap
         i0 = self.count % cap
         first = min(rows, cap - i0)
-        for name, src in records.columns().items():
-            a = self.arrays[name]
+        for a, src in zip(self._targets, (*records.arrays, records.saturated)):
             a[i0 : i0 + first] = src[:first]
             if first < rows:
                 a[: rows - first] = src[first:rows]
