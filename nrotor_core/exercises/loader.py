@@ -242,12 +242,10 @@ def call_checked(func, name: str, args: tuple, shape: tuple, *, source: str, sho
         out = func(*args)
     except NotImplementedError as err:
         frame = _student_frame(err, source)
-        where = f" ({frame.name} raises NotImplementedError)" if frame and frame.name != name else ""
-        raise ExerciseError(
-            f"{name} is not written yet{where}: write it and delete the `raise NotImplementedError` line",
-            source,
-            frame.lineno if frame else None,
-        ) from None
+        other = frame.name if frame and frame.name not in (name, "<module>") else None
+        what = f"{name} calls {other}, which is not written yet" if other else f"{name} is not written yet"
+        raise ExerciseError(f"{what}: write it and delete the `raise NotImplementedError` line", source,
+                            frame.lineno if frame else None) from None  # fmt: skip
     except Exception as err:  # noqa: BLE001 - whatever the student's code raises is reported
         frame = _student_frame(err, source)
         inside = f" in {frame.name}" if frame and frame.name not in (name, "<module>") else ""
