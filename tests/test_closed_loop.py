@@ -42,7 +42,7 @@ def controller(preset, kind, **changes):
 
 
 def assert_clean(result):
-    for name in ("t", "states", "references", "commands", "thrusts", "internals"):
+    for name in ("t", "states", "references", "commands", "thrusts", "internals", "estimates", "body_rates"):
         assert np.all(np.isfinite(getattr(result, name))), name
 
 
@@ -354,8 +354,9 @@ def _variants(preset):
 
 def assert_same_result(a, b):
     assert len(a.t) == len(b.t)
-    for name in ("t", "states", "references", "commands", "thrusts", "internals"):
+    for name in ("t", "states", "references", "commands", "thrusts", "internals", "body_rates"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-12, err_msg=name)
+    np.testing.assert_array_equal(a.attitude_references, b.attitude_references)  # NaN under LQR in both
     np.testing.assert_array_equal(a.saturated, b.saturated)
     assert (a.crash is None) == (b.crash is None)
     if a.crash is not None:
@@ -391,3 +392,18 @@ def test_batch_mixing_waypoints_and_signals_equals_simulate(preset):
     batch = simulate_batch(variants, duration=5.0)
     for p, b in zip(variants, batch):
         assert_same_result(b, simulate(p, 5.0))
+
+
+def test_batch_plays_scenarios_as_simulate_does(preset):
+    """A preset with scenario events in a batch: its result is simulate()'s (events, kicks and all)."""
+    data = preset.replace(reference=HOVER).to_dict()
+    data["scenario"] = [{"t": 0.5, "kick": {"force": [0.02, 0.0, 0.0], "duration": 0.05}},
+                        {"t": 1.0, "add_mass": 0.003}, {"t": 2.0, "controller": {"outer_rate_hz": 50}}]  # fmt: skip
+    with_events = nc.preset_from_dict(data)
+    variants = [with_events, _variants(preset)[0]]
+    batch = simulate_batch(variants, duration=4.0)
+    for p, b in zip(variants, batch):
+        assert_same_result(b, simulate(p, 4.0))
+    assert [t for t, _ in batch[0].events] == pytest.approx([0.5, 1.0, 2.0])
+    assert np.abs(batch[0].states[:, 0]).max() > 1e-3  # the kick moved it
+
