@@ -43,3 +43,64 @@ def serving(preset, preset_dir, history_seconds=30.0):
             dash.stop()
             engine.stop()
             stop_server(server)
+
+
+class RawTab:
+    """A browser tab without a browser (:func:`raw_tab`): viser's websocket protocol, frames counted."""
+
+    def __init__(self, conn):
+        import threading
+
+        self.conn = conn
+        self.frames = 0
+        self.bytes = 0
+        self.closed = threading.Event()
+        self.client_id = None
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        try:
+            for frame in self.conn:
+                self.frames += 1
+                self.bytes += len(frame)
+        except Exception:  # noqa: BLE001 - closed by either side
+            pass
+        self.closed.set()
+
+    def send(self, type_name: str, **fields):
+        """Send the message ``type_name`` (a viser message class name) with ``fields``, as the client does."""
+        import msgspec
+
+        self.conn.send(msgspec.msgpack.encode({"type": type_name, **fields}))
+
+    def report_camera(self, position=(1.0, 1.0, 1.0), look_at=(0.0, 0.0, 0.0), width=800, height=600):
+        self.send("ViewerCameraMessage", wxyz=(1.0, 0.0, 0.0, 0.0), position=tuple(position), fov=1.3, near=0.01,
+                  far=1000.0, image_height=height, image_width=width, look_at=tuple(look_at),
+                  up_direction=(0.0, 0.0, 1.0))  # fmt: skip
+
+    def edit(self, handle, value):
+        """A GUI edit (or, for a button, a click) of ``handle`` in this tab."""
+        self.send("GuiUpdateMessage", uuid=handle._impl.uuid, updates={"value": value})
+
+
+@contextlib.contextmanager
+def raw_tab(dash, timeout=TIMEOUT):
+    """A tab connected to ``dash`` through viser's websocket, registered as a client (it reports a
+    camera, as the browser does) and with its own view built (``dash.views``); closed afterwards."""
+    import viser
+    import websockets.sync.client
+
+    before = set(dash.server.get_clients())
+    conn = websockets.sync.client.connect(f"ws://127.0.0.1:{dash.server.get_port()}",
+                                          subprotocols=[f"viser-v{viser.__version__}"], max_size=None)  # fmt: skip
+    tab = RawTab(conn)
+    try:
+        tab.report_camera()
+        assert wait_until(lambda: set(dash.server.get_clients()) - before, timeout), "viser never registered the tab"
+        (tab.client_id,) = set(dash.server.get_clients()) - before
+        assert wait_until(lambda: tab.client_id in getattr(dash, "views", {tab.client_id: None}), timeout)
+        yield tab
+    finally:
+        conn.close()
+        tab.closed.wait(5.0)
