@@ -9,8 +9,10 @@ and builds the dashboard. Ctrl-C stops cleanly.
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import logging
 import signal
+import socket
 import sys
 import threading
 import time
@@ -20,6 +22,8 @@ from nrotor_core.userpresets import SHIPPED_DIR
 
 DEFAULT_PRESET = "crazyflie2"
 LOOPBACK = {"127.0.0.1", "localhost", "::1"}
+#: hosts that mean "every interface of this machine"
+ANY_HOST = {"0.0.0.0": socket.AF_INET, "": socket.AF_INET, "::": socket.AF_INET6}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -46,6 +50,86 @@ def resolve_preset(arg: str) -> Path:
     from nrotor_core.userpresets import resolve_preset as resolve
 
     return resolve(arg, SHIPPED_DIR)
+
+
+def interface_addresses(family=socket.AF_INET) -> list[str]:
+    """This machine's addresses of ``family`` on its network interfaces, loopback excluded.
+
+    Linux: every interface's address (``SIOCGIFADDR``) for IPv4, ``/proc/net/if_inet6`` for
+    IPv6; elsewhere the addresses the host name resolves to. Link-local IPv6 addresses are left
+    out (a browser needs the interface name with them).
+    """
+    found: list[str] = []
+
+    def add(addr: str) -> None:
+        try:
+            ip = ipaddress.ip_address(addr.split("%")[0])
+        except ValueError:
+            return
+        if not (ip.is_loopback or ip.is_unspecified or ip.is_link_local) and str(ip) not in found:
+            found.append(str(ip))
+
+    if family == socket.AF_INET:
+        try:
+            import fcntl
+            import struct
+
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                for _index, name in socket.if_nameindex():
+                    try:
+                        req = struct.pack("256s", name.encode()[:15])
+                        add(socket.inet_ntoa(fcntl.ioctl(s.fileno(), 0x8915, req)[20:24]))  # SIOCGIFADDR
+                    except OSError:  # an interface without an IPv4 address
+                        pass
+        except (ImportError, OSError, AttributeError):
+            pass
+    else:
+        try:
+            for line in Path("/proc/net/if_inet6").read_text().splitlines():
+                hexaddr = line.split()[0]
+                add(str(ipaddress.IPv6Address(int(hexaddr, 16))))
+        except (OSError, ValueError, IndexError):
+            pass
+    if not found:
+        try:
+            for info in socket.getaddrinfo(socket.gethostname(), None, family):
+                add(info[4][0])
+        except OSError:
+            pass
+    return found
+
+
+def _url(host: str, port: int) -> str:
+    return f"http://[{host}]:{port}/" if ":" in host else f"http://{host}:{port}/"
+
+
+def listen_urls(host: str, port: int) -> tuple[list[str], list[str]]:
+    """``(on this computer, from other machines)``: the URLs that open the dashboard.
+
+    For 0.0.0.0 (or ::) the second list holds an address of every network interface of this
+    machine (:func:`interface_addresses`), for another host that host.
+    """
+    if host in LOOPBACK:
+        return [_url(host if host != "localhost" else "127.0.0.1", port)], []
+    family = ANY_HOST.get(host)
+    if family is None:
+        return [], [_url(host, port)]
+    local = "127.0.0.1" if family == socket.AF_INET else "::1"
+    return [_url(local, port)], [_url(a, port) for a in interface_addresses(family)]
+
+
+def announce(host: str, port: int, name: str, say=print) -> None:
+    """The lines that say where to open the dashboard (and, off loopback, who else can)."""
+    here, network = listen_urls(host, port)
+    if host not in LOOPBACK:
+        say(f"nrotor-lab: WARNING: listening on {host}, not only on this computer: anyone who can reach "
+            f"this address on your network can open the dashboard and change the simulation.")  # fmt: skip
+    first = (here or network)[0]
+    say(f"nrotor-lab: open {first}   ({name}; Ctrl-C to stop)")
+    if here and network:
+        say("nrotor-lab: from other machines: " + "  ".join(network))
+    elif here and host in ANY_HOST:
+        say("nrotor-lab: no network address of this machine found: other machines cannot reach it")
 
 
 class _Ticker:
@@ -111,20 +195,15 @@ def main(argv=None) -> int:
 
     from .server import Dashboard, make_server, show_preparing, stop_server
 
-    if args.host not in LOOPBACK:
-        print(f"nrotor-lab: WARNING: listening on {args.host}, not only on this computer: anyone who can reach "
-              f"this address on your network can open the dashboard and change the simulation.")  # fmt: skip
     try:
         server = make_server(args.host, args.port)
     except OSError as err:
         print(f"nrotor-lab: cannot listen on {args.host}:{args.port} ({err})", file=sys.stderr)
         return 2
     port = server.get_port()
-    shown_host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
-    url = f"http://{shown_host}:{port}/"
     if port != args.port:
         print(f"nrotor-lab: port {args.port} is taken, using {port}")
-    print(f"nrotor-lab: open {url}   ({preset.name}; Ctrl-C to stop)")
+    announce(args.host, port, preset.name)
 
     stop = threading.Event()
 

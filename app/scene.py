@@ -1,10 +1,12 @@
 """The 3D scene: built from the vehicle's layout, posed from engine snapshots.
 
 Everything is sized from one length, the vehicle's radius ``L`` (the farthest rotor from
-the centre), so a 3 cm Crazyflie and a 1 m octo-rotor look alike and fill the view.
+the centre), so a 3 cm Crazyflie and a 1 m octo-rotor look alike; each tab's camera frames
+the vehicle's drawn extent (:func:`vehicle_extent`, :mod:`app.camera`).
 The body frame ``/vehicle`` sits at the centre of gravity (sec. 2.1); its children
-(body, arms, rotor discs, thrust arrows, axes, labels) follow it. The reference marker,
-the trail and the ground grid live in the inertial frame (z up).
+(body, arms, rotor discs, thrust arrows, axes, labels) follow it. The reference marker
+and the ground grid live in the inertial frame (z up), shared by every tab; the trail is
+each tab's own (``client.scene``, :func:`add_trail`), as long as that tab asks for.
 
 The ghost ``/ghost`` (translucent body, arms and rotor discs, no arrows) is posed from the
 estimate the controllers fly on (``Snapshot.estimate``, issue 7); it is shown only while
@@ -96,6 +98,28 @@ def disc_radius(vehicle) -> float:
     return float(min(0.42 * np.min(d), 0.6 * L))
 
 
+def vehicle_extent(vehicle) -> float:
+    """Radius [m] around the centre of gravity that holds the drawn vehicle: the farthest rotor
+    disc's outer edge (the body and the thrust arrows lie within it)."""
+    arms = np.asarray(vehicle.lever_arms, dtype=float)
+    reach = float(np.max(np.hypot(arms[:, 0], arms[:, 1]))) if len(arms) else 0.0
+    return max(reach + disc_radius(vehicle), vehicle_scale(vehicle))
+
+
+def add_trail(client_scene):
+    """A tab's trail (line segments in ``client_scene``, that tab's ``client.scene``)."""
+    return client_scene.add_line_segments("/trail", np.zeros((1, 2, 3)), colors=TRAIL_COLOUR, thickness=2.0,
+                                          thickness_units="screen")  # fmt: skip
+
+
+def update_trail(trail, positions: np.ndarray) -> None:
+    """``trail`` (from :func:`add_trail`) along ``positions``, (K, 3) inertial; fewer than 2: unchanged."""
+    if positions is None or len(positions) < 2:
+        return
+    pts = np.asarray(positions, dtype=np.float32)
+    trail.points = np.stack([pts[:-1], pts[1:]], axis=1)
+
+
 def stack_heights(vehicle) -> np.ndarray:
     """(N,) 0, 1, 2... for rotors that share a position (co-axial pairs are drawn stacked)."""
     pos = np.round(vehicle.positions, 6)
@@ -139,6 +163,7 @@ class VehicleScene:
         self.server = server
         self.scene = server.scene
         self.L = 0.1
+        self.extent = 0.1  # vehicle_extent of the vehicle built [m]
         self.signature = None
         self._nodes = []
         self._labels = []
@@ -147,7 +172,6 @@ class VehicleScene:
         self.frame = None
         self.ground = None
         self.reference = None
-        self.trail = None
         self.rotors = None
         self.thrust = None
         self._thrust_max = None
@@ -166,6 +190,7 @@ class VehicleScene:
                 log.debug("scene node already removed", exc_info=True)
         self._nodes, self._labels, self._label_text = [], [], []
         L = self.L = vehicle_scale(vehicle)
+        self.extent = vehicle_extent(vehicle)
         self.signature = layout_signature(vehicle)
         cog = np.array([*vehicle.cog_offset, 0.0])
         arms = vehicle.lever_arms  # rotor positions relative to the CoG (body origin)
@@ -220,10 +245,8 @@ class VehicleScene:
         self._build_ghost(vehicle, cog, arms, centre, vec, length, mid, rotor_pos, r_disc)
         self.reference = sc.add_icosphere("/reference", radius=0.12 * L, color=REFERENCE_COLOUR, opacity=0.7,
                                           cast_shadow=False, receive_shadow=False)  # fmt: skip
-        self.trail = sc.add_line_segments("/trail", np.zeros((1, 2, 3)), colors=TRAIL_COLOUR, thickness=2.0,
-                                          thickness_units="screen")  # fmt: skip
         # removing /vehicle removes its children (body, arms, rotors, arrows, labels) too
-        self._nodes = [self.ground, self.frame, self.ghost, self.reference, self.trail]
+        self._nodes = [self.ground, self.frame, self.ghost, self.reference]
 
     def _build_ghost(self, vehicle, cog, arms, centre, vec, length, mid, rotor_pos, r_disc) -> None:
         """The estimate's vehicle: the same body, arms and discs, translucent, one colour."""
@@ -297,15 +320,3 @@ class VehicleScene:
             self.reference.position = ref[:3]
             if ghost is not None:
                 self.ghost.position, self.ghost.wxyz = ghost
-
-    def update_trail(self, positions: np.ndarray) -> None:
-        """The path of the last seconds, (K, 3) inertial positions."""
-        if positions is None or len(positions) < 2:
-            return
-        pts = np.asarray(positions, dtype=np.float32)
-        self.trail.points = np.stack([pts[:-1], pts[1:]], axis=1)
-
-    def camera_pose(self, target) -> tuple[np.ndarray, np.ndarray]:
-        """A camera ``(position, look_at)`` that frames the vehicle at ``target``."""
-        target = np.asarray(target, dtype=float)
-        return target + np.array([-3.2, -4.2, 2.4]) * self.L, target

@@ -3,11 +3,17 @@
 Three parts, kept apart (see the panels for the first two):
 
 1. build the GUI (``server.gui``: shared by every browser tab, so an edit in one tab
-   shows in all, and a tab opened later gets the current state);
+   shows in all, and a tab opened later gets the current state); each tab's own view
+   (camera follow, trail length, plot window: :mod:`app.views`) is built on ``client.gui``
+   when it connects;
 2. bind callbacks: each turns an event into a request for :class:`~app.state.Submitter`;
 3. :class:`Dashboard`'s render loop: at fixed rates it reads the engine's latest
    snapshot and history and updates the scene and plots. It never integrates physics
    and never waits for the simulation thread.
+
+Threads: :func:`make_server` makes the server safe to call from any thread
+(:mod:`app.viser_threads`), so the render loop, the Submitter's worker, background workers,
+timers and viser's callback pool all update handles directly.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import viser
 from nrotor_core.userpresets import SHIPPED_DIR
 
 from .background import Background
+from .camera import TabCamera, framing_pose
 from .context import Context
 from .panels.analysis import AnalysisPanel
 from .panels.controller import ControllerPanel
@@ -36,8 +43,10 @@ from .panels.scenario import ScenarioPanel
 from .panels.simulation import SimulationPanel
 from .panels.vehicle import VehiclePanel
 from .plots import LivePlots, history_view
-from .scene import VehicleScene, layout_signature
+from .scene import VehicleScene, add_trail, layout_signature, update_trail
 from .state import Submitter
+from .views import TabView
+from .viser_threads import connection_closed, make_thread_safe
 
 log = logging.getLogger("nrotor-lab")
 
@@ -49,17 +58,24 @@ STATUS_HZ = 4.0
 CAMERA_HZ = 15.0
 SCENARIO_HZ = 10.0  # the next event's countdown
 ESTIMATION_HZ = 2.0  # the Estimation tab's RMS line
+#: width of the plots panel docked left [px]: with the controls' "medium" width right, the 3D
+#: view keeps about half of a 1280 px window (at 420 px and "large" it had a third)
+PLOT_PANEL_PX = 340
+#: at most this many points of each tab's trail
+TRAIL_POINTS = 300
 
 
 
 def make_server(host: str = "127.0.0.1", port: int = 8080) -> viser.ViserServer:
     """A viser server bound to ``host`` (loopback unless asked) with the share button hidden.
 
-    viser prints a banner with the URL; nrotor-lab prints its own line instead.
+    viser prints a banner with the URL; nrotor-lab prints its own line instead. Every
+    thread may call the server and its handles (:func:`app.viser_threads.make_thread_safe`).
     """
     with contextlib.redirect_stdout(io.StringIO()):
         server = viser.ViserServer(host=host, port=port, verbose=False)
-    server.gui.configure_theme(show_share_button=False, control_width="large", dark_mode=False,
+    make_thread_safe(server)
+    server.gui.configure_theme(show_share_button=False, control_width="medium", dark_mode=False,
                                brand_color=(40, 110, 200))  # fmt: skip
     server.gui.set_panel_label("nrotor-lab")
     return server
@@ -85,7 +101,7 @@ class Layout:
         self.plot_tab = self.plot_panel.add_tab("Live plots", viser.Icon.CHART_LINE)
         self.estimation_tab = self.plot_panel.add_tab("Estimation error", viser.Icon.GHOST)
         self.plot_panel.dock_left()
-        self.plot_panel.set_width(420)
+        self.plot_panel.set_width(PLOT_PANEL_PX)
         self.notes: list = []
 
 
@@ -121,8 +137,11 @@ class Dashboard:
         self._render_thread = None
         self.frame_times: list = []  # wall seconds per render iteration (benchmark)
         self.render_cpu_s = 0.0  # CPU time of the render thread so far (benchmark)
-        self._camera_offsets: dict = {}  # client id -> camera position minus look-at (follow mode)
-        self._camera_sent: dict = {}  # client id -> (target, offset) last sent
+        self.render_failures = 0  # render-loop iterations that raised (logged)
+        self.views: dict = {}  # client id -> TabView: each browser tab's own view
+        self._views_lock = threading.Lock()
+        self._fresh_start = threading.Event()  # a preset load: fresh plots, cameras re-framed
+        make_thread_safe(server)  # (make_server did; a server made elsewhere gets it here)
         preset = engine.preset
         self.layout = layout or Layout(server)
         for note in self.layout.notes:
@@ -132,12 +151,10 @@ class Dashboard:
         self.scene.build(preset.vehicle)
         self._build_gui(preset)
         self.background = Background(engine, self.analysis, self.rotors)
+        self.presets.loaded.append(lambda _preset: self._fresh_start.set())
+        self._set_initial_camera(preset.simulation.position)
         server.on_client_connect(self._on_connect)
-        server.on_client_disconnect(lambda client: self._camera_offsets.pop(client.client_id, None))
-        pos, look = self.scene.camera_pose(preset.simulation.position)
-        server.initial_camera.position = pos
-        server.initial_camera.look_at = look
-        server.initial_camera.near = max(1e-3, 0.02 * self.scene.L)
+        server.on_client_disconnect(self._on_disconnect)
 
     # ------------------------------------------------------------ GUI
     def _build_gui(self, preset) -> None:
@@ -196,25 +213,61 @@ class Dashboard:
         timer.daemon = True
         timer.start()
 
+    # ------------------------------------------------------------ each tab's own view
     def _on_connect(self, client) -> None:
+        """A tab connected: its own view controls, charts and trail, and its camera framed."""
+        view = TabView(client=client, controls=self.simulation.add_view(client), charts=self.plots.attach(client),
+                       trail=add_trail(client.scene), camera=TabCamera(client))  # fmt: skip
+        with self._views_lock:
+            self.views[client.client_id] = view
         self._frame_camera(client)
 
-        async def moved(camera) -> None:  # the user orbits or zooms: follow at that offset
-            self._camera_offsets[client.client_id] = np.asarray(camera.position) - np.asarray(camera.look_at)
+        async def reported(camera) -> None:  # async: viser runs these in order, on its loop
+            view.camera.on_report(camera)
 
-        client.camera.on_update(moved)
+        client.camera.on_update(reported)
+
+    def _on_disconnect(self, client) -> None:
+        with self._views_lock:
+            view = self.views.pop(client.client_id, None)
+            if view is not None:
+                view.closed = True
+        self.plots.detach(client.client_id)
+
+    def _tab_views(self) -> list:
+        """The views of the tabs connected now."""
+        with self._views_lock:
+            return [v for v in self.views.values() if not (v.closed or connection_closed(v.client))]
 
     def _frame_camera(self, client) -> None:
         """Put ``client``'s camera at the framing distance from the vehicle (scaled to its size)."""
         if client is None:
             return
+        with self._views_lock:
+            view = self.views.get(client.client_id)
+        if view is not None:
+            view.camera.frame(self._vehicle_position(), self.scene.extent)
+
+    def _vehicle_position(self) -> np.ndarray:
         snap = self.engine.snapshot()
-        target = snap.state[:3] if snap is not None else self.engine.preset.simulation.position
-        pos, look = self.scene.camera_pose(target)
-        self._camera_offsets[client.client_id] = pos - look
-        with client.atomic():
-            client.camera.position = pos
-            client.camera.look_at = look
+        return np.asarray(snap.state[:3] if snap is not None else self.engine.preset.simulation.position, dtype=float)
+
+    def _set_initial_camera(self, target) -> None:
+        """Where a tab opened later starts (then it is framed with its own field of view)."""
+        pos, look = framing_pose(target, self.scene.extent)
+        cam = self.server.initial_camera
+        cam.position, cam.look_at = pos, look
+        cam.near = max(1e-3, 0.02 * self.scene.extent)
+
+    def _reframe_all(self) -> None:
+        """Every tab's camera framed on the vehicle (after a preset load or a new layout)."""
+        target = self._vehicle_position()
+        self._set_initial_camera(target)
+        for view in self._tab_views():
+            try:
+                view.camera.frame(target, self.scene.extent)
+            except Exception:
+                log.debug("framing the camera of client %s failed", view.client.client_id, exc_info=True)
 
     # ------------------------------------------------------------ render loop
     def start(self) -> None:
@@ -237,18 +290,20 @@ class Dashboard:
         next_frame = time.perf_counter()
         cpu0 = time.thread_time()
         last_version = None
-        last_vehicle = None
+        self._last_vehicle = None
         while not self._stop.is_set():
             t0 = time.perf_counter()
             try:
                 snap = self.engine.snapshot()
+                if self._fresh_start.is_set():  # a preset load: the new vehicle, fresh plots, cameras framed
+                    self._fresh_start.clear()
+                    self._follow_vehicle()
+                    self.plots.clear()
+                    self._reframe_all()
+                    last_version = None  # the status path runs in this iteration too
                 if snap is not None:
                     if snap.config_version != last_version or t0 >= due["status"]:
-                        preset = self.engine.preset
-                        vehicle = preset.vehicle
-                        if last_vehicle is None or vehicle is not last_vehicle:
-                            self._vehicle_changed(vehicle)
-                            last_vehicle = vehicle
+                        preset = self._follow_vehicle()
                         self.scene.show_ghost(not preset.estimation.ideal)
                         last_version = snap.config_version
                     self.scene.update_pose(snap)
@@ -257,6 +312,7 @@ class Dashboard:
                             due[name] = t0 + every[name]
                             getattr(self, f"_tick_{name}")(snap)
             except Exception:
+                self.render_failures += 1
                 log.exception("render loop iteration failed")
                 time.sleep(0.2)
             self.frame_times.append(time.perf_counter() - t0)
@@ -270,13 +326,24 @@ class Dashboard:
             else:
                 next_frame = time.perf_counter()
 
+    def _follow_vehicle(self):
+        """The engine's preset; the scene, charts and layout listeners follow a new vehicle first."""
+        preset = self.engine.preset
+        if self._last_vehicle is None or preset.vehicle is not self._last_vehicle:
+            self._vehicle_changed(preset.vehicle)
+            self._last_vehicle = preset.vehicle
+        return preset
+
     def _vehicle_changed(self, vehicle) -> None:
         if layout_signature(vehicle) != self.scene.signature:
+            extent = self.scene.extent
             with self.ctx.rebuild_lock:
                 self.scene.build(vehicle)
                 self.plots.build_thrust(vehicle.n_rotors)
                 for fn in self.ctx.layout_listeners:
                     fn(vehicle)
+            if self.scene.extent != extent:
+                self._reframe_all()  # another size: every tab sees it framed again
         else:
             self.scene.update_vehicle(vehicle)
 
@@ -286,15 +353,26 @@ class Dashboard:
         self.plots.update(hist, preset.vehicle, estimating=not preset.estimation.ideal)
 
     def _tick_trail(self, snap) -> None:
-        seconds = float(self.simulation.trail.value)
-        if seconds <= 0:
-            self.scene.update_trail(np.zeros((2, 3)))
-            return
-        view = history_view(self.engine.history(seconds=seconds))
-        if view is not None:
-            pos = view["position"]
-            step = max(1, len(pos) // 300)
-            self.scene.update_trail(np.vstack([pos[::step], snap.state[None, :3]]))
+        """Each tab's trail, as long as that tab asks for (one history read for all)."""
+        views = self._tab_views()
+        longest = max((v.trail_seconds for v in views), default=0.0)
+        hist = history_view(self.engine.history(seconds=longest)) if longest > 0 else None
+        here = np.asarray(snap.state[None, :3], dtype=float)
+        done: dict = {}
+        for view in views:
+            seconds = view.trail_seconds
+            if seconds not in done:
+                if seconds <= 0 or hist is None:
+                    done[seconds] = np.zeros((2, 3))  # no trail: one segment of zero length
+                else:
+                    t, pos = hist["t"], hist["position"]
+                    pos = pos[int(np.searchsorted(t, t[-1] - seconds)):]
+                    step = max(1, -(-len(pos) // TRAIL_POINTS))
+                    done[seconds] = np.vstack([pos[::step], here])
+            try:
+                update_trail(view.trail, done[seconds])
+            except RuntimeError:  # the tab has gone meanwhile (viser refuses writes to its removed nodes)
+                log.debug("trail of client %s not updated", view.client.client_id, exc_info=True)
 
     def _tick_status(self, snap) -> None:
         self.simulation.tick(snap, getattr(self.engine, "counters", None))
@@ -311,21 +389,12 @@ class Dashboard:
         self.estimation.tick(preset, hist)
 
     def _tick_camera(self, snap) -> None:
-        if not self.simulation.follow.value:
-            return
+        """Tabs whose camera follows the vehicle keep their offset from it."""
         p = np.asarray(snap.state[:3], dtype=float)
-        for cid, client in list(self.server.get_clients().items()):
-            offset = self._camera_offsets.get(cid)
-            if offset is None:
+        for view in self._tab_views():
+            if not view.follows:
                 continue
-            last = self._camera_sent.get(cid)
-            if last is not None and np.allclose(last[0], p, atol=1e-3 * self.scene.L) and np.array_equal(last[1], offset):
-                continue  # nothing moved: send nothing
-            self._camera_sent[cid] = (p, offset)
             try:
-                cam = client.camera
-                with client.atomic():
-                    cam.look_at = p
-                    cam.position = p + offset
+                view.camera.follow(p, tolerance=1e-3 * self.scene.L)
             except Exception:
-                log.debug("camera update for client %s failed", cid, exc_info=True)
+                log.debug("camera update for client %s failed", view.client.client_id, exc_info=True)

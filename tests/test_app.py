@@ -4,19 +4,26 @@ on a real server and Engine for every shipped preset (viser on a loopback port, 
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
+import io
+import itertools
+import socket
 import tempfile
+import threading
 import time
+import urllib.request
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from servers import serving
 
 import nrotor_core as nc
-from app import plots, ranges, scene
+from app import camera, plots, ranges, scene
 from app.state import Submitter
 from nrotor_core.validation import LIMITS, Limit
+from servers import raw_tab, serving
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets"
 PRESET_FILES = sorted(PRESETS.glob("*.yaml"))
@@ -282,24 +289,26 @@ def test_coupled_estimation_ranges_are_accepted_by_the_validator(gyro_rate, cros
 
 
 def test_estimation_panel_reaches_the_engine_and_syncs_to_a_preset():
-    with running_dashboard(PRESETS / "crazyflie2.yaml") as dash:
+    with running_dashboard(PRESETS / "crazyflie2.yaml") as dash, raw_tab(dash) as tab:
         eng, sub, est = dash.engine, dash.submitter, dash.estimation
+        charts = dash.views[tab.client_id].charts  # this tab's charts
         assert eng.preset.estimation.ideal
         assert wait_until(lambda: eng.snapshot().t > 0.1)
         assert not dash.scene.ghost_visible and not dash.plots.estimating
         assert wait_until(lambda: "ideal" in est.rms_md.content)
-        assert "ideal" in dash.plots.errors["position"].title
+        assert "ideal" in charts.errors["position"].title
         assert est.crossover.disabled and est.q.disabled  # tuning of an ideal estimator greyed out
         # the estimator choice: a patch of `estimation`; the ghost and the estimate plots follow
         user_edit(est.pos_est, "kalman")
         assert sub.flush() and wait_until(lambda: eng.preset.estimation.position.estimator == "kalman")
         assert wait_until(lambda: dash.scene.ghost_visible and dash.plots.estimating)
         assert not est.q.disabled and est.crossover.disabled
-        assert wait_until(lambda: len(dash.plots.position.data) == 10 and len(dash.plots.attitude.data) == 8)
-        assert "estimate dotted" in dash.plots.position.title
-        assert "ideal" not in dash.plots.errors["position"].title
-        assert wait_until(lambda: np.isfinite(dash.plots.errors["position"].data[1]).all()
-                          and len(dash.plots.errors["position"].data[0]) > 2)  # fmt: skip
+        assert wait_until(lambda: len(charts.position.data) == 10 and len(charts.attitude.data) == 8)
+        assert len(charts.position.series) == 10 and len(charts.attitude.series) == 8
+        assert "estimate dotted" in charts.position.title
+        assert "ideal" not in charts.errors["position"].title
+        assert wait_until(lambda: np.isfinite(charts.errors["position"].data[1]).all()
+                          and len(charts.errors["position"].data[0]) > 2)  # fmt: skip
         assert wait_until(lambda: "RMS estimation error over the last" in est.rms_md.content)
         # sensor fields, each a patch of its sensor
         user_edit(est.latency, 3)
@@ -319,7 +328,7 @@ def test_estimation_panel_reaches_the_engine_and_syncs_to_a_preset():
         # back to ideal: the ghost hides, the charts lose their estimate series
         user_edit(est.pos_est, "ideal")
         assert sub.flush() and wait_until(lambda: not dash.scene.ghost_visible and not dash.plots.estimating)
-        assert wait_until(lambda: len(dash.plots.position.data) == 7)
+        assert wait_until(lambda: len(charts.position.data) == 7 and len(charts.position.series) == 7)
         # a preset load shows the preset's values
         loaded = nc.load_preset(PRESETS / "crazyflie2_estimation.yaml")
         eng.load_preset(loaded)
@@ -333,3 +342,214 @@ def test_estimation_panel_reaches_the_engine_and_syncs_to_a_preset():
         assert est.r.value == pytest.approx(e.position.measurement_noise)
         assert "complementary" in est.summary_md.content and "10 ms" in est.summary_md.content
         assert wait_until(lambda: dash.scene.ghost_visible and dash.plots.estimating)
+
+
+# ------------------------------------------------------------------ viser from any thread (issue 11)
+def test_a_loop_bound_event_sets_on_its_loop_from_any_thread():
+    """From another thread, set() is handed to the loop (asyncio.Event is not thread-safe) and
+    still wakes the waiter; on the loop it sets at once."""
+    from app.viser_threads import LoopBoundEvent
+
+    loop = asyncio.new_event_loop()
+    runner = threading.Thread(target=loop.run_forever, daemon=True)
+    runner.start()
+    try:
+        event = LoopBoundEvent(loop)
+        woke = asyncio.run_coroutine_threadsafe(event.wait(), loop)
+        setter = []
+        real = asyncio.Event.set
+        original, asyncio.Event.set = asyncio.Event.set, lambda self: (setter.append(threading.current_thread()),
+                                                                        real(self))[1]  # fmt: skip
+        try:
+            event.set()
+            assert woke.result(5.0) is True
+        finally:
+            asyncio.Event.set = original
+        assert setter == [runner]  # the waiter list was touched by the loop's thread only
+
+        async def on_loop():
+            e = LoopBoundEvent(loop)
+            e.set()
+            return e.is_set()
+
+        assert asyncio.run_coroutine_threadsafe(on_loop(), loop).result(5.0)
+    finally:
+        loop.call_soon_threadsafe(loop.stop)
+        runner.join(5.0)
+        loop.close()
+    LoopBoundEvent(loop).set()  # a closed loop: nobody is left to wake, and nothing raises
+
+
+def test_every_message_buffer_of_the_server_is_made_thread_safe():
+    from app.server import make_server, stop_server
+    from app.viser_threads import is_thread_safe, make_thread_safe
+
+    server = make_server("127.0.0.1", 0)
+    try:
+        assert is_thread_safe(server._websock_server.get_message_buffer())
+        assert make_thread_safe(server)  # idempotent
+
+        class Dash:  # raw_tab needs only the server
+            pass
+
+        dash = Dash()
+        dash.server = server
+        with raw_tab(dash) as tab:
+            client = server.get_clients()[tab.client_id]
+            assert is_thread_safe(client._websock_connection.get_message_buffer())
+    finally:
+        stop_server(server)
+
+
+# ------------------------------------------------------------------ the Sim tab's overruns (issue 12)
+def test_overruns_show_a_recent_rate_and_the_count_since_the_run_restarted():
+    from app.panels.simulation import OverrunRate
+
+    r = OverrunRate(window_s=5.0)
+    assert r.text(0.0, 0.0, 32793) == ""  # a long history of overruns before: not this run's
+    assert "2 overruns/s" in r.text(1.0, 1.0, 32795) and "(2 since the run started)" in r.text(1.0, 1.0, 32795)
+    r.text(2.0, 2.0, 32805)  # a spike: 10 in a second
+    assert "6 overruns/s" in r.text(2.0, 2.0, 32805)  # (12 in the 2 s seen so far)
+    text = r.text(9.0, 9.0, 32805)  # calm for 7 s
+    assert "no overruns in the last 5 s" in text and "(12 since the run started)" in text
+    assert r.text(10.0, 0.05, 32806) == ""  # reset: simulated time went back, the count restarts
+    assert "(1 since the run started)" in r.text(11.0, 1.0, 32807)
+
+
+def test_sim_tab_status_line_shows_the_overrun_rate():
+    from app.context import Context
+    from app.panels.simulation import SimulationPanel
+    from app.server import make_server, stop_server
+
+    server = make_server("127.0.0.1", 0)
+    try:
+        ctx = Context(server=server, engine=SimpleNamespace(), submitter=SimpleNamespace(call=lambda key, fn: None),
+                      shipped_dir=PRESETS)  # fmt: skip
+        panel = SimulationPanel(ctx)
+        snap = lambda t: SimpleNamespace(status="running", t=t, speed=1.0, rtf=1.0, crash=None)  # noqa: E731
+        for now, t, n in ((0.0, 0.0, 100), (1.0, 1.0, 100), (2.0, 2.0, 130)):
+            panel.tick(snap(t), SimpleNamespace(rtf=1.0, overruns=n), now=now)
+        assert "15 overruns/s over the last 5 s (30 since the run started)" in panel.status_md.content
+        panel.tick(snap(9.0), SimpleNamespace(rtf=1.0, overruns=130), now=9.0)
+        assert "no overruns in the last 5 s (30 since the run started)" in panel.status_md.content
+    finally:
+        stop_server(server)
+
+
+# ------------------------------------------------------------------ chart axes (issue 12)
+@pytest.mark.parametrize("lo, hi, widest", [(-0.004, 0.004, "-0.004"), (-1500.0, 2500.0, "-1,500"),
+                                            (0.0, 0.15, "0.15"), (-180.0, 180.0, "-180")])  # fmt: skip
+def test_the_longest_tick_label_is_at_least_as_wide_as_the_data_extremes(lo, hi, widest):
+    """uPlot writes ticks with thousands grouped and up to 3 decimals; its scale reaches past the data."""
+    label = plots.longest_tick_label(lo, hi)
+    assert label.startswith("-") == (lo < 0)
+    assert plots.label_width(label) >= plots.label_width(widest)
+
+
+def test_value_axes_are_wide_enough_for_negative_labels():
+    assert plots.value_axis_size([np.array([0.0, 0.15])]) == plots.AXIS_MIN_PX  # uPlot's default suffices
+    need = plots.label_width("-0.004") + plots.AXIS_TICK_PX + plots.AXIS_GAP_PX
+    assert need > plots.AXIS_MIN_PX  # the label uPlot's default clipped
+    assert plots.value_axis_size([np.array([-0.004, np.nan, 0.004])]) >= need
+
+
+# ------------------------------------------------------------------ camera framing (issue 12)
+def test_framing_gives_every_vehicle_the_same_size_on_screen():
+    sizes = []
+    for name in ("crazyflie2", "hexa_x", "quad_1500g", "octo_x"):
+        v = nc.load_preset(PRESETS / f"{name}.yaml").vehicle
+        extent = scene.vehicle_extent(v)
+        assert extent >= scene.vehicle_scale(v)
+        for aspect in (0.6, 1.0, 2.0):
+            pos, look = camera.framing_pose([1.0, 2.0, 1.0], extent, camera.DEFAULT_FOV, aspect)
+            d = np.linalg.norm(pos - look)
+            half_narrow = np.arctan(np.tan(camera.DEFAULT_FOV / 2) * min(1.0, aspect))
+            sizes.append(np.arctan(extent / d) / half_narrow)  # angular radius / half the narrower view
+    np.testing.assert_allclose(sizes, camera.FRAME_FRACTION, rtol=0.01)
+
+
+def test_projection_puts_the_look_at_point_in_the_centre_and_up_up():
+    pos, look = np.array([-1.0, -2.0, 1.5]), np.array([0.2, 0.1, 1.0])
+    u, v, depth = camera.project(look, pos, look, 1.0, 640, 480)
+    assert (u, v) == pytest.approx((320.0, 240.0)) and depth == pytest.approx(np.linalg.norm(look - pos))
+    _, v_up, _ = camera.project(look + [0.0, 0.0, 0.1], pos, look, 1.0, 640, 480)
+    assert v_up < 240.0  # higher in the world: higher on the screen (pixel rows grow downwards)
+    f = 240.0 / np.tan(0.5)
+    side = np.cross(look - pos, [0.0, 0.0, 1.0])
+    side *= 0.1 / np.linalg.norm(side)  # 10 cm to the right of the line of sight
+    u_right, _, _ = camera.project(look + side, pos, look, 1.0, 640, 480)
+    assert u_right - 320.0 == pytest.approx(f * 0.1 / depth)
+
+
+def test_camera_reports_from_before_a_framing_are_not_the_users():
+    now = [0.0]
+    sent = {}
+
+    class Cam:  # a tab's camera handle
+        fov, image_width, image_height = camera.DEFAULT_FOV, 800, 600
+
+        def __setattr__(self, name, value):
+            sent[name] = value
+
+    client = SimpleNamespace(camera=Cam(), atomic=contextlib.nullcontext)
+    cam = camera.TabCamera(client, clock=lambda: now[0])
+    cam.frame([0.0, 0.0, 1.0], 0.07)
+    framed = cam.offset.copy()
+    stale = SimpleNamespace(position=np.array([3.0, 3.0, 3.0]), look_at=np.zeros(3))
+    now[0] = 5.0  # a browser under load answers late
+    cam.on_report(stale)
+    np.testing.assert_array_equal(cam.offset, framed)  # not taken: it predates the framing
+    cam.on_report(SimpleNamespace(position=np.array([0.0, 0.0, 1.0]) + framed, look_at=np.array([0.0, 0.0, 1.0])))
+    user = SimpleNamespace(position=np.array([0.5, 0.0, 1.2]), look_at=np.array([0.0, 0.0, 1.0]))
+    cam.on_report(user)  # after the framing came back: the user's orbit
+    np.testing.assert_allclose(cam.offset, [0.5, 0.0, 0.2])
+    assert cam.follow([0.1, 0.0, 1.0], tolerance=1e-4)
+    np.testing.assert_allclose(sent["position"], [0.6, 0.0, 1.2])
+    assert not cam.follow([0.1, 0.0, 1.0], tolerance=1e-4)  # nothing moved: nothing sent
+    cam.frame([0.0, 0.0, 1.0], 0.07)
+    now[0] = 5.0 + camera.ECHO_TIMEOUT_S - 1.0
+    cam.on_report(SimpleNamespace(position=np.array([0.0, 0.0, 1.0]) + 2 * framed, look_at=np.array([0.0, 0.0, 1.0])))
+    np.testing.assert_allclose(cam.offset, framed)  # on its way to the framing: not the user's either
+    now[0] = 5.0 + camera.ECHO_TIMEOUT_S + 1.0  # the tab never applied it: in the end its reports count again
+    cam.on_report(stale)
+    np.testing.assert_allclose(cam.offset, [3.0, 3.0, 3.0])
+
+
+# ------------------------------------------------------------------ addresses to open (issue 12)
+def _local_ipv4_oracle():
+    """This machine's IPv4 addresses as the kernel's routing table lists them (host LOCAL)."""
+    lines = Path("/proc/net/fib_trie").read_text().splitlines()
+    found = set()
+    for prev, line in itertools.pairwise(lines):
+        if "/32 host LOCAL" in line:
+            addr = prev.split()[-1]
+            if not addr.startswith("127."):
+                found.add(addr)
+    return found
+
+
+def test_listening_on_every_interface_prints_addresses_other_machines_can_use():
+    from app import main
+    from app.server import make_server, stop_server
+
+    server = make_server("0.0.0.0", 0)
+    try:
+        port = server.get_port()
+        out = io.StringIO()
+        main.announce("0.0.0.0", port, "Crazyflie", say=lambda line: print(line, file=out))
+        text = out.getvalue()
+        assert "WARNING" in text and "anyone who can reach" in text
+        assert f"http://127.0.0.1:{port}/" in text
+        printed = {u.split("//")[1].split(":")[0] for u in text.split() if u.startswith("http://")} - {"127.0.0.1"}
+        assert printed == _local_ipv4_oracle()
+        for addr in printed:  # each one opens the dashboard
+            with urllib.request.urlopen(f"http://{addr}:{port}/", timeout=10) as resp:
+                assert resp.status == 200 and b"<html" in resp.read(2000).lower()
+    finally:
+        stop_server(server)
+    out = io.StringIO()
+    main.announce("127.0.0.1", 8080, "Crazyflie", say=lambda line: print(line, file=out))
+    assert out.getvalue().split() [:3] == ["nrotor-lab:", "open", "http://127.0.0.1:8080/"]
+    assert "WARNING" not in out.getvalue() and "other machines" not in out.getvalue()
+    assert main.listen_urls("::", 8080)[0] == ["http://[::1]:8080/"]
+    assert all(socket.inet_pton(socket.AF_INET6, u.split("[")[1].split("]")[0]) for u in main.listen_urls("::", 1)[1])

@@ -1,8 +1,10 @@
 """Presets tab: load a shipped or saved preset, save as, download and upload YAML.
 
-A loaded preset replaces the whole configuration and restarts the flight from its initial
-state (``Engine.load_preset``), then every control shows it. A file that does not validate
-changes nothing: its message (field path and line) is shown and the flight goes on.
+A loaded preset replaces the whole configuration and starts a clean flight from its initial
+state (``Engine.load_preset``): flying even if the last run had crashed or was paused, and
+the listeners in :attr:`PresetsPanel.loaded` (the dashboard: fresh plots, every tab's camera
+re-framed on the new vehicle) are told. Then every control shows it. A file that does not
+validate changes nothing: its message (field path and line) is shown and the flight goes on.
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ class PresetsPanel:
         self.ctx = ctx
         gui = ctx.gui
         self.entries = {}
+        #: callables(preset) run in the Submitter's worker after a load has started the new flight
+        self.loaded: list = []
         self.choice = gui.add_dropdown("preset (-)", options=("-",), initial_value="-")
         self.load = gui.add_button("load", hint="replace the configuration and restart the flight")
         self.load.on_click(lambda e: self._load(self.choice.value, e.client))
@@ -76,7 +80,15 @@ class PresetsPanel:
     # ------------------------------------------------------------ actions
     def _apply(self, preset, what: str, client) -> None:
         def run():
-            self.ctx.engine.load_preset(preset)
+            eng = self.ctx.engine
+            eng.load_preset(preset)
+            if eng.status != "running":  # after a crash or a pause: a load flies from the start
+                eng.resume()
+            for fn in list(self.loaded):
+                try:
+                    fn(preset)
+                except Exception:
+                    log.exception("a preset-load listener failed")
             self.ctx.sync_all(preset)
             self._say(f"Loaded {what}: {preset.name}.", client=client)
 
