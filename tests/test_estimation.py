@@ -33,7 +33,7 @@ from nrotor_core.estimation import (
 )
 from nrotor_core.kernels import closed_loop as kcl
 from nrotor_core.kernels import estimation as ke
-from nrotor_core.references import Reference, Signal
+from nrotor_core.references import Reference, Signal, reference_from_dict
 from nrotor_core.simulation import allocate_records, setup_loop
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
@@ -97,13 +97,15 @@ def test_noise_off_estimators_reproduce_the_true_state_at_hover(cf):
 
 @pytest.mark.parametrize("use_accelerometer", [True, False])
 def test_noise_off_estimators_follow_steps_in_x_and_yaw(cf, use_accelerometer):
-    """The preset's 1 m x step and 90 deg yaw step with exact 1 kHz sensors: the estimate
-    stays within the gyro integration's discretisation error (1 ms steps at up to 3 rad/s:
-    a few mrad) of the truth."""
+    """A 1 m x step and a 90 deg yaw step with exact 1 kHz sensors: the estimate stays within
+    the gyro integration's discretisation error (1 ms steps at up to 3 rad/s: a few mrad) of
+    the truth."""
     e = est(sensors=FAST, attitude={"estimator": "complementary", "source": "mocap"},
             position={"estimator": "kalman", "use_accelerometer": use_accelerometer,
                       "process_noise": 0.5 if use_accelerometer else 50.0, "measurement_noise": 1e-4})  # fmt: skip
-    r = nc.simulate(cf, 8.0, estimation=e)
+    steps = reference_from_dict({"x": {"type": "step", "initial": 0.0, "final": 1.0, "time": 1.0}, "z": 1.0,
+                                 "yaw": {"type": "step", "initial": 0.0, "final": 1.5708, "time": 5.0}})
+    r = nc.simulate(cf, 8.0, estimation=e, reference=steps)
     assert r.crash is None
     err = max_errors(r)
     assert err["position"] < 1e-4
