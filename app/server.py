@@ -158,9 +158,12 @@ class Dashboard:
 
     # ------------------------------------------------------------ GUI
     def _build_gui(self, preset) -> None:
+        from .bindings import Follower
+        from .context import header_text
+
         gui = self.server.gui
         ctx = self.ctx
-        self.header = gui.add_markdown(f"**{preset.name}**")
+        self.header = gui.add_markdown(header_text(preset))
         self.error_md = gui.add_markdown("", visible=False)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Controller", viser.Icon.ADJUSTMENTS):
@@ -185,9 +188,16 @@ class Dashboard:
         self.plots = LivePlots(gui, self.layout.plot_tab, preset.vehicle.n_rotors, self.layout.estimation_tab,
                                estimating=not preset.estimation.ideal)  # fmt: skip
         ctx.syncers.append(lambda p: self._set_header(p))
+        # every control shows the engine's configuration whenever its version changes (app/bindings.py)
+        self.follower = Follower(self.engine, ctx.bindings, ctx.syncers, self._stop)
+        self.follower.start()
 
     def _set_header(self, preset) -> None:
-        self.header.content = f"**{preset.name}**"
+        from .context import header_text
+
+        text = header_text(preset)
+        if self.header.content != text:
+            self.header.content = text
 
     #: after a refused change, controls go back to what flies once no edit came for this long [s]
     REVERT_AFTER_S = 1.5
@@ -198,15 +208,17 @@ class Dashboard:
         The controls are put back only after a pause in editing: viser sends a number box at
         every key, so typing 0.05 passes through an invalid 0 that must not undo the typing.
         """
+        from .context import plain
+
         text = str(err)
-        self.error_md.content = f"**{what}** (still flying the last valid configuration): {text}"
+        self.error_md.content = f"**{plain(what)}** (still flying the last valid configuration): {plain(text)}"
         self.error_md.visible = True
         self.ctx.notify(what, text, error=True)
         seen = self.submitter.events_in
 
         def revert():
             if self.submitter.events_in == seen and not self._stop.is_set():
-                self.ctx.sync_all(self.engine.preset)
+                self.ctx.sync_all()  # edits held since the refusal are forgotten: the engine's values show
                 self.error_md.visible = False
 
         timer = threading.Timer(self.REVERT_AFTER_S, revert)

@@ -11,7 +11,9 @@ callback returns at once and the simulation thread never waits. The handles live
 
 from __future__ import annotations
 
-import re
+from nrotor_core.describe import describe_change
+
+from ..context import plain
 
 NO_SCENARIO = "This preset has no scenario (timed events for a demonstration); see `presets/README.md`."
 #: events listed around the next one (a long timeline is shown as a window)
@@ -21,11 +23,22 @@ MARKS = {"done": "✓", "next": "▶", "pending": "○"}
 
 def _esc(text: str) -> str:
     """``text`` shown literally in markdown (event descriptions contain ``_``, ``*``, brackets)."""
-    return re.sub(r"([\\`*_{}\[\]<>()#+\-.!|])", r"\\\1", text)
+    return plain(text)
+
+
+def event_text(event) -> str:
+    """What an event does, in words (:func:`nrotor_core.describe.describe_change`)."""
+    return describe_change(event.kind, event.value)
 
 
 def _t(t: float) -> str:
     return f"{t:g} s"
+
+
+def _next_text(st) -> str:
+    if st.next_index is not None and st.next_index < len(st.events):
+        return event_text(st.events[st.next_index])
+    return st.next_text or ""
 
 
 def format_summary(st) -> str:
@@ -36,7 +49,7 @@ def format_summary(st) -> str:
     done = len(st.fired)
     if st.playing:
         return (f"**playing** · {done} of {n} events done · t = {st.t:.1f} s  \n"
-                f"next: **{_esc(st.next_text)}** at {_t(st.next_t)}, in **{st.time_to_next:.1f} s**")  # fmt: skip
+                f"next: **{_esc(_next_text(st))}** at {_t(st.next_t)}, in **{st.time_to_next:.1f} s**")  # fmt: skip
     if st.armed:
         return f"**finished**: all {n} events fired · t = {st.t:.1f} s"
     return f"**stopped** · {done} of {n} events fired; 'play from start' plays them from the beginning"
@@ -56,7 +69,7 @@ def format_timeline(st) -> str:
     for i in range(lo, hi):
         e = st.events[i]
         mark = st.mark(i)
-        text = f"{MARKS[mark]} {_t(e.t)} · {_esc(e.describe())}"
+        text = f"{MARKS[mark]} {_t(e.t)} · {_esc(event_text(e))}"
         if mark == "done":
             text += f" · done at {fired[i].t:.3f} s"
         elif mark == "next":
