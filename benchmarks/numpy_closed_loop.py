@@ -75,16 +75,25 @@ def reference_series(signals, waypoints, t):
         last = waypoints.shape[0] - 1 - np.argmax(reached[:, ::-1], axis=1)
         out[:] = waypoints[np.where(reached.any(axis=1), last, 0), 1:5]
         return out
-    for c, (kind, a, b, p) in enumerate(signals):
+    edge = 1e-9  # as the kernel: t = k * period counts as period k however the division rounds
+    for c, row in enumerate(signals):
+        kind, a, b, p = int(row[0]), row[1], row[2], row[3]
         if kind == 0:
             out[:, c] = a
         elif kind == 1:
             out[:, c] = np.where(t < p, a, b)
         elif kind == 2:
             out[:, c] = a + b * np.sin(2.0 * np.pi * t / p)
-        else:
+        elif kind == 3:
             phase = t / p - np.floor(t / p)
             out[:, c] = a + b * (2.0 * phase - 1.0)
+        elif kind == 4:  # square: offset, amplitude, period, duty
+            cycles = t / p + edge
+            out[:, c] = np.where(cycles - np.floor(cycles) < row[4], a + b, a - b)
+        else:  # steps: start, hold, n, initial, values
+            start, hold, n, initial = a, b, int(p), row[4]
+            k = np.floor((t - start) / hold + edge).astype(np.int64) % n
+            out[:, c] = np.where(t < start - edge * hold, initial, row[5 + k])
     return out
 
 
