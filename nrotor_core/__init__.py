@@ -14,8 +14,10 @@ The names below are loaded on first use (PEP 562), so ``import nrotor_core.prese
 The modules, bottom to top: ``errors`` and ``validation``; the section schemas in
 ``config/``; the aggregate ``preset``; ``yamlio``; the change language ``changes``; the
 front door ``presets``; the physics (``rotation``, ``actuators``, ``trim``, ``dynamics``,
-``linearisation``) and packing for the kernels (``control/``, ``estimation``); then
-``simulation``, ``engine`` and ``analysis``. No module imports one above it.
+``linearisation``) and packing for the kernels (``control/``, ``estimation``, ``packing``);
+the one loop runner ``runner``; then ``simulation``, the real-time ``engine/`` package,
+``analysis``, and on top of them ``responses``, ``prediction`` and ``tuning`` (the tuning
+loop of issue 13) and ``exercises/`` (the course's exercises). No module imports one above it.
 """
 
 from __future__ import annotations

@@ -15,10 +15,12 @@ Each event is a mapping with a time ``t`` [s] and exactly one action::
 
 Data and checks only: an event is applied to a configuration by
 :func:`nrotor_core.changes.apply_event`. Changes of the true vehicle leave the
-controller's belief as it was (see :func:`nrotor_core.changes.true_vehicle_change`). A kick is an impulse:
-at ``t`` the velocity jumps by ``force * duration / m`` (force in the
-inertial frame, N) and the body rates by ``J^-1 torque * duration`` (torque
-in the body frame, N m).
+controller's belief as it was (see :func:`nrotor_core.changes.true_vehicle_change`).
+
+A kick is the impulse of ``force`` (inertial frame, N) and ``torque`` (body frame, N m) held
+for ``duration``: it is spread over the ``n = max(1, round(duration / dt))`` plant steps from
+the step of ``t``, each adding ``force * duration / (m n)`` to the velocity and
+``J^-1 torque * duration / n`` to the body rates (:mod:`nrotor_core.runner`).
 """
 
 from __future__ import annotations
