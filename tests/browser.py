@@ -1,8 +1,10 @@
 """What the browser tests share: Chromium and playwright, the real dashboard server, a page on it.
 
-Needs ``playwright`` (pip) and Debian's ``chromium`` (``apt-get install -y chromium``; never
-``playwright install``): the README's test command installs both, and without them importing
-this module fails, so no browser test is ever skipped.
+Needs ``playwright`` (pip) and a Chromium (never ``playwright install``): the one named by
+``NROTOR_CHROMIUM`` if set, else the first of ``chromium``, ``chromium-browser`` and
+``google-chrome`` on the ``PATH``. The README's test command installs playwright and Debian's
+``chromium``; without them importing this module fails, so no browser test is ever skipped.
+Every wait here is on page state, never a fixed sleep.
 """
 
 from __future__ import annotations
@@ -11,11 +13,31 @@ import contextlib
 import os
 import re
 import shutil
-import time
 
 from servers import PRESETS, TIMEOUT, serving, wait_until  # noqa: F401 - re-exported for the browser tests
 
-CHROMIUM = os.environ.get("NROTOR_CHROMIUM", "/usr/bin/chromium")
+#: Looked up on the PATH in this order when NROTOR_CHROMIUM is not set.
+CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome")
+INSTALL_HINT = (
+    "install Debian's chromium (apt-get install -y chromium), put one of "
+    f"{', '.join(CHROMIUM_NAMES)} on the PATH, or set NROTOR_CHROMIUM to a Chromium executable"
+)
+
+
+def find_chromium(environ=os.environ) -> tuple[str | None, str]:
+    """The Chromium to drive, ``(path, "")``, or ``(None, why not)``."""
+    named = environ.get("NROTOR_CHROMIUM")
+    if named:
+        path = shutil.which(named, path=environ.get("PATH"))  # a path, or a name on the PATH
+        return (path, "") if path else (None, f"NROTOR_CHROMIUM={named!r} is not an executable")
+    for name in CHROMIUM_NAMES:
+        path = shutil.which(name, path=environ.get("PATH"))
+        if path:
+            return path, ""
+    return None, f"no {', '.join(CHROMIUM_NAMES)} on the PATH and NROTOR_CHROMIUM is not set"
+
+
+CHROMIUM, _no_chromium = find_chromium()
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]  # fmt: skip
 PW_TIMEOUT = int(TIMEOUT * 1000)  # playwright takes milliseconds
@@ -26,14 +48,14 @@ except ImportError:  # pragma: no cover - depends on the machine
     sync_playwright = None
 
 _missing = "playwright is not installed (pip install playwright)" if sync_playwright is None else (
-    f"no Chromium at {CHROMIUM} (apt-get install -y chromium)" if not shutil.which(CHROMIUM) else "")  # fmt: skip
+    f"{_no_chromium}; {INSTALL_HINT}" if CHROMIUM is None else "")  # fmt: skip
 if _missing:  # never skip: the test command installs both (README)
-    raise ImportError(f"the browser tests need playwright and Debian's chromium: {_missing}")
+    raise ImportError(f"the browser tests need playwright and a Chromium: {_missing}")
 
 
 @contextlib.contextmanager
 def chromium():
-    """A headless Chromium (Debian's) driven by playwright."""
+    """A headless :data:`CHROMIUM` driven by playwright."""
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
         try:
@@ -42,13 +64,25 @@ def chromium():
             b.close()
 
 
+#: True where viser's client shows its "Software WebGL rendering detected" notification: the
+#: same check as viser/client/src/BrowserWarning.tsx (the WebGL renderer is a software one).
+_SOFTWARE_WEBGL = """() => {
+    const gl = document.createElement('canvas').getContext('webgl2')
+        || document.createElement('canvas').getContext('webgl');
+    const info = gl && gl.getExtension('WEBGL_debug_renderer_info');
+    const r = info ? String(gl.getParameter(info.UNMASKED_RENDERER_WEBGL)).toLowerCase() : '';
+    return ['swiftshader', 'llvmpipe', 'softpipe', 'software'].some(s => r.includes(s));
+}"""
+
+
 def dismiss_webgl_toast(page):
-    toast = page.locator(".mantine-Notification-root", has_text="Software WebGL")
-    try:
-        toast.first.wait_for(timeout=3000)
-        toast.first.locator("button").click(force=True, timeout=2000)
-    except Exception:  # noqa: BLE001 - no toast on a machine with a GPU
-        print("no software-WebGL toast to dismiss")
+    """Close the software-WebGL notification, which covers part of the panel, where it is shown."""
+    if not page.evaluate(_SOFTWARE_WEBGL):
+        return  # a GPU renders: viser shows no such notification
+    toast = page.locator(".mantine-Notification-root", has_text="Software WebGL").first
+    toast.wait_for(timeout=PW_TIMEOUT)
+    toast.locator("button").dispatch_event("click", timeout=PW_TIMEOUT)  # no pointer: the 3D view may be busy
+    toast.wait_for(state="hidden", timeout=PW_TIMEOUT)
 
 
 def open_page(browser, dash, width=1100, height=700, toast=True, **context):
@@ -59,18 +93,30 @@ def open_page(browser, dash, width=1100, height=700, toast=True, **context):
     ctx = browser.new_context(viewport={"width": width, "height": height}, **context)
     page = ctx.new_page()
     page.goto(f"http://127.0.0.1:{dash.server.get_port()}/")
-    page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=15000)
-    page.get_by_text(dash.engine.preset.name).first.wait_for(timeout=15000)
+    page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=PW_TIMEOUT)
+    page.get_by_text(dash.engine.preset.name).first.wait_for(timeout=PW_TIMEOUT)
     if toast:
         dismiss_webgl_toast(page)
     return page
 
 
+#: Resolves after the page has painted twice: what the last change mounted is committed to the
+#: page and its effects have run.
+_TWO_FRAMES = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(() => r(true))))"
+
+
 def tab(page, name):
+    """Select the tab ``name``; return once it is selected and the page has painted its pane.
+
+    Typing into a pane before it is painted can be lost. The pane's content is not waited on:
+    the plot panel's tabs have none in the page's DOM.
+    """
     t = page.get_by_role("tab", name=name, exact=True)
     if t.get_attribute("aria-selected") != "true":
         t.click()
-        time.sleep(0.3)  # the panel mounts; typing into it before that can be lost
+    selected = "t => t.getAttribute('aria-selected') === 'true'"
+    page.wait_for_function(selected, arg=t.element_handle(), timeout=PW_TIMEOUT)
+    page.evaluate(_TWO_FRAMES)
 
 
 def visible(page, pattern):
