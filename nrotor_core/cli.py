@@ -170,8 +170,10 @@ def cmd_trim(args):
         f"equilibrium thrusts (eq. 4.1), m g = {v.weight:.6g} N:",
         _table(
             ["rotor", "thrust [N]", "command [N]", "min [N]", "max [N]", "efficiency"],
-            [[i + 1, t.thrusts[i], t.commands[i], r.thrust_min, r.thrust_max, r.efficiency]
-             for i, r in enumerate(v.rotors)],
+            [
+                [i + 1, t.thrusts[i], t.commands[i], r.thrust_min, r.thrust_max, r.efficiency]
+                for i, r in enumerate(v.rotors)
+            ],
         ),  # fmt: skip
         f"margin to the nearest thrust limit: {t.margin:.6g} N (rotors {', '.join(str(i + 1) for i in t.limiting)})",
     ]
@@ -310,11 +312,19 @@ def cmd_analyse(args):
             notes.append(f"{name}: conditionally stable: gain margin {ch.gain_margin_db:.3g} dB is a gain-reduction "
                          f"margin: the loop tolerates a gain reduction by up to {-ch.gain_margin_db:.3g} dB "
                          f"(to {ch.gain_margin:.3g} x), and goes unstable if its gain drops further")  # fmt: skip
+    lag = f", motor lag {a.motor_time_constant:g} s" if a.motor_time_constant > 0 else ", no motor lag"
+    fast = "the motors' pole 1/tau" if a.separation_inner_from == "motors" else a.separation_inner_from
+    separation = (f" (slowest inner pole {a.separation_inner:.3g} 1/s: {fast}; fastest outer pole "
+                  f"{a.separation_outer:.3g} 1/s: {a.separation_outer_from}, inner loop ideal)"
+                  if a.separation_inner_from and a.separation_outer_from else "")  # fmt: skip
     text = [
-        f"{escape_text(p.name)}: {p.controller.type.upper()}, outer {a.outer_rate_hz:g} Hz, inner {a.inner_rate_hz:g} Hz",
+        f"{escape_text(p.name)}: {p.controller.type.upper()}, outer {a.outer_rate_hz:g} Hz, inner {a.inner_rate_hz:g} Hz"
+        + lag,
         f"full sampled loop: {'stable' if a.stable else 'UNSTABLE'} (spectral radius {a.spectral_radius:.4f})",
-        f"inner/outer separation ratio: {a.separation_ratio:.3g}"
+        f"inner/outer separation ratio: {a.separation_ratio:.3g}{separation}"
         + ("  -- WARNING: below 5, the cascade assumption of sec. 4.3.2 is weak" if a.separation_warning else ""),
+        "channels as flown: x, y and yaw around their inner loop and the motors, z through the motors, "
+        "the rate axes with the motors",
         _table(["channel", "stable", "gain margin [dB]", "phase margin [deg]", "eigenvalues [1/s]"], rows),
         "gain margin: how much the loop gain (loop broken at the channel's input) may change before the loop "
         "goes unstable; above 0 dB an increase, below 0 dB a reduction (cond. = conditionally stable); "
