@@ -281,6 +281,14 @@ def cmd_simulate(args):
         + (f" -- CRASH {crash_text}" if crash else ""),
         _table(["channel", "rise [s]", "overshoot [%]", "settling 2% [s]", "steady err", "rms err"], rows),
     ]
+    for ch, m in payload["metrics"].items():
+        if m.get("wrapped"):
+            what = (
+                "the same heading: nothing to turn, so no rise, overshoot or settling"
+                if m["step_size"] == 0.0
+                else f"a turn of {m['step_size']:+.3g} rad the short way round, which the metrics measure"
+            )
+            text.append(f"{ch}: the reference jumped by {m['reference_step_size']:+.3g} rad, {what}")  # fmt: skip
     if not p.estimation.ideal:
         e = payload["estimation"]["rms"]
         text.append(f"estimation ({p.estimation.attitude.estimator} attitude, {p.estimation.position.estimator} "

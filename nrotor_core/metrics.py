@@ -10,7 +10,11 @@ initial``:
 * steady-state error: mean error over the last 10 % of the run (at least 0.2 s).
 
 Every channel gets the RMS tracking error over the whole run. Yaw errors are
-wrapped to [-pi, pi).
+wrapped to [-pi, pi), and a yaw step is the turn the controller makes: the short
+way round (its yaw error is wrapped). A step whose wrapped size differs from the
+reference's jump says ``"wrapped": True`` (with the jump as ``reference_step_size``);
+one of whole turns (2 pi, 4 pi, ...) asks for no turn at all, so it has no rise,
+overshoot or settling time (None) and its steady-state error is the wrapped error.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ from __future__ import annotations
 import numpy as np
 
 CHANNEL_COLUMNS = {"x": 0, "y": 1, "z": 2, "yaw": 8}
+#: a wrapped yaw step smaller than this [rad] is no turn (a reference jump of whole turns)
+NO_TURN = 1e-9
 
 
 def wrap(a):
@@ -34,24 +40,21 @@ def channel_metrics(t, y, r, *, angle=False) -> dict:
         return out | {"step": False}
     k0 = jumps[0] + 1
     t0, r0, r1 = t[k0], r[k0 - 1], r[k0]
-    d = r1 - r0
+    d = jump = float(r1 - r0)
     ts, ys = t[k0:] - t0, y[k0:]
     if angle:  # the short way round, as the controller turns (its yaw error is wrapped)
         d = float(wrap(d))
         r0 = r1 - d
         ys = r1 - wrap(r1 - ys)
-    frac = (ys - r0) / d
-    shape = normalised_metrics(ts, frac)
     sse = float(np.mean(r1 - ys[ts >= ts[-1] - max(0.1 * ts[-1], 0.2)]))
-    return out | {
-        "step": True,
-        "step_time": float(t0),
-        "step_size": float(d),
-        "rise_time": shape["rise_time"],
-        "overshoot_percent": shape["overshoot_percent"],
-        "settling_time": shape["settling_time"],
-        "steady_state_error": sse,
-    }
+    step = {"step": True, "step_time": float(t0), "step_size": d, "reference_step_size": jump,
+            "wrapped": bool(abs(d - jump) > NO_TURN)}  # fmt: skip
+    if abs(d) <= NO_TURN:  # whole turns: already there, nothing rises or overshoots
+        return out | step | {"rise_time": None, "overshoot_percent": None, "settling_time": None,
+                             "steady_state_error": sse}  # fmt: skip
+    shape = normalised_metrics(ts, (ys - r0) / d)
+    keys = ("rise_time", "overshoot_percent", "settling_time")
+    return out | step | {k: shape[k] for k in keys} | {"steady_state_error": sse}
 
 
 def normalised_metrics(ts, frac) -> dict:

@@ -327,6 +327,76 @@ def test_yaw_step_across_plus_minus_pi_is_measured_the_short_way():
     assert m["rise_time"] == pytest.approx(tau * math.log(9.0), abs=2 * DT)
 
 
+@pytest.mark.parametrize("turns", [1, 2, -1, -3])
+def test_a_yaw_step_of_whole_turns_asks_for_no_turn_and_says_it_wrapped(turns):
+    """A reference jump of 2 pi k is the same heading: the vehicle, correctly, does not move. There is
+    nothing to rise to or overshoot (None, not a division by a zero step), and the jump is reported."""
+    t = np.arange(0.0, 6.0, DT)
+    jump = 2 * math.pi * turns
+    r = step_ref(t, 1.0, 0.3, 0.3 + jump)
+    y = np.full_like(t, 0.3)  # holds its heading
+    m = channel_metrics(t, y, r, angle=True)
+    assert m["step"] is True and m["wrapped"] is True
+    assert m["step_time"] == pytest.approx(1.0, abs=DT)
+    assert m["step_size"] == pytest.approx(0.0, abs=1e-9)
+    assert m["reference_step_size"] == pytest.approx(jump)
+    assert m["rise_time"] is None and m["overshoot_percent"] is None and m["settling_time"] is None
+    assert m["steady_state_error"] == pytest.approx(0.0, abs=1e-9)  # it is where it should be
+    assert m["rms_error"] == pytest.approx(0.0, abs=1e-9)
+    assert all(v is None or math.isfinite(v) for v in m.values() if not isinstance(v, bool))
+
+
+def test_a_yaw_step_of_whole_turns_that_drifts_keeps_its_wrapped_steady_state_error():
+    t = np.arange(0.0, 6.0, DT)
+    r = step_ref(t, 1.0, 0.0, 2 * math.pi)
+    y = np.full_like(t, -0.05)  # 0.05 rad short of the heading, before and after
+    m = channel_metrics(t, y, r, angle=True)
+    assert m["wrapped"] is True and m["rise_time"] is None
+    assert m["steady_state_error"] == pytest.approx(0.05, abs=1e-9)
+
+
+def test_a_yaw_step_of_three_quarter_turns_is_the_quarter_turn_back_and_says_it_wrapped():
+    """+3 pi / 2 is -pi / 2 the short way: a clean first-order turn of -pi / 2 has the first-order
+    rise time tau ln 9 and no overshoot, and the step says it wrapped."""
+    tau, t0 = 0.3, 1.0
+    t = np.arange(0.0, 8.0, DT)
+    r = step_ref(t, t0, 0.0, 1.5 * math.pi)
+    y = first_order(t, t0, 0.0, -0.5 * math.pi, tau)
+    m = channel_metrics(t, y, r, angle=True)
+    assert m["wrapped"] is True
+    assert m["step_size"] == pytest.approx(-0.5 * math.pi)
+    assert m["reference_step_size"] == pytest.approx(1.5 * math.pi)
+    assert m["rise_time"] == pytest.approx(tau * math.log(9.0), abs=2 * DT)
+    assert m["overshoot_percent"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_yaw_step_within_half_a_turn_does_not_wrap_and_a_position_step_never_does():
+    t = np.arange(0.0, 6.0, DT)
+    r = step_ref(t, 1.0, 0.0, 1.0)
+    y = first_order(t, 1.0, 0.0, 1.0, 0.2)
+    yaw = channel_metrics(t, y, r, angle=True)
+    assert yaw["wrapped"] is False and yaw["reference_step_size"] == yaw["step_size"] == pytest.approx(1.0)
+    r = step_ref(t, 1.0, 0.0, 2 * math.pi)  # 2 pi metres is a step like any other
+    x = channel_metrics(t, first_order(t, 1.0, 0.0, 2 * math.pi, 0.2), r)
+    assert x["wrapped"] is False and x["step_size"] == pytest.approx(2 * math.pi)
+    assert x["rise_time"] == pytest.approx(0.2 * math.log(9.0), abs=2 * DT)
+
+
+def test_a_simulated_full_turn_yaw_step_does_not_turn_the_vehicle_and_its_metrics_say_so():
+    """The Crazyflie asked to yaw from 0 to 2 pi: its controller wraps the yaw error (Figure 4.3), so
+    it holds its heading, and the metrics report the wrapped reference rather than a failed step."""
+    from nrotor_core.userpresets import resolve_preset  # a shipped preset by name
+
+    preset = nc.load_preset(resolve_preset("crazyflie2"))
+    ref = reference_from_dict({"z": 1.0, "yaw": {"type": "step", "initial": 0.0, "final": 2 * math.pi, "time": 1.0}})
+    result = nc.simulate(preset, duration=4.0, reference=ref)
+    assert result.crash is None
+    assert np.max(np.abs(result.states[:, 8])) < 1e-6  # yaw never moved
+    m = result.metrics()["yaw"]
+    assert m["step"] is True and m["wrapped"] is True and m["step_size"] == pytest.approx(0.0, abs=1e-9)
+    assert m["rise_time"] is None and m["overshoot_percent"] is None
+
+
 def test_result_metrics_use_the_recorded_channels():
     """SimulationResult.metrics applies channel_metrics to x, y, z and yaw (state column 8)."""
     from nrotor_core.simulation import SimulationResult
