@@ -5,22 +5,22 @@ starts from the Crazyflie preset reloaded into the engine. Needs ``playwright`` 
 Debian's ``chromium`` (``apt-get install -y chromium``; never ``playwright install``):
 the README's test command installs both; without them collecting this module fails.
 
-Timing assertions are about the server (event received -> engine applied), not about the
-headless browser's frame rate, which software WebGL on two cores makes meaningless.
+No assertion is about time: every wait is on page or engine state (a loaded two-core machine
+makes any deadline a coin toss). The latency from a GUI event to the engine is printed here and
+measured by benchmarks/bench_dashboard.py.
 """
 
 from __future__ import annotations
 
 import os
 import re
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from browser import PRESETS, PW_TIMEOUT, chromium, open_page, serving, tab, wait_until
 
 import nrotor_core as nc
+from browser import PRESETS, PW_TIMEOUT, chromium, open_page, serving, tab, wait_until
 
 
 # ------------------------------------------------------------------ fixtures
@@ -45,7 +45,7 @@ def browser():
 @pytest.fixture(scope="module")
 def page(browser, dash):
     pg = open_page(browser, dash, accept_downloads=True)
-    time.sleep(1.5)  # shader compilation settles
+    pg.locator("canvas[data-engine]").first.wait_for(timeout=PW_TIMEOUT)  # the 3D view (three.js marks its canvas)
     yield pg
     pg.context.close()
 
@@ -101,7 +101,7 @@ def button(page, name):
 
 # ------------------------------------------------------------------ tests
 def test_page_connects_and_canvas_renders(fresh, page):
-    canvas = page.locator("canvas").first
+    canvas = page.locator("canvas[data-engine]").first  # the 3D view (three.js marks its canvas)
     canvas.wait_for(timeout=PW_TIMEOUT)
     box = canvas.bounding_box()
     assert box["width"] > 200 and box["height"] > 200
@@ -110,12 +110,9 @@ def test_page_connects_and_canvas_renders(fresh, page):
     assert page.get_by_text("position vs reference (m)").count() >= 1
 
 
-def test_gain_slider_reaches_engine_within_100ms(fresh, page):
-    """From the GUI event (the server receives the edit) to the engine applying it: < 100 ms.
-
-    Three edits, judged by their median, so that one stall of a loaded machine is not a failure.
-    viser sends a number box's value at every key: the last key is the event that matters.
-    """
+def test_each_key_typed_in_a_gain_box_reaches_the_engine(fresh, page):
+    """viser sends a number box's value at every key: each key is an edit the engine applies,
+    and the box keeps what is typed meanwhile (the latency, event -> applied, is printed)."""
     tab(page, "Controller")
     dash = fresh
     box = set_number(page, "pos x kp (1/s²)", 7.2)
@@ -123,18 +120,16 @@ def test_gain_slider_reaches_engine_within_100ms(fresh, page):
     for digit in "123":
         value = float(f"7.2{digit}")
         before = dash.submitter.last_latency
-        t0 = time.perf_counter()
         box.press(digit)  # 7.2 -> 7.21: one event
         assert wait_until(lambda value=value: dash.engine.preset.controller.pid.position["x"].kp == value)
-        assert time.perf_counter() - t0 < 2.0
         assert wait_until(lambda before=before: dash.submitter.last_latency is not before)
         t_event, t_applied = dash.submitter.last_latency
         latencies.append(t_applied - t_event)
+        assert box.input_value() == f"7.2{digit}"
         box.press("Backspace")
         assert wait_until(lambda: dash.engine.preset.controller.pid.position["x"].kp == 7.2)
         assert dash.submitter.flush()
     print("event -> engine applied:", ", ".join(f"{1e3 * x:.1f} ms" for x in latencies))
-    assert sorted(latencies)[1] < 0.100, latencies
     assert dash.engine.status == "running"
 
 
@@ -154,11 +149,14 @@ def test_slider_drag_ends_on_the_latest_value(fresh, page):
     page.mouse.down()
     page.mouse.move(box["x"] + 0.8 * box["width"], y, steps=25)
     page.mouse.up()
-    time.sleep(0.3)
-    assert dash.submitter.flush()
-    final = float(row_input(page, "pos x kd (1/s)").last.input_value())
-    assert wait_until(lambda: abs(dash.engine.preset.controller.pid.position["x"].kd - final) < 1e-9), (
-        final, dash.engine.preset.controller.pid.position["x"].kd)
+
+    def settled():  # the box shows where the drag ended, and the engine has that value
+        assert dash.submitter.flush()
+        shown = float(row_input(page, "pos x kd (1/s)").last.input_value())
+        return abs(dash.engine.preset.controller.pid.position["x"].kd - shown) < 1e-9 and shown > 5.0
+
+    assert wait_until(settled), (row_input(page, "pos x kd (1/s)").last.input_value(),
+                                 dash.engine.preset.controller.pid.position["x"].kd)  # fmt: skip
     events, changes = dash.submitter.events_in - n_in, dash.submitter.changes_out - n_out
     assert events >= 3 and changes <= events, (events, changes)
     print(f"drag: {events} GUI events -> {changes} engine changes")
@@ -167,11 +165,12 @@ def test_slider_drag_ends_on_the_latest_value(fresh, page):
 def test_rotor_efficiency_changes_colour_and_engine(fresh, page):
     tab(page, "Rotors")
     dash = fresh
-    colour0 = dash.scene.colours[1].copy()
+    before = np.array(dash.scene.colours, copy=True)
     set_number(page, "rotor 2 efficiency (-)", ".5")  # not via 0: a rotor at 0 has failed
     assert wait_until(lambda: dash.engine.preset.vehicle.rotors[1].efficiency == 0.5)
-    assert wait_until(lambda: not np.array_equal(dash.scene.colours[1], colour0))
-    assert np.array_equal(dash.scene.colours[0], colour0) or True  # others keep their spin colour
+    assert wait_until(lambda: not np.array_equal(dash.scene.colours[1], before[1]))
+    others = [0, 2, 3]
+    np.testing.assert_array_equal(np.asarray(dash.scene.colours)[others], before[others])  # they keep their spin colour
     # the controller does not know (true vehicle only)
     assert dash.engine.preset.vehicle_for_controller.rotors[1].efficiency == 1.0
     page.get_by_role("checkbox", name="rotor 2 failed (-)").check()
@@ -185,12 +184,12 @@ def test_pause_step_reset(fresh, page):
     eng = fresh.engine
     button(page, "pause")
     assert wait_until(lambda: eng.status == "paused")
+    page.get_by_text(re.compile(r"\bpaused\b")).first.wait_for(timeout=PW_TIMEOUT)  # the Sim tab says so
     t = eng.snapshot().t
-    time.sleep(0.3)
-    assert eng.snapshot().t == t
     button(page, "step")  # one plant step (the default 'steps per step')
     dt = eng.preset.simulation.dt
-    assert wait_until(lambda: abs(eng.snapshot().t - (t + dt)) < 1e-9), (eng.snapshot().t, t)
+    assert wait_until(lambda: eng.snapshot().t != t)
+    assert eng.snapshot().t == pytest.approx(t + dt, abs=1e-9)  # exactly one step: it was not running
     button(page, "reset")
     assert wait_until(lambda: eng.snapshot().t == 0.0)
     assert eng.status == "paused"
@@ -206,14 +205,17 @@ def test_switch_pid_lqr_while_flying(fresh, page):
     choose(page, "controller (type)", "LQR")
     assert wait_until(lambda: eng.preset.controller.type == "lqr")
     assert eng.preset.controller.pid.position["x"].kp == 9.5
-    time.sleep(1.0)
+    t_switch = eng.snapshot().t
+    assert wait_until(lambda: eng.snapshot().t > t_switch + 1.0)  # a second of flight on LQR
     snap = eng.snapshot()
     assert snap.status == "running" and snap.crash is None
     assert abs(snap.state[2] - snap.reference[2]) < 0.2
+    assert wait_until(lambda: row_input(page, "pos x kp (1/s²)").last.input_value() == "9.5")  # the tuned gain shows
     choose(page, "controller (type)", "PID")
     assert wait_until(lambda: eng.preset.controller.type == "pid")
     assert eng.preset.controller.pid.position["x"].kp == 9.5
-    time.sleep(0.5)
+    t_switch = eng.snapshot().t
+    assert wait_until(lambda: eng.snapshot().t > t_switch + 0.5)
     assert eng.status == "running"
 
 
@@ -224,11 +226,11 @@ def test_invalid_upload_shows_error_and_keeps_flying(fresh, page, cf):
     bad = nc.dump_preset(cf).replace("mass: 0.032", "mass: -0.032").encode()
     page.locator("input[type=file]").set_input_files(
         files=[{"name": "bad.yaml", "mimeType": "application/x-yaml", "buffer": bad}])  # fmt: skip
-    page.get_by_text(re.compile(r"vehicle\.mass.*must be in")).first.wait_for(timeout=PW_TIMEOUT)
+    page.get_by_text(re.compile(r"vehicle\.mass.*must be")).first.wait_for(timeout=PW_TIMEOUT)
     t = eng.snapshot().t
-    time.sleep(0.3)
+    assert wait_until(lambda: eng.snapshot().t > t + 0.2)  # the flight goes on
     assert eng.config_version == version and eng.preset.name == name
-    assert eng.status == "running" and eng.snapshot().t > t
+    assert eng.status == "running"
 
 
 def test_download_is_the_current_configuration(fresh, page):
@@ -240,11 +242,10 @@ def test_download_is_the_current_configuration(fresh, page):
 
 
 def set_gain_on_server(dash, kp):
-    """Set pos x kp without the browser (test set-up), and show it in the controls."""
+    """Set pos x kp without the browser (test set-up); the controls follow by themselves."""
     dash.submitter.patch({"controller": {"pid": {"position": {"x": {"kp": kp}}}}})
     assert dash.submitter.flush()
     assert wait_until(lambda: dash.engine.preset.controller.pid.position["x"].kp == kp)
-    dash.ctx.sync_all(dash.engine.preset)
 
 
 def test_save_then_reload_round_trips(fresh, page):

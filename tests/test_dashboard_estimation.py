@@ -8,9 +8,10 @@ playwright from PyPI and Debian's ``chromium``, never ``playwright install``).
 from __future__ import annotations
 
 import re
-import time
 
 import pytest
+
+import nrotor_core as nc
 from browser import (
     PRESETS,
     PW_TIMEOUT,
@@ -21,8 +22,6 @@ from browser import (
     visible,
     wait_until,
 )
-
-import nrotor_core as nc
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +39,6 @@ def dash(preset, tmp_path_factory):
 def page(dash):
     with chromium() as browser:
         pg = open_page(browser, dash)
-        time.sleep(1.5)  # shader compilation settles
         yield pg
         pg.context.close()
 
@@ -69,7 +67,7 @@ def test_estimation_tab_shows_its_controls_and_the_rms_and_drives_the_engine(das
     assert not preset.estimation.ideal and dash.scene.ghost_visible
     tab(page, "Estimation")
     for label in ("attitude estimator (-)", "roll/pitch source (-)", "crossover f_c (Hz)", "position estimator (-)",
-                  "process noise Q (m/s^2)", "measurement noise R (m)"):  # fmt: skip
+                  "process noise Q (m/s²)", "measurement noise R (m)"):  # fmt: skip
         row(page, label).wait_for(timeout=PW_TIMEOUT)
     visible(page, r"Attitude: complementary \(mocap, f_c = 1 Hz\)")
     visible(page, r"RMS estimation error over the last \d+ s: position [\d.e+-]+ mm")

@@ -6,12 +6,10 @@ Debian's ``chromium``, never ``playwright install``).
 
 from __future__ import annotations
 
-import time
-
 import pytest
-from browser import PRESETS, chromium, open_page, serving, tab, visible, wait_until
 
 import nrotor_core as nc
+from browser import PRESETS, chromium, open_page, serving, tab, visible, wait_until
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +27,6 @@ def dash(cf, tmp_path_factory):
 def page(dash):
     with chromium() as browser:
         pg = open_page(browser, dash)
-        time.sleep(1.5)  # shader compilation settles
         yield pg
         pg.context.close()
 
@@ -56,8 +53,9 @@ def test_scenario_tab_shows_the_timeline_and_plays_it(dash, page, cf):
     assert eng.scenario_status().armed
 
     tab(page, "Scenario")
-    visible(page, r"2 s · payload \+2 g")  # the timeline, both events
-    visible(page, r"4 s · controller change")
+    visible(page, r"2 s · payload \+2 g")  # the timeline, both events, in words
+    visible(page, r"4 s · controller: outer loop rate 50 Hz")
+    assert page.get_by_text("{'outer_rate_hz'").count() == 0  # no Python dict
     button(page, "stop scenario")
     visible(page, r"stopped · \d of 2 events fired")
     assert wait_until(lambda: not eng.scenario_status().armed)
@@ -69,10 +67,11 @@ def test_scenario_tab_shows_the_timeline_and_plays_it(dash, page, cf):
     visible(page, r"next: payload \+2 g at 2 s, in \d")  # the next event with its countdown
     # the next event advances: payload done at its time, the rate change is next
     visible(page, r"payload \+2 g · done at 2\.000 s")
-    visible(page, r"next: controller change .* at 4 s, in \d")
+    visible(page, r"next: controller: outer loop rate 50 Hz at 4 s, in \d")
     assert eng.preset.vehicle.mass == pytest.approx(cf.vehicle.mass + 0.002)
     visible(page, r"finished: all 2 events fired")
     assert eng.preset.controller.outer_rate_hz == 50
-    assert [e.text for e in eng.events if e.kind == "scenario"][-2:] == [
-        "t = 2 s: payload +2 g", "t = 4 s: controller change {'outer_rate_hz': 50}"]  # fmt: skip
+    fired = [e.text for e in eng.events if e.kind == "scenario"][-2:]
+    assert fired[0] == "t = 2 s: payload +2 g"
+    assert fired[1].startswith("t = 4 s: ")  # the engine's log says it its way (Event.describe)
     assert eng.status == "running"

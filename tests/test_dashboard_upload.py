@@ -26,6 +26,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+import yaml
+
+import nrotor_core as nc
 from malformed_corpus import (
     BASE,
     CORPUS,
@@ -35,10 +38,8 @@ from malformed_corpus import (
     corpus_params,
     mutate,
 )
-from servers import PRESETS, TIMEOUT, serving, wait_until  # noqa: F401
-
-import nrotor_core as nc
 from nrotor_core.userpresets import check_name
+from servers import PRESETS, TIMEOUT, serving, wait_until
 
 NOTE_TIMEOUT = 10.0  # s until a refused upload must have been answered
 PART_BYTES = 256 * 1024  # upload parts, as a browser splits a file
@@ -265,13 +266,14 @@ def test_unexpected_validator_exception_is_still_answered(flying, monkeypatch):
 def test_alias_bomb_is_refused_quickly():
     """'Billion laughs': 9 levels of 10 aliases. Run in a child process so a hang is only a timeout."""
     levels = ["a: &a [x, x, x, x, x, x, x, x, x, x]"]
-    for i in range(1, 9):
-        levels.append(f"{chr(97 + i)}: &{chr(97 + i)} [" + ", ".join([f"*{chr(96 + i)}"] * 10) + "]")
+    levels += [f"{chr(97 + i)}: &{chr(97 + i)} [" + ", ".join([f"*{chr(96 + i)}"] * 10) + "]" for i in range(1, 9)]
     text = "name: bomb\n" + "\n".join(levels) + "\n"
     code = ("import sys, nrotor_core as nc\ntry:\n    nc.parse_preset(sys.stdin.read())\n"
             "except nc.PresetError:\n    sys.exit(0)\nsys.exit(1)\n")  # fmt: skip
     try:
-        p = subprocess.run([sys.executable, "-c", code], check=False, input=text, text=True, timeout=10, capture_output=True)
+        p = subprocess.run(
+            [sys.executable, "-c", code], check=False, input=text, text=True, timeout=10, capture_output=True
+        )
     except subprocess.TimeoutExpired:
         pytest.fail("parse_preset of a 450-byte alias bomb ran over 10 s")
     assert p.returncode == 0, p.stderr
@@ -369,12 +371,12 @@ def page(browser_dash):
     from browser import (  # the in-process tests above need no browser
         chromium,
         open_page,
+        tab,
     )
 
     with chromium() as browser:
         pg = open_page(browser, browser_dash, width=1000, height=650, toast=False)
-        pg.get_by_role("tab", name="Presets", exact=True).click()
-        time.sleep(0.5)
+        tab(pg, "Presets")
         yield pg
 
 
@@ -405,8 +407,31 @@ def test_browser_shows_markup_in_an_upload_as_text(browser_dash, page):
         files=[{"name": "**bold**.yaml", "mimeType": "application/x-yaml", "buffer": data}])  # fmt: skip
     page.get_by_text("**bold**.yaml was not loaded", exact=False).first.wait_for(timeout=int(TIMEOUT * 1000))
     assert wait_until(lambda: "bold" in browser_dash.presets.message.content)
-    time.sleep(0.5)  # the markdown reaches the page
+    # the shared message, rendered: its literal text is on the page
+    page.get_by_text("<img src=nrotor-x>", exact=False).first.wait_for(timeout=int(TIMEOUT * 1000))
     assert page.locator("img[src='nrotor-x']").count() == 0
     assert page.locator("a[href='http://example.invalid/']").count() == 0
     assert page.locator("strong", has_text=re.compile("^bold$")).count() == 0
     assert browser_dash.engine.status == "running"
+
+
+def test_browser_upload_that_crashes_at_once_is_answered_with_a_red_notification(browser_dash, page, cf):
+    """A file that validates but leaves its vehicle no way to fly (here it starts outside its own
+    bounds): the tab says so in red, whether the engine refuses it (the validation message) or
+    flies it into a crash at once (why it crashed), never only 'Loaded'."""
+    eng = browser_dash.engine
+    data = cf.to_dict()
+    data["name"] = "starts outside its bounds"
+    data["simulation"]["bounds"] = 0.5  # m; it starts at z = 1 m
+    text = yaml.safe_dump(data, sort_keys=False).encode()
+    page.locator("input[type=file]").set_input_files(
+        files=[{"name": "outside.yaml", "mimeType": "application/x-yaml", "buffer": text}])  # fmt: skip
+    red = page.locator(".mantine-Notification-root").filter(
+        has_text=re.compile(r"outside\.yaml was not loaded|crashed")
+    )
+    red.first.wait_for(timeout=int(TIMEOUT * 1000))
+    text = " ".join(red.first.inner_text().split())
+    assert re.search(r"bound|box", text), text  # it names the reason
+    eng.load_preset(cf)
+    eng.resume()
+    assert wait_until(lambda: eng.status == "running")
