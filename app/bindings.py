@@ -32,6 +32,7 @@ handler releases it (:meth:`Bindings.release`) once the user stops editing.
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 from collections.abc import Callable, Iterable
@@ -61,6 +62,12 @@ class View:
         """From ``engine.configuration`` (or a ``(version, preset)`` pair)."""
         version, preset = configuration.version, configuration.preset
         return cls(version, preset, preset.to_dict())
+
+    @functools.cached_property
+    def believed(self):
+        """The controller's belief about the vehicle (``preset.vehicle_for_controller``, computed
+        once per view: several controls show parts of it)."""
+        return self.preset.vehicle_for_controller
 
     def at(self, path: tuple, default=None):
         """The value at ``path`` in :attr:`data` (keys of mappings, positions of lists)."""
@@ -142,6 +149,7 @@ class Bindings:
         self._lock = threading.RLock()
         self._items: list[Binding] = []
         self._after: list[Callable[[View], None]] = []
+        self._held_last: list[Binding] = []  # kept an edit at the last refresh
         self.view: View = View.of(engine.configuration)
         self.refreshes = 0  # refreshes done (tests, benchmark)
 
@@ -248,17 +256,19 @@ class Bindings:
         return False
 
     # ------------------------------------------------------------ showing
-    def refresh(self, view: View | None = None, *, recentre: bool = False) -> bool:
+    def refresh(self, view: View | None = None, *, recentre: bool = False, held_only: bool = False) -> bool:
         """Show ``view`` (default: the engine's configuration now) in every control that is not
-        being edited; True if every control shows it (False: some keep an edit in flight)."""
+        being edited; True if every control shows it (False: some keep an edit in flight).
+        ``held_only``: only the controls that kept an edit at the last refresh (a retry)."""
         view = view or View.of(self.engine.configuration)
         with self._lock:
             self.view = view
-            items, after = list(self._items), list(self._after)
-        complete = True
+            items = list(self._held_last) if held_only else list(self._items)
+            after = list(self._after)
+        held = []
         for b in items:
             if self._held(b, view):
-                complete = False
+                held.append(b)
                 continue
             try:
                 value = b.read(view)
@@ -271,8 +281,10 @@ class Bindings:
                 fn(view)
             except Exception:
                 log.exception("updating a panel after a refresh failed")
+        with self._lock:
+            self._held_last = [b for b in held if b in self._items]
         self.refreshes += 1
-        return complete
+        return not held
 
     def release(self) -> None:
         """Forget every edit in flight or refused: the next refresh shows the engine's values."""
@@ -284,8 +296,9 @@ class Bindings:
 class Follower:
     """A thread that shows the engine's configuration in every control whenever its version changes.
 
-    Polls ``engine.configuration`` every :attr:`POLL_S` (reading it costs a few microseconds);
-    after a refresh some control kept an edit in flight, it refreshes again at the next poll.
+    Polls ``engine.configuration`` every :attr:`POLL_S` (reading it costs a few microseconds;
+    a refresh of the 150-odd controls a few milliseconds); after a refresh in which some control
+    kept an edit in flight, it refreshes those again at the next poll.
     ``listeners`` (callables of the preset) run once per new version: texts that depend on
     the configuration (the header, tables).
     """
@@ -317,7 +330,7 @@ class Follower:
                             fn(view.preset)
                         except Exception:
                             log.exception("showing the configuration failed")
-                elif not complete:
-                    complete = self.bindings.refresh(self.bindings.view)
+                elif not complete:  # a control kept an edit in flight: show it the engine's value once applied
+                    complete = self.bindings.refresh(self.bindings.view, held_only=True)
             except Exception:
                 log.exception("following the engine's configuration failed")

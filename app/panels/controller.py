@@ -84,7 +84,7 @@ def model_efficiency_change(view, rotor: int, value: float) -> dict:
         return {"controller": {"model": {"efficiency": {rotor: value}}}}
     if "rotors" in model:
         return {"controller": {"model": {"rotors": {rotor: {"efficiency": value}}}}}
-    eff = [float(e) for e in view.preset.vehicle_for_controller.efficiency]
+    eff = [float(e) for e in view.believed.efficiency]
     eff[rotor] = value
     return {"controller": {"model": {"efficiency": Replace(eff)}}}
 
@@ -161,19 +161,19 @@ class ControllerPanel:
             )
             self.match.on_click(lambda _e: self._match())
             self.model_mass = b.slider(("controller", "model", "mass"), "model mass", LIMITS["vehicle.mass"],
-                                       read=lambda v: v.preset.vehicle_for_controller.mass)  # fmt: skip
+                                       read=lambda v: v.believed.mass)  # fmt: skip
             self.model_J = []
             for i, axis in enumerate("xyz"):
                 self.model_J.append(b.slider(
                     ("controller", "model", "inertia", i), f"model J{axis}", LIMITS["vehicle.inertia.principal"],
-                    read=lambda v, i=i: float(v.preset.vehicle_for_controller.inertia[i, i]),
+                    read=lambda v, i=i: float(v.believed.inertia[i, i]),
                     write=lambda val, v, i=i: self._model_inertia(v, i, float(val))))  # fmt: skip
             L = float(np.max(np.hypot(*p.vehicle.positions.T)))
             self.model_cog = []
             for i, axis in enumerate("xy"):
                 self.model_cog.append(b.slider(
                     ("controller", "model", "cog_offset", i), f"model CoG {axis}", LIMITS["vehicle.cog_offset"],
-                    fallback=0.5 * L, read=lambda v, i=i: float(v.preset.vehicle_for_controller.cog_offset[i]),
+                    fallback=0.5 * L, read=lambda v, i=i: float(v.believed.cog_offset[i]),
                     write=lambda val, v, i=i: model_vector_change(v, "cog_offset", i, float(val))))  # fmt: skip
             self.model_eff = []
             self._build_model_eff(p.vehicle.n_rotors, enter=False)
@@ -228,7 +228,7 @@ class ControllerPanel:
                     self.model_eff.append(self.bindings.slider(
                         ("controller", "model", "efficiency", i), f"model rotor {i + 1} efficiency",
                         LIMITS["rotor.efficiency"], full=True,
-                        read=lambda v, i=i: float(v.preset.vehicle_for_controller.efficiency[i]),
+                        read=lambda v, i=i: float(v.believed.efficiency[i]),
                         write=lambda val, v, i=i: model_efficiency_change(v, i, float(val))))  # fmt: skip
 
     # ------------------------------------------------------------ requests
