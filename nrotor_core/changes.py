@@ -21,8 +21,9 @@ number of rotors (:func:`check_rotor_count`): loading a preset may.
 
 Changes of the **true** vehicle (a payload, a damaged propeller) must not
 tell the controller: while ``controller.model`` is empty the controller's
-belief is a copy of the true vehicle, so :func:`true_vehicle_change` first
-writes the fields being changed, at their old values, into the model.
+belief is a copy of the true vehicle, so a :class:`KeepBelief` vehicle change
+(what :func:`true_vehicle_change` makes) first writes the fields being changed,
+at their old values, into the model.
 """
 
 from __future__ import annotations
@@ -32,30 +33,9 @@ import re
 
 from .config.scenario import Event
 from .errors import PresetError
+from .markers import KeepBelief, Replace
 from .preset import Preset, build_preset
 from .yamlio import line_of
-
-
-class Replace:
-    """A value in a change that replaces its field whole: ``{"controller": {"model": Replace({})}}``
-    empties the controller's model, where ``{"model": {}}`` would merge nothing into it.
-
-    Use it for vectors and whole sections a control owns (a reference signal of a new type,
-    a rotor list); plain mappings merge key by key.
-    """
-
-    __slots__ = ("value",)
-
-    def __init__(self, value):
-        self.value = value
-
-    def __repr__(self):
-        return f"Replace({self.value!r})"
-
-    def __eq__(self, other):
-        return isinstance(other, Replace) and other.value == self.value
-
-    __hash__ = None
 
 
 def deep_merge(base: dict, change: dict, path: str = "") -> dict:
@@ -144,6 +124,8 @@ def merge_change(current: dict, change: dict) -> dict:
     validated: the merge of :func:`deep_merge` plus the reference rules of the module docstring."""
     if not isinstance(change, dict):
         raise PresetError(f"a change must be a mapping in the preset format, got {type(change).__name__}")
+    if isinstance(change.get("vehicle"), KeepBelief):
+        change = _pin_belief(current, change)
     merged = deep_merge(current, {k: v for k, v in change.items() if k != "reference"})
     if isinstance(change.get("reference"), dict):
         merged["reference"] = _merge_reference(current.get("reference", {}), change["reference"])
@@ -152,17 +134,27 @@ def merge_change(current: dict, change: dict) -> dict:
     return merged
 
 
+def _pin_belief(current: dict, change: dict) -> dict:
+    """``change`` with its :class:`KeepBelief` vehicle change unwrapped and the model pins added."""
+    vehicle_change = change["vehicle"].value
+    old_vehicle = current.get("vehicle", {})
+    model = dict(current.get("controller", {}).get("model") or {})
+    pins = {k: copy.deepcopy(old_vehicle[k]) for k in vehicle_change if k not in model and k in old_vehicle}
+    out = {**change, "vehicle": vehicle_change}
+    if pins:
+        controller = dict(out.get("controller") or {})
+        model_change = controller.get("model")
+        if isinstance(model_change, Replace):
+            return out  # the change sets the whole belief itself
+        controller["model"] = {**pins, **(model_change or {})}
+        out["controller"] = controller
+    return out
+
+
 def true_vehicle_change(preset: Preset, vehicle_change: dict) -> dict:
-    """A change of the true vehicle's fields that leaves the controller's belief as it was."""
-    model = dict(preset.controller.model)
-    old = preset.vehicle.to_dict()
-    for key in vehicle_change:
-        if key not in model:
-            model[key] = old[key]
-    change = {"vehicle": vehicle_change}
-    if model != preset.controller.model:
-        change["controller"] = {"model": model}
-    return change
+    """A change of the true vehicle's fields that leaves the controller's belief as it was
+    (:class:`KeepBelief`; ``preset`` is not needed for it any more and kept for callers)."""
+    return {"vehicle": KeepBelief(vehicle_change)}
 
 
 def rotor_efficiency_change(preset: Preset, rotor: int, value: float) -> dict:
@@ -172,9 +164,7 @@ def rotor_efficiency_change(preset: Preset, rotor: int, value: float) -> dict:
     if isinstance(rotor, bool) or not isinstance(rotor, int) or not 0 <= rotor < n:
         raise PresetError(f"rotor index (0-based) must be an integer in [0, {n - 1}] (rotor numbers 1 to {n}), "
                           f"got {rotor!r}", "rotor")  # fmt: skip
-    rotors = preset.vehicle.to_dict()["rotors"]
-    rotors[rotor]["efficiency"] = value
-    return true_vehicle_change(preset, {"rotors": rotors})
+    return true_vehicle_change(preset, {"rotors": {rotor: {"efficiency": value}}})
 
 
 def add_mass_change(preset: Preset, dm: float) -> dict:

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import math
 
+from .config.estimation import LIMITS as ESTIMATION_LIMITS
+from .markers import KeepBelief, Replace
 from .validation import LIMITS
 
 __all__ = ["PID_GAIN_UNITS", "describe_change", "field_words", "number_text", "unit_text"]
@@ -114,11 +116,7 @@ def _estimation_unit(sensor: str, name: str) -> str:
         return "Hz"
     if name == "latency":
         return "samples"
-    try:
-        from .estimation import LIMITS as EST
-    except ImportError:  # pragma: no cover - during a restructuring of the package
-        return ""
-    limit = EST.get(f"{sensor}.{name}")
+    limit = ESTIMATION_LIMITS.get(f"{sensor}.{name}")
     return limit.unit if limit is not None else ""
 
 
@@ -187,8 +185,9 @@ def _element_words(section: str, path: tuple) -> tuple[str, str]:
 
 # ------------------------------------------------------------------ describing a change
 def _unwrap(value):
-    """The plain value of a :class:`nrotor_core.changes.Replace` (not imported: this module is a leaf)."""
-    while type(value).__name__ == "Replace" and hasattr(value, "value"):
+    """The plain value of a :class:`~nrotor_core.markers.Replace` or
+    :class:`~nrotor_core.markers.KeepBelief`."""
+    while isinstance(value, (Replace, KeepBelief)):
         value = value.value
     return value
 
@@ -204,7 +203,7 @@ def _leaves(tree, path=()):
     tree = _unwrap(tree)
     if isinstance(tree, dict) and tree and not _is_index_map(tree):
         for key, value in tree.items():
-            if type(value).__name__ == "Replace":
+            if isinstance(value, (Replace, KeepBelief)):
                 yield path + (key,), _unwrap(value)
             else:
                 yield from _leaves(value, path + (key,))

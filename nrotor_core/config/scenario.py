@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..describe import describe_change
 from ..errors import PresetError
 from ..validation import Limit, check_number, check_vector, reject_unknown
 
@@ -48,16 +49,8 @@ class Event:
         return {"t": self.t, self.kind: self.value}
 
     def describe(self) -> str:
-        v = self.value
-        if self.kind == "rotor_efficiency":
-            return f"rotor {v['rotor']} efficiency -> {v['value']:g}"
-        if self.kind in ("fail_rotor", "repair_rotor"):
-            return f"{'fail' if self.kind == 'fail_rotor' else 'repair'} rotor {v}"
-        if self.kind == "add_mass":
-            return f"payload {v * 1000:+g} g"
-        if self.kind == "kick":
-            return f"kick force {list(v['force'])} N, torque {list(v['torque'])} N m for {v['duration']:g} s"
-        return f"{self.kind} change {v}"
+        """What the event does, in words (:func:`nrotor_core.describe.describe_change`)."""
+        return describe_change(self.kind, self.value)
 
 
 def scenario_from_dict(data, path: str = "scenario", n_rotors: int | None = None) -> tuple[Event, ...]:
