@@ -54,12 +54,25 @@ class ActuationReport:
     missing : tuple of str
         For rank < 4, one sentence per combination of actuators the layout
         cannot produce.
+    arm_length : float
+        ``L``, the largest distance of a rotor from the centre of gravity [m].
+    scaled_condition_number : float
+        The condition number of :attr:`scaled_matrix` (``inf`` when rank < 4). Unlike
+        :attr:`condition_number`, whose rows mix newtons and newton-metres, it does not
+        depend on the vehicle's size: two vehicles of the same shape (positions and
+        torque ratios ``c_i`` in proportion) read the same.
+    scaled_matrix : (4, N) ndarray
+        ``M_layout`` with the three torque rows divided by ``L`` (thrust row as it is):
+        the torques in units of one rotor's thrust at the arm's end, dimensionless.
     """
 
     matrix: np.ndarray
     rank: int
     condition_number: float
     missing: tuple[str, ...]
+    arm_length: float = 0.0
+    scaled_condition_number: float = float("inf")
+    scaled_matrix: np.ndarray | None = None
 
     @property
     def full_rank(self) -> bool:
@@ -67,19 +80,38 @@ class ActuationReport:
 
 
 def actuation_report(vehicle: Vehicle, *, healthy_only: bool = False) -> ActuationReport:
-    """Rank, condition number and missing actuation of ``M_layout`` (sec. 2.5, 2.6.5 b)."""
+    """Rank, condition numbers (raw and scaled) and missing actuation of ``M_layout`` (sec. 2.5, 2.6.5 b)."""
     M = layout_matrix(vehicle, healthy_only=healthy_only)
-    return _report(M)
+    return _report(M, arm_length(vehicle))
 
 
-def _report(M: np.ndarray) -> ActuationReport:
+def arm_length(vehicle: Vehicle) -> float:
+    """``L``: the largest distance of a rotor from the centre of gravity [m] (0 if all sit on it)."""
+    return float(np.max(np.hypot(vehicle.lever_arms[:, 0], vehicle.lever_arms[:, 1])))
+
+
+def scaled_layout_matrix(M: np.ndarray, arm: float) -> np.ndarray:
+    """``M_layout`` with its torque rows divided by the arm length ``arm`` (unchanged when it is 0)."""
+    S = np.array(M, dtype=float)
+    if arm > 0.0:
+        S[1:4] /= arm
+    return S
+
+
+def _condition(M: np.ndarray, rank: int) -> float:
+    s = np.linalg.svd(M, compute_uv=False)
+    return float(s[0] / s[3]) if rank == 4 else float("inf")
+
+
+def _report(M: np.ndarray, arm: float = 0.0) -> ActuationReport:
     U, s, _ = np.linalg.svd(M, full_matrices=True)
     tol = max(M.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)
     rank = int(np.sum(s > tol))
     cond = float(s[0] / s[3]) if rank == 4 else float("inf")
     # left null space: actuator combinations u with u^T M = 0
     missing = tuple(_describe(U[:, k]) for k in range(rank, 4))
-    return ActuationReport(M, rank, cond, missing)
+    scaled = scaled_layout_matrix(M, arm)
+    return ActuationReport(M, rank, cond, missing, arm, _condition(scaled, rank), scaled)
 
 
 def _describe(u: np.ndarray) -> str:
