@@ -36,7 +36,7 @@ from typing import Any
 
 import nrotor_core as nc
 from nrotor_core import changes as nchanges
-from nrotor_core.changes import Replace
+from nrotor_core.changes import KeepBelief, Replace
 
 log = logging.getLogger("nrotor-lab")
 
@@ -50,12 +50,18 @@ def deep_merge(base: dict, patch: dict) -> dict:
     Mappings (element updates included) merge key by key; a later ``Replace`` or plain value
     replaces; a later mapping merges *into* a pending ``Replace`` (the field stays replaced
     whole, with the later elements in it; :func:`nrotor_core.changes.deep_merge`'s rules);
-    ``None`` (delete) replaces whatever was pending.
+    ``None`` (delete) replaces whatever was pending; two ``KeepBelief`` vehicle changes merge
+    into one (a ``KeepBelief`` and a plain change of the vehicle raise :class:`Unmergeable`:
+    the caller sends them one after the other).
     """
     out = dict(base)
     for key, value in patch.items():
         old = out.get(key)
-        if isinstance(value, dict) and isinstance(old, dict):
+        if isinstance(value, KeepBelief) or isinstance(old, KeepBelief):
+            if not (isinstance(value, KeepBelief) and isinstance(old, KeepBelief)):
+                raise Unmergeable(key)  # pinned and unpinned changes of one field pin differently
+            out[key] = KeepBelief(deep_merge(old.value, value.value))
+        elif isinstance(value, dict) and isinstance(old, dict):
             out[key] = deep_merge(old, value)
         elif isinstance(value, dict) and isinstance(old, Replace):
             merged = nchanges.deep_merge({"v": copy.deepcopy(old.value)}, {"v": value})["v"]
@@ -63,6 +69,10 @@ def deep_merge(base: dict, patch: dict) -> dict:
         else:
             out[key] = copy.deepcopy(value)
     return out
+
+
+class Unmergeable(Exception):
+    """Two pending changes that must be sent one after the other (:func:`deep_merge`)."""
 
 
 @dataclass
@@ -117,9 +127,13 @@ class Submitter:
         """Merge ``change`` (the change language) into the pending change; its sequence number."""
         with self._cond:
             seq = self._next_seq()
-            if self._items and isinstance(self._items[-1], _Patch):
-                last = self._items[-1]
-                last.change = deep_merge(last.change, change)
+            last = self._items[-1] if self._items and isinstance(self._items[-1], _Patch) else None
+            try:
+                merged = deep_merge(last.change, change) if last is not None else None
+            except Unmergeable:
+                merged = None
+            if merged is not None:
+                last.change = merged
                 last.seqs.append(seq)
             else:
                 self._items.append(_Patch(deep_merge({}, change), [seq]))

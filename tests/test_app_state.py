@@ -291,3 +291,17 @@ def test_a_call_request_runs_in_the_worker(gui_engine):
     assert eng.preset.vehicle.rotors[2].efficiency == 0.0
     assert eng.preset.vehicle_for_controller.rotors[2].efficiency == 1.0  # the controller was not told
     assert b.refresh() and box.value is True
+
+
+def test_pinned_vehicle_edits_coalesce_into_one_pinned_change():
+    from nrotor_core.changes import KeepBelief
+
+    from app.state import Unmergeable, deep_merge
+
+    a = {"vehicle": KeepBelief({"mass": 0.04})}
+    b = {"vehicle": KeepBelief({"inertia": {0: 2e-5}})}
+    merged = deep_merge(a, b)
+    assert isinstance(merged["vehicle"], KeepBelief)
+    assert merged["vehicle"].value == {"mass": 0.04, "inertia": {0: 2e-5}}
+    with pytest.raises(Unmergeable):
+        deep_merge(a, {"vehicle": {"mass": 0.05}})  # a plain change pins nothing: sent after, not merged

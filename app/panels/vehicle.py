@@ -4,20 +4,19 @@ Each control is bound to one field of ``vehicle:`` (:mod:`app.bindings`); a vect
 controls send one element each (``{"vehicle": {"inertia": {0: {0: v}}}}`` on a full 3x3
 inertia, whose off-diagonal terms stay). Changing the true vehicle does not change what
 the controller believes: the first edit of a field the controller's model does not
-override yet pins the model at the field's old value (``controller.model``, the rule of
-:func:`nrotor_core.changes.true_vehicle_change` that the engine's events use), so a student
+override yet pins the model at the field's old value (``controller.model``: a
+:class:`nrotor_core.changes.KeepBelief` change, the rule the engine's events use), so a student
 sees the effect of a model mismatch. 'match the true vehicle' (Controller tab) undoes that.
 """
 
 from __future__ import annotations
 
-import copy
 from pathlib import Path
 
 import numpy as np
 
 import nrotor_core as nc
-from nrotor_core.changes import Replace
+from nrotor_core.changes import KeepBelief, Replace
 from nrotor_core.describe import number_text, unit_text
 from nrotor_core.validation import LIMITS
 
@@ -31,14 +30,12 @@ def _drag_fallback(vehicle) -> float:
 
 
 def true_vehicle_field_change(view, name: str, element: tuple, value) -> dict:
-    """``vehicle.<name>`` (or one element of it) set to ``value``; if the controller's model does
-    not override ``name`` yet, it is pinned at the field's value in ``view`` (the controller
-    keeps believing the vehicle it had)."""
-    change = {"vehicle": change_at((name, *element), value)}
-    if name not in view.preset.controller.model:
-        old = copy.deepcopy(view.at(("vehicle", name)))
-        change["controller"] = {"model": {name: Replace(old) if isinstance(old, list) else old}}
-    return change
+    """``vehicle.<name>`` (or one element of it) set to ``value``, as a
+    :class:`~nrotor_core.changes.KeepBelief` change: the engine pins the controller's model at
+    the field's old value in the configuration the change meets, if the model does not
+    override it yet (the controller keeps believing the vehicle it had). ``view`` is unused:
+    nothing is built from the values on screen."""
+    return {"vehicle": KeepBelief(change_at((name, *element), value))}
 
 
 def inertia_element(view, i: int) -> tuple:
