@@ -4,16 +4,18 @@ Framing puts the camera on a fixed viewing direction (from behind-left, above) a
 distance where the vehicle's drawn extent (:func:`app.scene.vehicle_extent`: the farthest
 rotor disc's edge) spans :data:`FRAME_FRACTION` of the tab's narrower view direction, from
 the field of view and aspect the tab reports. A Crazyflie and a 2 kg hexa therefore come up
-the same size on screen, in a wide window and in a narrow one.
+the same size on screen, in a wide window and in a narrow one. Until the user moves the
+camera, a tab whose canvas changes shape (the page laid out, the window resized) is framed
+again for its new aspect.
 
 Following keeps the camera's offset from the vehicle: the offset is the framing one until
 the user orbits or zooms, then the user's. A tab reports its camera back after every change,
-also after one the server made; reports made before it had applied a framing still carry
-the camera it had before, and while it moves there it may report the way in between. So
-after a framing no report is taken as the user's until one shows the framing's offset (or
-:data:`ECHO_TIMEOUT_S` has passed). Without this, a tab whose report crossed the framing went
-back to the old offset: after a hexa, the Crazyflie came up as a dot (a browser rendering in
-software on a loaded machine lags by seconds, so the timeout is long).
+also after one the server made, and a report made before the tab had applied a framing
+still carries an offset the camera had before. So a report is the user's only if its offset
+is neither the current one nor one of the last :data:`OLD_OFFSETS` this tab had (framings,
+earlier user offsets, the tab's starting camera). Without this, a tab whose report crossed
+the framing went back to the old offset: after a hexa, the Crazyflie came up as a dot. No
+timeout is involved: a browser rendering in software on a loaded machine lags by seconds.
 """
 
 from __future__ import annotations
@@ -21,7 +23,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-import time
 
 import numpy as np
 
@@ -33,10 +34,12 @@ FRAME_FRACTION = 0.35
 VIEW_DIRECTION = np.array([-3.2, -4.2, 2.4]) / np.linalg.norm([-3.2, -4.2, 2.4])
 #: viser's default vertical field of view [rad] (a tab that has not reported one)
 DEFAULT_FOV = math.radians(75.0)
-#: after a framing, reports count as the user's again after this long even if none showed it [s]
-ECHO_TIMEOUT_S = 15.0
-#: a reported offset within this fraction of the framing's is the framing come back
-ECHO_TOLERANCE = 0.01
+#: reported offsets within this fraction of a known one are that one (a browser keeps float32)
+SAME_OFFSET = 0.01
+#: how many of a tab's earlier offsets are recognised in its late reports
+OLD_OFFSETS = 8
+#: a framed tab whose canvas aspect changes by more than this fraction is framed again
+ASPECT_CHANGE = 0.02
 #: near clipping plane: this fraction of the vehicle's extent
 NEAR_FRACTION = 0.02
 
@@ -77,48 +80,96 @@ def project(point, position, look_at, fov: float, width: float, height: float, u
     return f * pc[0] / pc[2] + 0.5 * width, f * pc[1] / pc[2] + 0.5 * height, float(pc[2])
 
 
+def _view(camera) -> tuple[float, float]:
+    """``(vertical fov [rad], aspect)`` a tab reports (viser's defaults before it has)."""
+    fov = float(getattr(camera, "fov", DEFAULT_FOV) or DEFAULT_FOV)
+    width, height = getattr(camera, "image_width", 0) or 0, getattr(camera, "image_height", 0) or 0
+    return fov, (width / height if width and height else 1.0)
+
+
+def _same(a, b) -> bool:
+    """Two offsets equal up to :data:`SAME_OFFSET` of the second's length."""
+    b = np.asarray(b, dtype=float)
+    return bool(np.linalg.norm(np.asarray(a, dtype=float) - b) <= SAME_OFFSET * max(float(np.linalg.norm(b)), 1e-9))
+
+
 class TabCamera:
     """One tab's camera: :meth:`frame` it on the vehicle, :meth:`follow` the vehicle.
 
-    ``client`` is the tab's viser ``ClientHandle``; ``clock`` gives seconds (monotonic).
-    Register :meth:`on_report` with ``client.camera.on_update``.
+    ``client`` is the tab's viser ``ClientHandle``. :meth:`listen` registers :meth:`on_report`
+    for the tab's camera reports.
     """
 
-    def __init__(self, client, clock=time.monotonic):
+    def __init__(self, client):
         self.client = client
-        self._clock = clock
         self._lock = threading.Lock()
         self.offset: np.ndarray | None = None  # camera position minus look-at
-        self._expect = None  # (the framing's offset, until): reports before it came back are old
+        self._old: list = []  # offsets this tab had before the current one, newest last
         self._sent = None  # (target, offset) last sent by follow()
+        self._framing = None  # (extent, fov, aspect) of the framing the camera still has; None once the user moved it
 
     def frame(self, target, extent: float) -> None:
         """Frame the vehicle (``extent`` [m]) at ``target`` with this tab's field of view and aspect."""
         cam = self.client.camera
-        fov = float(getattr(cam, "fov", DEFAULT_FOV) or DEFAULT_FOV)
-        width, height = getattr(cam, "image_width", 0) or 0, getattr(cam, "image_height", 0) or 0
-        aspect = width / height if width and height else 1.0
+        fov, aspect = _view(cam)
         pos, look = framing_pose(target, extent, fov, aspect)
+        shown = np.asarray(cam.position, dtype=float) - np.asarray(cam.look_at, dtype=float)  # last reported or set
         with self._lock:
+            for old in (shown, self.offset):
+                self._retire(old)
             self.offset = pos - look
-            self._expect = (self.offset.copy(), self._clock() + ECHO_TIMEOUT_S)
+            self._framing = (float(extent), fov, aspect)
             self._sent = (np.asarray(look, dtype=float), self.offset.copy())
         with self.client.atomic():
             cam.near = max(1e-3, NEAR_FRACTION * extent)
             cam.look_at = look
             cam.position = pos
 
+    def listen(self) -> None:
+        """Take the tab's camera reports as they arrive (viser's loop, in order).
+
+        The report message itself is read, not ``client.camera``: the render thread's
+        :meth:`follow` writes into that handle's state, and a look-at written there between
+        viser storing a report and this reading it gave an offset nobody chose.
+        """
+        from viser import _messages
+
+        conn = getattr(self.client, "_websock_connection", None)
+        if conn is not None and hasattr(conn, "register_handler"):
+            conn.register_handler(_messages.ViewerCameraMessage, lambda _client_id, message: self.on_report(message))
+            return
+
+        async def reported(camera) -> None:  # another viser: the handle (the race above remains)
+            self.on_report(camera)
+
+        self.client.camera.on_update(reported)
+
     def on_report(self, camera) -> None:
-        """The tab reported its camera: after the framing came back, a user's orbit or zoom sets the offset."""
+        """The tab reported its camera (``position``, ``look_at``): after the framing came back, a
+        user's orbit or zoom sets the offset."""
         offset = np.asarray(camera.position, dtype=float) - np.asarray(camera.look_at, dtype=float)
         with self._lock:
-            if self._expect is not None:
-                want, until = self._expect
-                back = np.linalg.norm(offset - want) <= ECHO_TOLERANCE * max(float(np.linalg.norm(want)), 1e-9)
-                if not back and self._clock() < until:
-                    return  # sent before the tab had applied the framing, or on its way there
-                self._expect = None
-            self.offset = offset
+            if self._framing is not None and getattr(camera, "image_height", 0):  # still framed: a new canvas shape?
+                extent, fov0, aspect0 = self._framing
+                fov, aspect = _view(camera)
+                if abs(aspect - aspect0) > ASPECT_CHANGE * aspect0 or abs(fov - fov0) > ASPECT_CHANGE * fov0:
+                    self._retire(self.offset)
+                    self.offset = VIEW_DIRECTION * framing_distance(extent, fov, aspect)
+                    self._framing = (extent, fov, aspect)  # follow() sends it
+            if self.offset is not None and _same(offset, self.offset):
+                return  # the current offset: following, or a framing come back
+            if any(_same(offset, old) for old in self._old):
+                return  # a report from before the tab had applied a change of ours
+            self._retire(self.offset)
+            self.offset = offset  # the user orbited or zoomed
+            self._framing = None
+
+    def _retire(self, offset) -> None:
+        """Remember ``offset`` as one this tab had (late reports of it are not the user's)."""
+        if offset is None or (self.offset is not None and offset is not self.offset and _same(offset, self.offset)):
+            return
+        kept = [o for o in self._old if not _same(o, offset)]
+        self._old = kept[len(kept) - OLD_OFFSETS + 1 :] + [np.array(offset, dtype=float)]
 
     def follow(self, target, tolerance: float) -> bool:
         """Keep the offset from the vehicle at ``target``; True if something was sent.

@@ -290,6 +290,7 @@ class TabCharts:
         self.n_rotors = int(n_rotors)
         self.axis_size: dict = {}
         self.cleared = True  # showing placeholders
+        self._shown = None  # what the charts show: (history stamp, window), see show()
         with container:
             self.window = gui.add_dropdown("window (s)", options=WINDOWS, initial_value=window)
             self.position = self._add("position", *position_spec(self.estimating))
@@ -334,6 +335,7 @@ class TabCharts:
         if n_rotors != self.n_rotors:
             self.n_rotors = int(n_rotors)
             self._reconfigure(self.thrust, *thrust_spec(self.n_rotors))
+            self._shown = None
 
     def set_estimating(self, on: bool) -> None:
         """Estimate series in the position and attitude charts, and live error charts, or not."""
@@ -341,6 +343,7 @@ class TabCharts:
         if on == self.estimating:
             return
         self.estimating = on
+        self._shown = None
         self._reconfigure(self.position, *position_spec(on))
         self._reconfigure(self.attitude, *attitude_spec(on))
         self._show_error_mode()
@@ -361,8 +364,16 @@ class TabCharts:
                 chart.data = placeholder(4)
 
     # ------------------------------------------------------------ data
-    def show(self, data: dict) -> None:
-        """Send ``data`` (chart name -> arrays) to the charts, widening value axes that need it."""
+    def show(self, data: dict, stamp=None) -> None:
+        """Send ``data`` (chart name -> arrays) to the charts, widening value axes that need it.
+
+        ``stamp`` identifies the history ``data`` was made from: the same stamp (and window) as
+        the last time sends nothing (a paused flight would re-send the same arrays 20 times a
+        second, and a browser that lags behind would never catch up).
+        """
+        key = (stamp, self.window.value)
+        if stamp is not None and key == self._shown:
+            return
         charts = self.charts
         for name, arrays in data.items():
             chart = charts.get(name)
@@ -377,6 +388,7 @@ class TabCharts:
                 chart.axes = _axes(size)
             chart.data = arrays
         self.cleared = False
+        self._shown = key
 
     def clear(self) -> None:
         """Every chart emptied (a new run: nothing of the old one stays)."""
@@ -386,6 +398,7 @@ class TabCharts:
             for chart in self.charts.values():
                 chart.data = placeholder(len(chart.series))
         self.cleared = True
+        self._shown = None
 
 
 # ------------------------------------------------------------------ every tab's charts
@@ -472,6 +485,8 @@ class LivePlots:
                 return
             self._n_updates += 1
             with_errors = self.estimating and view["estimate"] is not None and self._n_updates % ERROR_EVERY == 0
+            # the history these arrays come from: its length, last time, and what the charts hold
+            stamp = (len(view["t"]), float(view["t"][-1]), self.estimating, self.n_rotors)
             done: dict = {}
 
             def feed(tab) -> None:
@@ -483,7 +498,7 @@ class LivePlots:
                     if with_errors:
                         data.update(error_data(view, seconds))
                     done[seconds] = data
-                tab.show(done[seconds])
+                tab.show(done[seconds], stamp)
 
             self._each_tab(feed)
 

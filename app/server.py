@@ -232,12 +232,8 @@ class Dashboard:
                        trail=add_trail(client.scene), camera=TabCamera(client))  # fmt: skip
         with self._views_lock:
             self.views[client.client_id] = view
+        view.camera.listen()
         self._frame_camera(client)
-
-        async def reported(camera) -> None:  # async: viser runs these in order, on its loop
-            view.camera.on_report(camera)
-
-        client.camera.on_update(reported)
 
     def _on_disconnect(self, client) -> None:
         with self._views_lock:

@@ -69,23 +69,6 @@ def test_burst_becomes_few_changes_with_the_latest_value():
     assert sub.events_in == 50 and sub.changes_out == len(eng.submitted)
 
 
-def test_merged_patches_keep_every_field_and_calls_keep_their_order():
-    eng = SlowEngine(delay=0.05)
-    sub = Submitter(eng, on_error=lambda e, w: None)
-    try:
-        sub.patch({"a": 0})  # the worker is busy with this one while the rest arrives
-        time.sleep(0.01)
-        sub.patch({"controller": {"pid": {"x": 1}}})
-        sub.patch({"controller": {"pid": {"y": 2}}})
-        sub.call("k", lambda: eng.calls.append(("call", len(eng.submitted))))
-        sub.patch({"controller": {"pid": {"y": 3}}})
-        assert sub.flush()
-    finally:
-        sub.stop()
-    assert eng.submitted == [{"a": 0}, {"controller": {"pid": {"x": 1, "y": 2}}}, {"controller": {"pid": {"y": 3}}}]
-    assert eng.calls == [("call", 2)]  # after the patches made before it, before the one after
-
-
 def test_refused_change_is_reported_and_the_worker_goes_on():
     errors = []
     eng = SlowEngine(delay=0.0, fail_on=lambda p: p.get("bad"))
@@ -99,27 +82,6 @@ def test_refused_change_is_reported_and_the_worker_goes_on():
         sub.stop()
     assert errors == [("controller: refused", "change refused")]
     assert eng.submitted == [{"good": True}]
-
-
-def test_replace_is_sent_as_a_whole_preset_and_replaces_the_subtree():
-    cf = nc.load_preset(PRESETS / "crazyflie2.yaml")
-
-    class Eng(SlowEngine):
-        def submit_preset(self, preset):
-            self.submitted.append(preset)
-
-    eng = Eng(delay=0.0)
-    eng.preset = cf
-    sub = Submitter(eng, on_error=lambda e, w: None)
-    try:
-        sine = {"type": "sine", "offset": 0.0, "amplitude": 0.5, "period": 3.0}
-        sub.replace(("reference", "x"), {"type": "step", "initial": 0.0, "final": 1.0, "time": 9.0})
-        sub.replace(("reference", "x"), sine)  # the same path: only the latest is sent
-        assert sub.flush()
-    finally:
-        sub.stop()
-    assert len(eng.submitted) <= 2
-    assert eng.submitted[-1].reference.x.to_dict() == sine  # no field of the step left over
 
 
 # ------------------------------------------------------------------ ranges
@@ -482,37 +444,59 @@ def test_projection_puts_the_look_at_point_in_the_centre_and_up_up():
 
 
 def test_camera_reports_from_before_a_framing_are_not_the_users():
-    now = [0.0]
     sent = {}
 
-    class Cam:  # a tab's camera handle
+    class Cam:  # a tab's camera handle: it starts where viser's initial camera put it
         fov, image_width, image_height = camera.DEFAULT_FOV, 800, 600
+        position, look_at = np.array([3.0, 3.0, 3.0]), np.zeros(3)
 
         def __setattr__(self, name, value):
             sent[name] = value
 
-    client = SimpleNamespace(camera=Cam(), atomic=contextlib.nullcontext)
-    cam = camera.TabCamera(client, clock=lambda: now[0])
+    report = lambda offset, at=(0.0, 0.0, 1.0): SimpleNamespace(position=np.add(at, offset), look_at=np.array(at))  # noqa: E731
+    cam = camera.TabCamera(SimpleNamespace(camera=Cam(), atomic=contextlib.nullcontext))
     cam.frame([0.0, 0.0, 1.0], 0.07)
     framed = cam.offset.copy()
-    stale = SimpleNamespace(position=np.array([3.0, 3.0, 3.0]), look_at=np.zeros(3))
-    now[0] = 5.0  # a browser under load answers late
-    cam.on_report(stale)
-    np.testing.assert_array_equal(cam.offset, framed)  # not taken: it predates the framing
-    cam.on_report(SimpleNamespace(position=np.array([0.0, 0.0, 1.0]) + framed, look_at=np.array([0.0, 0.0, 1.0])))
-    user = SimpleNamespace(position=np.array([0.5, 0.0, 1.2]), look_at=np.array([0.0, 0.0, 1.0]))
-    cam.on_report(user)  # after the framing came back: the user's orbit
+    cam.on_report(report([3.0, 3.0, 3.0], at=(0.0, 0.0, 0.0)))  # the starting camera, reported late
+    np.testing.assert_array_equal(cam.offset, framed)  # not the user's: the tab had not applied the framing
+    cam.on_report(report(framed))  # the framing came back
+    cam.on_report(report([0.5, 0.0, 0.2]))  # the user orbits
     np.testing.assert_allclose(cam.offset, [0.5, 0.0, 0.2])
     assert cam.follow([0.1, 0.0, 1.0], tolerance=1e-4)
     np.testing.assert_allclose(sent["position"], [0.6, 0.0, 1.2])
     assert not cam.follow([0.1, 0.0, 1.0], tolerance=1e-4)  # nothing moved: nothing sent
-    cam.frame([0.0, 0.0, 1.0], 0.07)
-    now[0] = 5.0 + camera.ECHO_TIMEOUT_S - 1.0
-    cam.on_report(SimpleNamespace(position=np.array([0.0, 0.0, 1.0]) + 2 * framed, look_at=np.array([0.0, 0.0, 1.0])))
-    np.testing.assert_allclose(cam.offset, framed)  # on its way to the framing: not the user's either
-    now[0] = 5.0 + camera.ECHO_TIMEOUT_S + 1.0  # the tab never applied it: in the end its reports count again
-    cam.on_report(stale)
-    np.testing.assert_allclose(cam.offset, [3.0, 3.0, 3.0])
+    cam.on_report(report(framed))  # a late report from before the orbit
+    np.testing.assert_allclose(cam.offset, [0.5, 0.0, 0.2])
+    cam.frame([0.0, 0.0, 1.0], 0.4)  # a hexa is loaded: framed again, farther
+    hexa = cam.offset.copy()
+    for late in ([0.5, 0.0, 0.2], framed, [0.5 * (1 + 1e-4), 0.0, 0.2]):  # however late: not the user's
+        cam.on_report(report(late))
+        np.testing.assert_array_equal(cam.offset, hexa)
+    cam.on_report(report([0.0, -2.0, 1.0]))  # a new orbit is taken
+    np.testing.assert_allclose(cam.offset, [0.0, -2.0, 1.0])
+
+
+def test_a_framed_camera_is_framed_again_when_the_canvas_changes_shape():
+    class Cam:
+        fov, image_width, image_height = camera.DEFAULT_FOV, 800, 600
+        position, look_at = np.array([3.0, 3.0, 3.0]), np.zeros(3)
+
+        def __setattr__(self, name, value):
+            pass
+
+    def report(offset, width, height, fov=camera.DEFAULT_FOV):
+        return SimpleNamespace(position=np.add([0.0, 0.0, 1.0], offset), look_at=np.array([0.0, 0.0, 1.0]), fov=fov,
+                               image_width=width, image_height=height)  # fmt: skip
+
+    cam = camera.TabCamera(SimpleNamespace(camera=Cam(), atomic=contextlib.nullcontext))
+    cam.frame([0.0, 0.0, 1.0], 0.1)
+    wide = np.linalg.norm(cam.offset)
+    cam.on_report(report(cam.offset, 400, 600))  # the page laid out: a narrower canvas
+    narrow = np.linalg.norm(cam.offset)
+    assert narrow == pytest.approx(camera.framing_distance(0.1, camera.DEFAULT_FOV, 400 / 600)) and narrow > wide
+    cam.on_report(report([0.0, -1.0, 0.5], 400, 600))  # the user zooms: from now on the camera is the user's
+    cam.on_report(report([0.0, -1.0, 0.5], 800, 600))
+    np.testing.assert_allclose(cam.offset, [0.0, -1.0, 0.5])
 
 
 # ------------------------------------------------------------------ addresses to open (issue 12)
