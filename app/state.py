@@ -57,7 +57,9 @@ def deep_merge(base: dict, patch: dict) -> dict:
     out = dict(base)
     for key, value in patch.items():
         old = out.get(key)
-        if isinstance(value, KeepBelief) or isinstance(old, KeepBelief):
+        if key not in out:
+            out[key] = copy.deepcopy(value)
+        elif isinstance(value, KeepBelief) or isinstance(old, KeepBelief):
             if not (isinstance(value, KeepBelief) and isinstance(old, KeepBelief)):
                 raise Unmergeable(key)  # pinned and unpinned changes of one field pin differently
             out[key] = KeepBelief(deep_merge(old.value, value.value))

@@ -300,6 +300,7 @@ def test_pinned_vehicle_edits_coalesce_into_one_pinned_change():
 
     a = {"vehicle": KeepBelief({"mass": 0.04})}
     b = {"vehicle": KeepBelief({"inertia": {0: 2e-5}})}
+    assert deep_merge({}, a)["vehicle"].value == {"mass": 0.04}  # the first of a batch
     merged = deep_merge(a, b)
     assert isinstance(merged["vehicle"], KeepBelief)
     assert merged["vehicle"].value == {"mass": 0.04, "inertia": {0: 2e-5}}
