@@ -15,15 +15,18 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import multiprocessing
 import os
 import re
 import sys
+from pathlib import Path
 
 import numpy as np
 
-from . import actuators, dynamics, linearisation, presets
+from . import actuators, dynamics, exercises, linearisation, presets
 from .analysis import analyse
 from .errors import NRotorError, PresetError, SingularityError, escape_text
+from .explore import explore_allocation, explore_rotation, figure_2_8_letters
 from .simulation import simulate
 from .trim import single_failure_report, torque_ranges, trim
 from .userpresets import resolve_preset
@@ -127,10 +130,13 @@ def cmd_layout(args):
     except NRotorError as err:
         trim_info = {"error": str(err)}
         trim_text = f"trim: impossible: {err}"
+    letters = figure_2_8_letters(v)
     payload = {
         "M_layout": rep.matrix.tolist(),
         "rank": rep.rank,
         "condition_number": rep.condition_number if np.isfinite(rep.condition_number) else None,
+        "scaled_condition_number": rep.scaled_condition_number if np.isfinite(rep.scaled_condition_number) else None,
+        "arm_length": rep.arm_length,
         "missing_actuation": list(rep.missing),
         "trim": trim_info,
         "authority": {k: {"min": a, "max": b} for k, (a, b) in ranges.items()},
@@ -140,13 +146,17 @@ def cmd_layout(args):
             for c in failures
         ],
     }  # fmt: skip
+    if letters is not None:
+        payload["figure_2_8"] = letters
     text = [
         "M_layout (eq. 2.17), columns = rotors, positions relative to the CoG:",
         _matrix(rep.matrix, actuators.ACTUATORS, _rotor_names(v.n_rotors)),
         "",
         f"rank: {rep.rank} of 4" + ("" if rep.full_rank else " -- cannot actuate independently:"),
         *[f"  - {m}" for m in rep.missing],
-        f"condition number: {_fmt(rep.condition_number)}",
+        f"condition number: {_fmt(rep.condition_number)} (rows in N and N m, so it changes with the size); "
+        f"scaled: {_fmt(rep.scaled_condition_number)} (torques over the arm length L = {rep.arm_length:.4g} m: "
+        "the layout's shape alone)",
         trim_text,
         "",
         "torque authority at hover (each torque alone, f_total = m g, others zero) [N m]:",
@@ -158,7 +168,25 @@ def cmd_layout(args):
             [[c.rotor + 1, c.can_hover, c.margin, c.full_actuation, c.reason or ""] for c in failures],
         ),
     ]
+    if letters is not None:
+        text += ["", *_figure_2_8_text(letters)]
     _emit(args, payload, "\n".join(text))
+
+
+def _figure_2_8_text(letters: dict) -> list[str]:
+    """The positions a preset chose for Figure 2.8's open letters a-d, as lines."""
+    mouth = letters["mouth"]
+    lines = [
+        "Figure 2.8 (discussion 2.6.2 b) leaves a, b, c and d open; this preset chose "
+        f"a = {letters['a']:.4g} m, b = {letters['b']:.4g} m and (c, d) per rotor (positions about the geometric "
+        "centre):",
+        _table(["#", "x letter", "x [m]", "y letter", "y [m]"],
+               [[r["rotor"], r["x_letter"], r["x"], r["y_letter"], r["y"]] for r in letters["rotors"]]),
+    ]  # fmt: skip
+    if mouth is not None:
+        lines.append(f"rotors 3-7 on an arc of radius {mouth['radius']:.3g} m from {mouth['from_deg']:.3g} to "
+                     f"{mouth['to_deg']:.3g} deg (the smiley's mouth)")  # fmt: skip
+    return lines
 
 
 def cmd_trim(args):
@@ -342,6 +370,231 @@ def cmd_analyse(args):
     _emit(args, payload, text)
 
 
+# --------------------------------------------------------------- explorers
+_FRAME_AXES = {f: [f"{a}^({f})" for a in "xyz"] for f in ("I", "A1", "A2", "B", "B'")}
+#: matrix entries of the rotations explorer below this print as 0 (cos(pi / 2) is 6e-17 in floating point)
+ROTATION_ROUNDING = 1e-12
+
+
+def _rotation_matrix_text(title: str, M, rows: str, cols: str) -> list[str]:
+    """A frame transformation ``(rows)R(cols)``: rows are coordinates in ``rows``, columns in ``cols``."""
+    M = np.where(np.abs(M) < ROTATION_ROUNDING, 0.0, M)
+    return [title, _matrix(M, _FRAME_AXES[rows], _FRAME_AXES[cols]), ""]
+
+
+def _angle(value: float, deg: bool, name: str) -> float:
+    if not math.isfinite(value):
+        raise PresetError(f"must be a finite angle, got {value!r}", f"--{name}")
+    return math.radians(value) if deg else value
+
+
+def cmd_rotation(args):
+    r = explore_rotation(*(_angle(getattr(args, k), args.deg, k) for k in ("roll", "pitch", "yaw")))
+    payload = r.to_dict()
+    payload["angles_deg"] = {k: math.degrees(payload["angles"][k]) for k in ("roll", "pitch", "yaw")}
+    deg = payload["angles_deg"]
+    rates = ["roll_dot", "pitch_dot", "yaw_dot"]
+    text = [
+        f"roll {deg['roll']:.6g} deg, pitch {deg['pitch']:.6g} deg, yaw {deg['yaw']:.6g} deg "
+        f"({r.roll:.6g}, {r.pitch:.6g}, {r.yaw:.6g} rad), intrinsic (z, y', x'') Euler angles (sec. 2.3.1)",
+        "",
+        *_rotation_matrix_text("(A1)R(I): yaw about z^(I) (eq. 2.1), I coordinates to A1's:", r.R_yaw, "A1", "I"),
+        *_rotation_matrix_text("(A2)R(A1): pitch about y^(A1) (Figure 2.6):", r.R_pitch, "A2", "A1"),
+        *_rotation_matrix_text("(B)R(A2): roll about x^(A2) (Figure 2.6):", r.R_roll, "B", "A2"),
+        *_rotation_matrix_text("(B)R(I) = (B)R(A2) (A2)R(A1) (A1)R(I), yaw first (eq. 2.2):", r.B_R_I, "B", "I"),
+        *_rotation_matrix_text("(I)R(B) = (B)R(I)^T, body to inertial (eq. 2.3):", r.I_R_B, "I", "B"),
+        *_rotation_matrix_text("the other order, (A1)R(I) (A2)R(A1) (B)R(A2): roll first, the intrinsic "
+                               "(x, y', z'') angles of sec. 2.3.3, to another body frame B':", r.B_R_I_other, "B'", "I"),
+        *_rotation_matrix_text("difference, (B)R(I) minus (B')R(I) (2.6.3 b):", r.difference, "B", "I"),
+        f"T(psi), omega = T psi_dot (eq. 2.10, 2.11); det T = cos(pitch) = "
+        + (f"{r.det_T:.6g}:" if abs(r.det_T) >= ROTATION_ROUNDING else "0 (to rounding):"),
+        _matrix(np.where(np.abs(r.T) < ROTATION_ROUNDING, 0.0, r.T), ["omega_x", "omega_y", "omega_z"], rates),
+        "",
+    ]  # fmt: skip
+    if r.T_inv is not None:
+        text += ["T^-1(psi), psi_dot = T^-1 omega (eq. 2.13):",
+                 _matrix(np.where(np.abs(r.T_inv) < ROTATION_ROUNDING, 0.0, r.T_inv), rates,
+                         ["omega_x", "omega_y", "omega_z"]), ""]  # fmt: skip
+    else:
+        text += [f"T^-1(psi) does not exist: {r.T_inv_reason}", ""]
+    text.append("frames (Figure 2.6): each frame's axes in inertial coordinates, one column per axis:")
+    for name in ("A1", "A2", "B"):
+        text += _rotation_matrix_text(f"{name}:", r.frames[name], "I", name)[:2]
+    text += ["", *r.notes, f"(matrix entries below {ROTATION_ROUNDING:g} print as 0; --json has them as computed)"]
+    _emit(args, payload, text)
+
+
+def cmd_allocate(args):
+    p = _load(args, flyable=False)  # a layout that cannot hover is what this command explains
+    v = p.vehicle
+    r = explore_allocation(v, args.wrench)
+    payload = {"preset": p.name, **r.to_dict()}
+    hover = args.wrench is None
+    wrench = ", ".join(f"{a} {x:.4g}" for a, x in zip(actuators.ACTUATORS, r.wrench, strict=True))
+    solutions = (f"the solutions form a {r.null_dimension}-dimensional set: any one plus a combination of the "
+                 f"null space of M_layout (basis below)" if r.null_dimension else "at most one solution (no null space)")  # fmt: skip
+    text = [
+        f"{escape_text(p.name)}: thrusts f with M_layout f = w (eq. 2.17), w = [{wrench}] [N, N m]"
+        + (" (hover, eq. 4.1)" if hover else ""),
+        f"rank {r.rank} of 4, {r.n_rotors} rotors: {solutions}",
+        f"within the thrust limits: {'yes' if r.feasible else 'NO SOLUTION'}"
+        + (f" (max margin {r.margin:.4g} N, rotors at it: {', '.join(map(str, r.limiting_rotors))})"
+           if r.feasible else ""),
+    ]  # fmt: skip
+    headers = ["#", "min [N]", "max [N]", "pseudo-inverse [N]"]
+    columns = [r.lower, r.upper, r.pseudo_inverse]
+    if r.feasible:
+        headers += ["max margin [N]", "lowest [N]", "highest [N]"]
+        columns += [r.max_margin, r.thrust_range[:, 0], r.thrust_range[:, 1]]
+    else:
+        headers.append("nearest [N]")
+        columns.append(r.nearest)
+    if r.closed_form is not None:
+        headers.append("closed form [N]")
+        columns.append(r.closed_form)
+    text.append(_table(headers, [[i + 1, *(c[i] for c in columns)] for i in range(r.n_rotors)]))
+    if r.feasible:
+        text.append("lowest / highest: each rotor's range over every solution within the limits (linear programmes)")
+    if r.pseudo_inverse_violations:
+        text.append("the pseudo-inverse M^+ w (least norm) breaks the limits (sec. 4.3.1): "
+                    + "; ".join(x.text() for x in r.pseudo_inverse_violations))  # fmt: skip
+    else:
+        text.append("the pseudo-inverse M^+ w (least norm) is within the limits")
+    if not r.feasible:
+        text += [
+            f"no solution: {r.reason}",
+            "nearest attainable actuation (least squares within the limits, torques over the arm length "
+            f"{r.arm_length:.4g} m):",
+            _table(["actuator", "wanted", "attainable", "short by"],
+                   [[a, r.wrench[k], r.attainable[k], r.shortfall[k]] for k, a in enumerate(actuators.ACTUATORS)]),
+        ]  # fmt: skip
+    if r.null_dimension:
+        text += ["null space of M_layout (orthonormal columns: thrust changes that change no actuator):",
+                 _matrix(r.null_basis, _rotor_names(r.n_rotors), [f"n{k + 1}" for k in range(r.null_dimension)])]  # fmt: skip
+    if r.closed_form_inverse is not None:
+        text += [
+            "symmetric quad (rows of M_layout orthogonal, 2.6.5 c): f_i = f_total / 4 + y_i tau_x / sum y^2 "
+            "- x_i tau_y / sum x^2 + c_i tau_z / sum c^2, i.e. M_layout^-1 =",
+            _matrix(r.closed_form_inverse, _rotor_names(r.n_rotors), actuators.ACTUATORS),
+        ]
+    _emit(args, payload, text)
+
+
+# --------------------------------------------------------------- exercises
+EXIT_CHECK_FAILED = 1
+#: how long ``nrotor exercise check`` lets a student's file run [s]
+CHECK_TIMEOUT = 120.0
+EXERCISE_KINDS = ("eom", "controller")
+EXERCISE_VARIANTS = (*exercises.EOM_VARIANTS, *exercises.CONTROLLER_ARCHITECTURES)
+
+
+def _exercise_preset(args):
+    """The PRESET of an exercise command as a Preset; without one the exercises' default (the Crazyflie)."""
+    return presets.load_preset(resolve_preset(args.preset or exercises.params.DEFAULT_PRESET))
+
+
+def cmd_exercise_new(args):
+    preset = _exercise_preset(args)
+    path = Path(args.output or exercises.default_filename(args.kind, args.variant))
+    exercises.new_exercise(args.kind, path, preset, variant=args.variant, overwrite=args.force)
+    variant = args.variant or ("all-in-one" if args.kind == "eom" else "cascade")
+    name = preset.name
+    payload = {"kind": args.kind, "variant": variant, "path": str(path), "preset": name}
+    what = "equations of motion (sec. 3.1.3-3.1.4)" if args.kind == "eom" else "controller (sec. 4.3)"
+    _emit(args, payload, [
+        f"wrote {escape_text(str(path))}: the {what} template, {variant}, filled in from the preset "
+        f"{escape_text(name)!r}",
+        f"fill in its functions, then: nrotor exercise check {args.kind} {escape_text(str(path))}"
+        + (f" {escape_text(args.preset)}" if args.preset else ""),
+    ])  # fmt: skip
+
+
+def _check_child(conn, kind, source, preset, numba):
+    """Run one check and send ``{"passed", "lines", "data"}`` (or what went wrong) to ``conn``."""
+    try:
+        os.dup2(2, 1)  # the student's prints go to stderr: stdout is the report (strict JSON with --json)
+        sys.stdout = sys.stderr
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            if kind == "eom":
+                report = exercises.check_eom(source, preset)
+                data, lines = report.to_dict(), report.lines()
+                if numba:
+                    try:
+                        variant = exercises.numba_eom(source, preset)
+                        data["numba"], line = variant.to_dict(), variant.message
+                    except NRotorError as err:
+                        data["numba"], line = None, str(err)
+                    lines.append(escape_text(f"Numba: {line}"))
+            else:
+                report = exercises.check_controller(source, preset, numba=numba)
+                data, lines = report.to_dict(), report.lines()
+        conn.send({"passed": bool(report.passed), "lines": lines, "data": data})
+    except NRotorError as err:
+        conn.send({"bad_input": str(err)})
+    except BaseException as err:  # noqa: BLE001 - whatever it was, the parent says so
+        conn.send({"internal": f"{type(err).__name__}: {err}"})
+    finally:
+        conn.close()
+
+
+def run_check(kind: str, source, preset, *, numba: bool = False, timeout: float = CHECK_TIMEOUT) -> dict:
+    """The check of ``kind`` on ``source`` in a child process, stopped after ``timeout`` s.
+
+    Returns ``{"passed", "lines", "data"}`` from the check, ``{"timed_out": True}``, ``{"bad_input":
+    message}``, ``{"internal": message}`` or ``{"died": exitcode}`` (the child ended without a report).
+    A student's function that never returns stops the child, not the caller.
+    """
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    receiver, sender = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_check_child, args=(sender, kind, source, preset, numba), daemon=True)
+    proc.start()
+    sender.close()
+    try:
+        if not receiver.poll(timeout):
+            return {"timed_out": True}
+        try:
+            return receiver.recv()
+        except EOFError:
+            proc.join(5.0)
+            return {"died": proc.exitcode}
+    finally:
+        if proc.is_alive():
+            proc.kill()
+        proc.join(5.0)
+        receiver.close()
+
+
+def cmd_exercise_check(args):
+    if not math.isfinite(args.timeout) or args.timeout <= 0:
+        raise PresetError(f"must be a positive number of seconds, got {args.timeout!r}", "--timeout")
+    source = Path(args.file)
+    if not source.is_file():
+        raise exercises.ExerciseError("no such file" if not source.exists() else "is not a regular file", args.file)
+    # eom: the preset's vehicle joins the check's own only when named; controller: the vehicle flown
+    preset = _exercise_preset(args) if args.preset or args.kind == "controller" else None
+    result = run_check(args.kind, str(source), preset, numba=args.numba, timeout=args.timeout)
+    if "bad_input" in result:
+        raise PresetError(result["bad_input"])
+    if "internal" in result:
+        raise RuntimeError(result["internal"])
+    what = f"{args.kind} check of {escape_text(args.file)}"
+    payload = {"kind": args.kind, "file": args.file, "passed": bool(result.get("passed")), "timed_out": False,
+               "timeout": args.timeout, "report": result.get("data")}  # fmt: skip
+    if result.get("timed_out"):
+        payload["timed_out"] = True
+        payload["error"] = (f"did not finish within {args.timeout:g} s: a function in the file may never return "
+                            "(an endless loop?); stopped (--timeout sets the limit)")  # fmt: skip
+        lines = [f"{what}: FAILED", f"error: {payload['error']}"]
+    elif "died" in result:
+        payload["error"] = f"the check's process ended (exit code {result['died']}) before it reported"
+        lines = [f"{what}: FAILED", f"error: {payload['error']}"]
+    else:
+        lines = result["lines"]
+    _emit(args, payload, lines)
+    return EXIT_OK if payload["passed"] else EXIT_CHECK_FAILED
+
+
 # ------------------------------------------------------------------ parser
 _NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 
@@ -349,7 +602,7 @@ DESCRIPTION = "nrotor: inspect an N-rotor preset from the command line, with the
 EPILOG = (
     "PRESET is a preset file (e.g. presets/hexa_x.yaml) or the name of a shipped or saved preset "
     "(e.g. hexa_x). Every command takes --json for scripts. Exit status: 0 success, 2 bad input "
-    "(a one-line message on stderr)."
+    "(a one-line message on stderr), 1 an internal error, or for 'nrotor exercise check' a check that failed."
 )
 
 
@@ -364,13 +617,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nrotor", description=DESCRIPTION, epilog=EPILOG)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    def add(name, func, help_):
-        p = sub.add_parser(name, help=help_, description=help_)
+    def add(name, func, help_, *, preset=True, where=sub, **kwargs):
+        p = where.add_parser(name, help=help_, description=help_, **kwargs)
         p._negative_number_matcher = _NEGATIVE_NUMBER  # "-1e-3" is a value, not an option
-        p.add_argument("preset", metavar="PRESET",
-                       help="a preset file, or the name of a shipped or saved preset (with or without .yaml)")  # fmt: skip
+        if preset:
+            p.add_argument("preset", metavar="PRESET",
+                           help="a preset file, or the name of a shipped or saved preset (with or without .yaml)")  # fmt: skip
         p.add_argument("--json", action="store_true", help="machine-readable output (strict JSON)")
-        p.set_defaults(func=func)
+        p.set_defaults(func=func, command_name=name if where is sub else f"exercise {name}")
         return p
 
     add("validate", cmd_validate, "check a preset and report the first error")
@@ -389,7 +643,46 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, metavar="T", help="seconds (default: the preset's)")
     p.add_argument("--out", metavar="CSV", help="write the run: t, 12-state, references, produced thrusts")
     add("analyse", cmd_analyse, "eigenvalues, stability, margins (gain in dB, phase in deg) and inner/outer "
-                                "separation of the closed loop")  # fmt: skip
+                                "separation of the closed loop, each channel with its inner loop and the motors")  # fmt: skip
+    p = add("rotation", cmd_rotation, "the rotations of sec. 2.3 for a roll, pitch and yaw: the three matrices of "
+            "eq. 2.1-2.3, their product in two orders, T(psi) and its inverse, the frames A1 and A2, gimbal lock "
+            "(discussion 2.6.3, 2.6.4)", preset=False)  # fmt: skip
+    for name in ("roll", "pitch", "yaw"):
+        p.add_argument(f"--{name}", type=float, default=0.0, metavar="ANGLE", help=f"{name} [rad; deg with --deg]")
+    p.add_argument("--deg", action="store_true", help="the angles are in degrees")
+    p = add("allocate", cmd_allocate, "the rotor thrusts that give an actuation (discussion 2.6.5): the set of "
+            "solutions, the pseudo-inverse beside the max-margin choice (sec. 4.3.1), the nearest attainable "
+            "actuation when none is within the limits, a symmetric quad's closed form")  # fmt: skip
+    p.add_argument("--wrench", type=float, nargs=4, default=None, metavar=("F", "TX", "TY", "TZ"),
+                   help="f_total [N], tau_x, tau_y, tau_z [N m] (default: hover, m g and no torque)")  # fmt: skip
+    ex = sub.add_parser("exercise", help="the course's exercises: write a template, check a solution",
+                        description="the course's exercises (equations of motion, controller): 'new' writes a "
+                        "template to fill in, 'check' checks a filled-in file")  # fmt: skip
+    ex_sub = ex.add_subparsers(dest="action", required=True, metavar="ACTION")
+    p = add("new", cmd_exercise_new, "write the template of an exercise, filled in from a preset", preset=False,
+            where=ex_sub)  # fmt: skip
+    p.add_argument("kind", choices=EXERCISE_KINDS, help="eom: the equations of motion (sec. 3.1.3-3.1.4); "
+                   "controller: a controller (sec. 4.3)")  # fmt: skip
+    p.add_argument("preset", metavar="PRESET", nargs="?", default=None,
+                   help="the preset whose vehicle (and controller) the template takes (default: the Crazyflie)")  # fmt: skip
+    p.add_argument(
+        "-o", "--output", metavar="FILE", help="where to write it (default: my_eom.py, my_controller.py, ...)"
+    )
+    p.add_argument("--variant", choices=EXERCISE_VARIANTS, default=None,
+                   help="eom: all-in-one (default) or block-by-block; controller: cascade (default) or single")  # fmt: skip
+    p.add_argument("--force", action="store_true", help="replace the file if it exists")
+    p = add("check", cmd_exercise_check, "check a filled-in exercise file: the equations of motion against eq. "
+            "2.15, or a controller flown on a preset against its requirements. Exit status 0 when the check "
+            "passed, 1 when it did not (or did not finish in time), 2 on bad input", preset=False,
+            where=ex_sub)  # fmt: skip
+    p.add_argument("kind", choices=EXERCISE_KINDS, help="which exercise the file is")
+    p.add_argument("file", metavar="FILE", help="the student's file")
+    p.add_argument("preset", metavar="PRESET", nargs="?", default=None,
+                   help="eom: also check this preset's vehicle; controller: fly this preset (default: the Crazyflie)")  # fmt: skip
+    p.add_argument("--numba", action="store_true", help="also try to compile the file's functions with Numba")
+    p.add_argument("--timeout", type=float, default=CHECK_TIMEOUT, metavar="S",
+                   help=f"stop a check that runs longer than this [s] (default {CHECK_TIMEOUT:g}): a function that "
+                   "never returns does not hang it")  # fmt: skip
     return parser
 
 
@@ -400,12 +693,13 @@ def _say_error(command: str, message) -> None:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    name = getattr(args, "command_name", args.command)
     try:
         # non-finite numbers (a diverged flight) are reported in the output, not as numpy warnings
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            args.func(args)
+            status = args.func(args)
     except NRotorError as err:
-        _say_error(args.command, err)
+        _say_error(name, err)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130
@@ -415,9 +709,9 @@ def main(argv=None) -> int:
     except Exception as err:  # a bug: say so briefly; NROTOR_DEBUG=1 shows the traceback
         if os.environ.get("NROTOR_DEBUG"):
             raise
-        _say_error(args.command, f"internal error: {type(err).__name__}: {err} (rerun with NROTOR_DEBUG=1 for details)")
+        _say_error(name, f"internal error: {type(err).__name__}: {err} (rerun with NROTOR_DEBUG=1 for details)")
         return EXIT_INTERNAL
-    return EXIT_OK
+    return EXIT_OK if status is None else status
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
 import re
 import shutil
 import subprocess
@@ -18,10 +19,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from malformed_corpus import CORPUS, Malformed, check_message, corpus_params
 
 import nrotor_core as nc
+from malformed_corpus import CORPUS, Malformed, check_message, corpus_params
 from nrotor_core import _numba_setup, cli, userpresets
+from test_exercises_controller import filled_template  # the student's PID cascade (sec. 4.3)
+from test_exercises_templates import SOLUTION as EOM_SOLUTION  # eq. 2.15 as a student writes it
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
 CRAZYFLIE = PRESETS_DIR / "crazyflie2.yaml"
@@ -474,6 +477,7 @@ def test_layout_text_output(capsys):
 COMMANDS = {
     "validate": [],
     "layout": [],
+    "allocate": [],
     "trim": [],
     "linearize": ["--yaw", "0.2"],
     "eom": ["--state", *floats(HOVER_STATE), "--thrusts", "1", "1", "1", "1"],
@@ -741,3 +745,242 @@ def test_console_script_wrong_thrust_count_exits_2_without_traceback(tmp_path):
     assert p.returncode == 2
     assert "Traceback" not in p.stderr
     assert "thrusts" in p.stderr
+
+
+# ------------------------------------------------- layout: scaled condition, Figure 2.8
+def quad_x_preset(arm, c, name):
+    """A quad-x with rotors at +-arm / sqrt(2) on both axes (arm from the centre) and |c_i| = c."""
+    a = arm / math.sqrt(2)
+    return rotors_preset([(a, -a, -c), (-a, -a, c), (-a, a, -c), (a, a, c)], name=name)
+
+
+def test_layout_scaled_condition_number_reads_the_same_for_a_quad_scaled_10x(capsys, tmp_path):
+    """M_layout's rows mix N and N m, so its condition number changes with the size; with the torques over the
+    arm length L the rows of a quad-x are orthogonal with norms 2, sqrt(2), sqrt(2) and 2 c / L, whatever L."""
+    small = run_json(capsys, "layout", write(tmp_path, quad_x_preset(0.1, 0.01, "small"), "small.yaml"))
+    big = run_json(capsys, "layout", write(tmp_path, quad_x_preset(1.0, 0.1, "big"), "big.yaml"))
+    assert small["condition_number"] != pytest.approx(big["condition_number"], rel=0.01)
+    assert small["arm_length"] == pytest.approx(0.1) and big["arm_length"] == pytest.approx(1.0)
+    norms = [2.0, math.sqrt(2), math.sqrt(2), 2 * 0.01 / 0.1]
+    want = max(norms) / min(norms)
+    assert small["scaled_condition_number"] == pytest.approx(want, rel=1e-9)
+    assert big["scaled_condition_number"] == pytest.approx(want, rel=1e-9)
+    v = nc.load_preset(tmp_path / "big.yaml").vehicle  # the same numbers from the Python API
+    rep = nc.actuation_report(v)
+    assert rep.scaled_condition_number == pytest.approx(want, rel=1e-9) and rep.arm_length == pytest.approx(1.0)
+    np.testing.assert_allclose(rep.scaled_matrix[1:], rep.matrix[1:] / 1.0)
+    rc, out, err = run(capsys, "layout", tmp_path / "big.yaml")
+    assert rc == 0 and err == "" and "scaled:" in out and "arm length L = 1 m" in out
+
+
+def test_layout_of_a_rank_deficient_layout_has_no_scaled_condition_number(capsys, tmp_path):
+    data = run_json(capsys, "layout", write(tmp_path, rotors_preset([(0.2, 0.0, 0.01), (-0.2, 0.0, -0.01)])))
+    assert data["rank"] == 2 and data["scaled_condition_number"] is None and data["condition_number"] is None
+
+
+def test_layout_of_the_smiley_octo_shows_the_letters_of_figure_2_8(capsys):
+    path = PRESETS_DIR / "smiley_octo.yaml"
+    rotors = nc.load_preset(path).vehicle.rotors
+    data = run_json(capsys, "layout", path)
+    letters = data["figure_2_8"]
+    assert letters["a"] == rotors[0].y == rotors[1].y and letters["b"] == rotors[1].x
+    assert letters["c"] == [r.x for r in rotors[2:]] and letters["d"] == [r.y for r in rotors[2:]]
+    rc, out, err = run(capsys, "layout", path)
+    assert rc == 0 and err == "" and "Figure 2.8" in out
+    assert f"a = {rotors[0].y:.4g} m, b = {rotors[1].x:.4g} m" in out
+    rows = {int(r[0]): r for r in table_rows(out, "#")}
+    assert [rows[k][1] for k in (1, 2, 3, 8)] == ["0.2", "b", "c", "c"]
+    assert "figure_2_8" not in run_json(capsys, "layout", HEXA)
+
+
+# ------------------------------------------------------------------ rotation
+def rotation_json(capsys, *argv):
+    return run_json(capsys, "rotation", *argv)
+
+
+def test_rotation_is_eq_2_3_and_degrees_are_radians(capsys):
+    g, b, a = 0.3, -0.5, 1.2
+    data = rotation_json(capsys, "--roll", g, "--pitch", b, "--yaw", a)
+    sg, cg, sb, cb, sa, ca = math.sin(g), math.cos(g), math.sin(b), math.cos(b), math.sin(a), math.cos(a)
+    eq_2_3 = [[ca * cb, -sa * cg + ca * sb * sg, sa * sg + ca * sb * cg],
+              [sa * cb, ca * cg + sa * sb * sg, -ca * sg + sa * sb * cg],
+              [-sb, cb * sg, cb * cg]]  # fmt: skip
+    np.testing.assert_allclose(data["I_R_B"], eq_2_3, atol=1e-14)
+    product = np.array(data["R_roll"]) @ data["R_pitch"] @ data["R_yaw"]  # eq. 2.2
+    np.testing.assert_allclose(product, np.array(eq_2_3).T, atol=1e-14)
+    assert data["det_T"] == pytest.approx(cb) and data["commute"] is False
+    deg = rotation_json(capsys, *("--roll", math.degrees(g), "--pitch", math.degrees(b)), "--yaw", math.degrees(a),
+                        "--deg")  # fmt: skip
+    np.testing.assert_allclose(deg["I_R_B"], eq_2_3, atol=1e-12)
+    assert deg["angles_deg"]["yaw"] == pytest.approx(math.degrees(a))
+
+
+def test_rotation_at_pitch_90_deg_reports_gimbal_lock(capsys):
+    data = rotation_json(capsys, "--roll", "10", "--pitch", "90", "--yaw", "30", "--deg")
+    assert data["T_inv"] is None and data["gimbal_lock"]["locked"] is True
+    assert data["gimbal_lock"]["combination"] == "roll - yaw"
+    rc, out, err = run(capsys, "rotation", "--pitch", "-90", "--deg")
+    assert rc == 0 and err == ""
+    assert "T^-1(psi) does not exist" in out and "gimbal lock" in out and "roll + yaw" in out
+    assert "6.12323e-17" not in out  # cos(pi / 2) in floating point prints as 0
+
+
+def test_rotation_angles_must_be_finite_numbers(capsys):
+    err = run_bad(capsys, "rotation", "--roll", "nan")
+    assert "--roll" in err and len(err.splitlines()) == 1
+    with pytest.raises(SystemExit) as info:
+        cli.main(["rotation", "--yaw", "north"])
+    assert info.value.code == 2
+
+
+# ------------------------------------------------------------------ allocate
+def test_allocate_defaults_to_hover_and_takes_the_max_margin_trim(capsys):
+    v = nc.load_preset(PRESETS_DIR / "smiley_octo.yaml").vehicle
+    data = run_json(capsys, "allocate", "smiley_octo")  # a shipped preset by name
+    assert data["wrench"] == {"f_total": pytest.approx(v.mass * v.gravity), "tau_x": 0.0, "tau_y": 0.0, "tau_z": 0.0}
+    M = np.array(data["M_layout"])
+    for key in ("max_margin", "pseudo_inverse"):
+        np.testing.assert_allclose(M @ data[key], [v.mass * v.gravity, 0, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(data["max_margin"], nc.trim(v).thrusts, atol=1e-12)
+    assert data["null_dimension"] == 4 and np.array(data["null_basis"]).shape == (8, 4)
+    assert {x["rotor"] for x in data["pseudo_inverse_violations"]} >= {1, 2}  # sec. 4.3.1
+    rc, out, err = run(capsys, "allocate", "smiley_octo")
+    assert rc == 0 and err == "" and "breaks the limits" in out and "4-dimensional" in out
+
+
+def test_allocate_without_a_solution_says_so_and_gives_the_nearest(capsys):
+    data = run_json(capsys, "allocate", CRAZYFLIE, "--wrench", "0.3", "0", "-1e-4", "0.01")
+    assert data["feasible"] is False and data["max_margin"] is None
+    M = np.array(data["M_layout"])
+    np.testing.assert_allclose(M @ data["nearest"], data["attainable"], atol=1e-15)
+    np.testing.assert_allclose(np.array(data["attainable"]) + data["shortfall"], [0.3, 0, -1e-4, 0.01], atol=1e-15)
+    assert np.all(np.array(data["nearest"]) >= -1e-12) and np.all(np.array(data["nearest"]) <= 0.15 + 1e-12)
+    rc, out, err = run(capsys, "allocate", CRAZYFLIE, "--wrench", "0.3", "0", "0", "0.01")
+    assert rc == 0 and err == "" and "NO SOLUTION" in out and "nearest attainable" in out
+
+
+def test_allocate_a_symmetric_quad_prints_the_closed_form(capsys):
+    data = run_json(capsys, "allocate", CRAZYFLIE, "--wrench", "0.3", "1e-3", "-1e-3", "1e-4")
+    np.testing.assert_allclose(data["closed_form_inverse"], np.linalg.inv(data["M_layout"]), rtol=1e-12)
+    np.testing.assert_allclose(data["closed_form"], data["max_margin"], atol=1e-12)  # the one solution
+    rc, out, err = run(capsys, "allocate", CRAZYFLIE)
+    assert rc == 0 and err == "" and "symmetric quad" in out
+
+
+def test_allocate_needs_four_numbers(capsys):
+    with pytest.raises(SystemExit) as info:
+        cli.main(["allocate", str(CRAZYFLIE), "--wrench", "0.3", "0"])
+    assert info.value.code == 2
+    err = run_bad(capsys, "allocate", CRAZYFLIE, "--wrench", "inf", "0", "0", "0")
+    assert "--wrench" in err
+
+
+# ------------------------------------------------------------------ exercises
+#: a mistake planted into the solution: (B)R(I) of eq. 2.2 where (I)R(B) of eq. 2.3 belongs
+TRANSPOSED = "    R = R.T  # planted\n"
+
+
+def new_eom(capsys, path, *extra):
+    rc, _out, err = run(capsys, "exercise", "new", "eom", "-o", path, *extra)
+    assert rc == 0, err
+    return path.read_text()
+
+
+def filled_eom(text, planted=""):
+    start = text.index("    p_ddot = np.zeros(3)  # replace")
+    end = text.index("\n", text.index("    raise NotImplementedError", start)) + 1
+    body = EOM_SOLUTION.replace("    p_ddot = (R @", planted + "    p_ddot = (R @") if planted else EOM_SOLUTION
+    return text[:start] + body + text[end:]
+
+
+def test_exercise_new_writes_a_template_and_never_over_a_file_unless_forced(capsys, tmp_path):
+    path = tmp_path / "mine.py"
+    text = new_eom(capsys, path)
+    assert "def state_derivative(full_state, thrusts, params)" in text and "raise NotImplementedError" in text
+    err = run_bad(capsys, "exercise", "new", "eom", "-o", path)
+    assert "exists already" in err and "--force" in err and len(err.splitlines()) == 1
+    path.write_text("mine\n")
+    assert new_eom(capsys, path, "--force") == text
+    data = run_json(capsys, "exercise", "new", "controller", "hexa_x", "--variant", "single", "-o", tmp_path / "c.py")
+    assert data["variant"] == "single" and data["preset"] == nc.load_preset(HEXA).name
+    assert "RATE_HZ" in (tmp_path / "c.py").read_text()
+    assert "architecture" in run_bad(capsys, "exercise", "new", "controller", "--variant", "block-by-block")
+    assert "no such preset" in run_bad(capsys, "exercise", "new", "eom", "no_such_vehicle", "-o", tmp_path / "x.py")
+
+
+def test_exercise_new_without_a_file_name_takes_the_default(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    data = run_json(capsys, "exercise", "new", "eom", "--variant", "block-by-block")
+    assert data["path"] == "my_eom_blocks.py" and (tmp_path / "my_eom_blocks.py").is_file()
+
+
+def test_exercise_check_eom_passes_the_scripts_equations_and_names_a_planted_mistake(capsys, tmp_path):
+    path = tmp_path / "my_eom.py"
+    text = new_eom(capsys, path)
+    path.write_text(filled_eom(text))
+    rc, out, err = run(capsys, "exercise", "check", "eom", path)
+    assert rc == 0, out + err
+    assert "PASSED" in out.splitlines()[0]
+    data = run_json(capsys, "exercise", "check", "eom", path, "crazyflie2", "--numba")
+    assert data["passed"] is True and data["timed_out"] is False
+    assert any(v["name"].startswith("preset") for v in data["report"]["vehicles"])  # the preset's vehicle too
+    assert isinstance(data["report"]["numba"]["compiled"], bool)
+    path.write_text(filled_eom(text, TRANSPOSED))
+    rc, out, err = run(capsys, "exercise", "check", "eom", path, "--json")
+    assert rc == 1 and err == ""
+    data = strict_json(out)
+    assert data["passed"] is False
+    blocks = [b for f in data["report"]["functions"] for b in f["blocks"]]
+    keys = {m["key"] for b in blocks for combo in b["mistakes"] for m in combo}
+    assert "rotation.transposed" in keys
+    rc, out, err = run(capsys, "exercise", "check", "eom", path)
+    assert rc == 1 and "FAILED" in out and "transposed" in out
+
+
+def test_exercise_check_stops_a_function_that_never_returns(capsys, tmp_path):
+    path = tmp_path / "loops.py"
+    path.write_text("def state_derivative(full_state, thrusts, params):\n    while True:\n        pass\n")
+    rc, out, err = run(capsys, "exercise", "check", "eom", path, "--timeout", "2", "--json")
+    assert rc == 1
+    data = strict_json(out)
+    assert data["passed"] is False and data["timed_out"] is True and "never return" in data["error"]
+    assert multiprocessing.active_children() == []  # the child was stopped
+    rc, out, err = run(capsys, "exercise", "check", "eom", path, "--timeout", "1")
+    assert rc == 1 and err == "" and "did not finish within 1 s" in out
+
+
+def test_a_students_prints_do_not_break_the_json(capsys, tmp_path):
+    path = tmp_path / "talks.py"
+    text = new_eom(capsys, tmp_path / "my_eom.py")
+    talking = "    print('{not json')\n    return np.concatenate("
+    path.write_text(filled_eom(text).replace("    return np.concatenate(", talking))
+    data = run_json(capsys, "exercise", "check", "eom", path)
+    assert data["passed"] is True
+
+
+def test_exercise_check_controller_passes_the_reference_cascade_and_fails_a_sign_error(capsys, tmp_path):
+    good, bad = tmp_path / "my_controller.py", tmp_path / "wrong_sign.py"
+    good.write_text(filled_template())
+    bad.write_text(filled_template(sign="-"))  # positive feedback in the rate loops
+    data = run_json(capsys, "exercise", "check", "controller", good, "crazyflie2")
+    assert data["passed"] is True and set(data["report"]["steps"]) == {"x", "y", "z", "yaw"}
+    rc, out, err = run(capsys, "exercise", "check", "controller", bad)  # the Crazyflie by default
+    assert rc == 1 and err == "" and "FAILED" in out.splitlines()[0] and "crash" in out
+
+
+def test_exercise_check_bad_input_exits_2(capsys, tmp_path):
+    assert "no such file" in run_bad(capsys, "exercise", "check", "eom", tmp_path / "none.py")
+    path = tmp_path / "x.py"
+    path.write_text("X = 1\n")
+    assert "--timeout" in run_bad(capsys, "exercise", "check", "eom", path, "--timeout", "0")
+    assert "no such preset" in run_bad(capsys, "exercise", "check", "controller", path, "no_such_vehicle")
+    with pytest.raises(SystemExit) as info:
+        cli.main(["exercise", "check", "dynamics", str(path)])
+    assert info.value.code == 2
+
+
+def test_exercise_check_help_states_the_exit_status(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["exercise", "check", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "Exit status 0 when the check passed, 1 when it did not" in out and "2 on bad input" in out
