@@ -5,18 +5,35 @@ everything the kernel is handed is built here, in the caller's thread, and check
 for consistent sizes (:meth:`LoopSetup.check`; the kernels index by these sizes and never
 check them). :func:`pack` adds what a runner needs beside the kernel's arguments (a
 :class:`Packed` configuration); :mod:`nrotor_core.runner` flies it.
+
+**Shared designs.** Flights that need the same design share it (:data:`DESIGNS`, a
+:class:`DesignCache`): the controller's model (:func:`shared_controller_vehicle`, keyed by
+the true vehicle and ``controller.model``), the controller's arrays
+(:func:`shared_controller_arrays`: allocation, trim feed-forward, torque authority and the
+LQR gains, keyed by the controller's model vehicle, the controller type, its rates, limits
+and LQR weights, and ``dt``; the PID table is rebuilt for each flight, so a PID gain change
+reuses the rest) and the estimators' initial memory (keyed by the arrays it is computed
+from). Keys hold every number bit for bit, and the function that designs (a replaced one
+never meets an older design), so a shared design is the one the flight would have computed
+itself: a flight is the same whether its design was shared or not. A sweep
+over the mass designs once per mass; a live LQR weight change designs once; a sweep over
+PID gains or noise seeds designs once in all. Thread-safe: two flights that need a design
+no one has yet wait for one computation of it.
 """
 
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config.controller import controller_vehicle
+from .config.controller import ControllerConfig, controller_vehicle
 from .config.simulation import SimulationConfig
-from .control.pack import ControllerArrays, controller_arrays, initial_memory
+from .config.vehicle import Vehicle
+from .control.pack import ControllerArrays, controller_arrays, initial_memory, pid_table
 from .estimation import carry_estimator_memory, estimation_arrays, initial_estimator_memory
 from .kernels import closed_loop as kcl
 from .kernels import control as kc
@@ -24,8 +41,9 @@ from .kernels import estimation as ke
 from .kernels import plant as kp
 from .kernels.reference import reference_at
 
-__all__ = ["InconsistentPacking", "LoopSetup", "Packed", "initial_internal_state", "initial_state", "pack",
-           "reset_controller_memory", "setup_loop"]  # fmt: skip
+__all__ = ["DESIGNS", "DesignCache", "InconsistentPacking", "LoopSetup", "Packed", "initial_internal_state",
+           "initial_state", "pack", "reset_controller_memory", "setup_loop", "shared_controller_arrays",
+           "shared_controller_vehicle"]  # fmt: skip
 
 
 class InconsistentPacking(RuntimeError):
@@ -166,9 +184,150 @@ def _cols(a) -> int:
     return a.shape[1] if isinstance(a, np.ndarray) and a.ndim == 2 else -1
 
 
+# ------------------------------------------------------------------ shared designs
+class _Pending:
+    """A design being computed by one thread; the others wait for it (or for its error)."""
+
+    __slots__ = ("done", "error", "value")
+
+    def __init__(self):
+        self.done = threading.Event()
+        self.value = None
+        self.error = None
+
+
+class DesignCache:
+    """Designs shared between flights, least recently used dropped beyond ``maxsize``.
+
+    :meth:`get` returns the value stored under ``key``, computing it with ``compute()`` the
+    first time; while one thread computes, others asking for the same key wait for it. An
+    error is not stored (the next caller tries again). ``hits`` and ``misses`` count the
+    look-ups since :meth:`clear`.
+    """
+
+    def __init__(self, maxsize: int = 1024):
+        self.maxsize = maxsize
+        self._entries: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = 0
+        self.misses = 0
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def clear(self) -> None:
+        """Forget every design and zero the counters (benchmarks; a design is never stale)."""
+        with self._lock:
+            self._entries.clear()
+            self.hits = self.misses = 0
+
+    def get(self, key, compute):
+        with self._lock:
+            entry = self._entries.get(key)
+            if entry is None:
+                entry = self._entries[key] = _Pending()
+                self.misses += 1
+                mine = True
+            else:
+                self._entries.move_to_end(key)
+                self.hits += 1
+                mine = False
+        if mine:
+            try:
+                value = compute()
+            except BaseException as err:
+                with self._lock:
+                    self._entries.pop(key, None)
+                entry.error = err
+                entry.done.set()
+                raise
+            with self._lock:
+                self._entries[key] = value
+                while len(self._entries) > self.maxsize:
+                    self._entries.popitem(last=False)
+            entry.value = value
+            entry.done.set()
+            return value
+        if isinstance(entry, _Pending):
+            entry.done.wait()
+            if entry.error is not None:
+                raise entry.error
+            return entry.value
+        return entry
+
+
+#: the designs shared by every flight of this process (:func:`setup_loop`)
+DESIGNS = DesignCache()
+
+
+def _freeze(value):
+    """A hashable key holding ``value`` exactly: floats by their bits (``-0.0`` is not ``0.0``)."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, float):
+        return ("f", value.hex())
+    if isinstance(value, int):
+        return ("i", value)
+    if isinstance(value, dict):
+        return ("d", tuple(sorted((str(k), _freeze(v)) for k, v in value.items())))
+    if isinstance(value, (list, tuple)):
+        return ("l", tuple(_freeze(v) for v in value))
+    if isinstance(value, np.ndarray):
+        return ("a", value.shape, value.dtype.str, value.tobytes())
+    if isinstance(value, np.generic):
+        return _freeze(value.item())
+    raise TypeError(f"internal error: no design key for a {type(value).__name__}")
+
+
+def vehicle_key(vehicle: Vehicle) -> bytes:
+    """Every number of ``vehicle``, bit for bit (what a design computed from it depends on)."""
+    head = [vehicle.mass, vehicle.gravity, *np.ravel(vehicle.inertia), *vehicle.cog_offset, *vehicle.body_drag,
+            vehicle.motor_time_constant]  # fmt: skip
+    rotors = [getattr(r, name) for r in vehicle.rotors for name in ("x", "y", "c", "thrust_min", "thrust_max",
+                                                                    "efficiency")]  # fmt: skip
+    return np.array(head + rotors, dtype=float).tobytes()
+
+
+def shared_controller_vehicle(vehicle: Vehicle, controller: ControllerConfig) -> Vehicle:
+    """:func:`~nrotor_core.config.controller.controller_vehicle`, shared (vehicles are immutable)."""
+    make = controller_vehicle  # looked up now: a replaced function (a test's) never meets an older design
+    key = ("vehicle_c", make, vehicle_key(vehicle), _freeze(controller.model))
+    return DESIGNS.get(key, lambda: make(vehicle, controller))
+
+
+def shared_controller_arrays(controller: ControllerConfig, vehicle_c: Vehicle, dt: float) -> ControllerArrays:
+    """:func:`~nrotor_core.control.pack.controller_arrays`, the design shared between flights.
+
+    The stored design is keyed by what it depends on: the controller's model ``vehicle_c``
+    (allocation, trim, torque authority, LQR models), the controller type, loop rates and
+    output limits, the LQR weights (LQR only) and ``dt``. The PID table is the flight's own
+    (:func:`~nrotor_core.control.pack.pid_table`); every array is a fresh copy.
+    """
+    make = controller_arrays
+    lqr = _freeze(controller.lqr.to_dict()) if controller.type == "lqr" else None
+    key = ("controller", make, controller.type, _freeze(controller.inner_rate_hz), _freeze(controller.outer_rate_hz),
+           _freeze(controller.limits.to_dict()), lqr, vehicle_key(vehicle_c), float(dt).hex())  # fmt: skip
+    c = DESIGNS.get(key, lambda: make(controller, vehicle_c, dt))
+    return ControllerArrays(cs=c.cs.copy(), pid=pid_table(controller), lqr=c.lqr.copy(), Jc=c.Jc.copy(),
+                            alloc=c.alloc.copy(), n_inner=c.n_inner, n_outer=c.n_outer, h_inner=c.h_inner,
+                            h_outer=c.h_outer)  # fmt: skip
+
+
+def _shared_estimator_memory(est, x0, motor0, body, rotors) -> np.ndarray:
+    """:func:`~nrotor_core.estimation.initial_estimator_memory`, shared (its Kalman covariance is
+    iterated in Python, a few ms); a fresh copy."""
+    make = initial_estimator_memory
+    key = ("emem", make) + tuple(np.ascontiguousarray(a, dtype=float).tobytes() for a in (est, x0, motor0, body,
+                                                                                         rotors))  # fmt: skip
+    return DESIGNS.get(key, lambda: make(est, x0, motor0, body, rotors)).copy()
+
+
 def setup_loop(preset, *, vehicle=None, controller=None, reference=None, simulation=None,
                estimation=None) -> LoopSetup:  # fmt: skip
     """Validate and pack everything the kernel needs; each part may be overridden.
+
+    The controller's model, its design and the estimators' initial memory are shared with
+    earlier flights that needed the same (:data:`DESIGNS`, module notes).
 
     Raises
     ------
@@ -181,8 +340,8 @@ def setup_loop(preset, *, vehicle=None, controller=None, reference=None, simulat
     reference = reference or preset.reference
     sim = simulation or preset.simulation
     estimation = estimation or preset.estimation
-    vehicle_c = controller_vehicle(vehicle, controller)
-    ctrl = controller_arrays(controller, vehicle_c, sim.dt)
+    vehicle_c = shared_controller_vehicle(vehicle, controller)
+    ctrl = shared_controller_arrays(controller, vehicle_c, sim.dt)
     plant = vehicle.plant_arrays()
     x0 = initial_internal_state(sim)
     mem0 = initial_memory(ctrl, x0[10:13])
@@ -204,7 +363,7 @@ def setup_loop(preset, *, vehicle=None, controller=None, reference=None, simulat
     if sim.start == "ground":
         motor0[:] = 0.0
     est = estimation_arrays(estimation, sim.dt, vehicle_c.gravity)
-    emem0 = initial_estimator_memory(est, x0, motor0, plant[0], plant[3])
+    emem0 = _shared_estimator_memory(est, x0, motor0, plant[0], plant[3])
     # the attitude reference until the first outer update: level (PID), none (LQR)
     tilt0 = 0.0 if ctrl.cs[kc.C_TYPE] == kc.TYPE_PID else math.nan
     att0 = np.array([tilt0, tilt0, r0[3]])
