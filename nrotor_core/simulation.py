@@ -5,20 +5,23 @@ plant, ground) runs in one Numba kernel (:mod:`nrotor_core.kernels.closed_loop`)
 the configurations are packed once (:mod:`nrotor_core.packing`, every scenario
 event's too, before the flight), flown by the loop runner the real-time engine
 uses as well (:mod:`nrotor_core.runner`), and the rows unpacked here.
+:func:`simulate_batch` flies many presets with :func:`simulate` in threads, one per core.
 """
 
 from __future__ import annotations
 
+import functools
+import os
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from .config.simulation import LIMITS, SimulationConfig, simulation_from_dict  # noqa: F401 - re-exported
 from .dynamics import STATE_NAMES
-from .errors import PresetError
 from .estimation import rms_errors
-from .kernels import closed_loop as kcl
-from .kernels import plant as kp
 from .metrics import step_metrics
 from .packing import (  # noqa: F401 - re-exported (the packing boundary used to live here)
     InconsistentPacking, LoopSetup, Packed, ground_array, initial_internal_state, initial_state, pack,
@@ -160,62 +163,68 @@ def _result(records: Records, crash, name, events=()) -> SimulationResult:
                             body_rates=c["body_rates"], attitude_references=c["attitude_reference"])  # fmt: skip
 
 
-def simulate_batch(presets, duration: float | None = None) -> list[SimulationResult]:
-    """:func:`simulate` for many presets at once, in parallel over the cores (Numba ``prange``).
+def batch_workers() -> int:
+    """Threads :func:`simulate_batch` and local sweeps fly on by default: the cores this
+    process may run on (``os.sched_getaffinity``, else ``os.cpu_count()``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
 
-    All presets must have the same number of rotors, plant step and
-    ``record_every``; the longest duration (or ``duration``) is run for all. A preset
-    with scenario events, and one whose flight diverges, is flown by :func:`simulate`
-    (so each result is :func:`simulate`'s).
+
+@contextmanager
+def one_blas_thread():
+    """BLAS (OpenBLAS, MKL) with one thread in the whole process while the block runs.
+
+    Flights set up in several threads at once each design with one BLAS thread
+    (:func:`nrotor_core.control.lqr.design_gains`), but that limit is process-wide: two
+    overlapping limits would restore each other's setting in the wrong order. Inside this
+    block every nested limit finds one thread already and leaves it so; on exit the setting
+    the process had is back. (The designs are at most 4 x 4: BLAS threads cost more to wake
+    than they save, and would spin on the cores the kernels fly on.)
+    """
+    with _blas_controller().limit(limits=1, user_api="blas"):
+        yield
+
+
+@functools.cache
+def _blas_controller() -> ThreadpoolController:
+    return ThreadpoolController()  # scans the loaded libraries once (a few ms)
+
+
+def simulate_batch(presets, duration: float | None = None, *, workers: int | None = None) -> list[SimulationResult]:
+    """:func:`simulate` for many presets at once, spread over the cores.
+
+    Each preset is flown by :func:`simulate` itself, so each result is exactly
+    :func:`simulate`'s (scenario events, crashes, divergences and all), for its own duration
+    (or ``duration``); presets may differ in anything, rotor count and ``dt`` included.
+
+    The flights run in ``workers`` threads (default :func:`batch_workers`, the cores): a
+    flight's set-up (validation, trim, LQR design, packing) is Python holding the GIL, its
+    kernel is Numba releasing it, so while one thread sets a flight up the others fly
+    theirs. Flights that need the same design share it
+    (:data:`nrotor_core.packing.DESIGNS`). BLAS runs with one thread meanwhile
+    (:func:`one_blas_thread`).
+
+    Returns
+    -------
+    list of SimulationResult
+        In the order of ``presets``.
+
+    Raises
+    ------
+    PresetError
+        The first preset (in order) that :func:`simulate` refuses; the flights already
+        started finish first.
     """
     presets = list(presets)
     if not presets:
         return []
-    sims = [p.simulation if duration is None else replace(p.simulation, duration=duration) for p in presets]
-    setups = [setup_loop(p, simulation=s) for p, s in zip(presets, sims)]
-    n = setups[0].motor0.size
-    dt, every = sims[0].dt, sims[0].record_every
-    for p, s, su in zip(presets, sims, setups):
-        if su.motor0.size != n or s.dt != dt or s.record_every != every:
-            raise PresetError(f"{p.name}: a batch needs equal rotor count, dt and record_every")
-    n_steps = int(round(max(s.duration for s in sims) / dt))
-    B = len(presets)
-    n_rec = n_steps // every + 2
-    stack = lambda arrs: np.ascontiguousarray(np.stack(arrs))  # noqa: E731
-    W = max(su.ref[1].shape[0] for su in setups)
-    # pad every waypoint table to W rows; NaN times are ignored by the kernel
-    wps = [np.vstack([su.ref[1], np.full((W - su.ref[1].shape[0], 5), np.nan)]) for su in setups]
-    # np.full writes every page here: first-touch page faults taken by two threads at once in the
-    # kernel contend in the OS and made the batch kernel slower than one flight after the other
-    rec = [np.full((B,) + a.shape, 0.0) for a in allocate_records(n_rec, n)]
-    status = np.zeros((B, 3))
-    rows = np.zeros(B, dtype=np.int64)
-    kcl.closed_loop_batch(
-        stack([su.x0 for su in setups]), stack([su.motor0 for su in setups]),
-        stack([su.cmd0 for su in setups]), stack([su.initial()[3] for su in setups]),
-        stack([su.emem0 for su in setups]), n_steps + 1, dt,
-        *(stack([su.plant[i] for su in setups]) for i in range(4)),
-        stack([su.ctrl.cs for su in setups]), stack([su.ctrl.pid for su in setups]),
-        stack([su.ctrl.lqr for su in setups]), stack([su.ctrl.Jc for su in setups]),
-        stack([su.ctrl.alloc for su in setups]),
-        np.array([su.ctrl.n_inner for su in setups]), np.array([su.ctrl.n_outer for su in setups]),
-        np.array([su.ctrl.h_inner for su in setups]), np.array([su.ctrl.h_outer for su in setups]),
-        stack([su.ref[0] for su in setups]), stack(wps), stack([su.ground for su in setups]),
-        stack([su.est for su in setups]), every, *rec, status, rows,
-    )  # fmt: skip
-    out = []
-    for b, (p, s, su) in enumerate(zip(presets, sims, setups)):
-        own = int(round(s.duration / dt))
-        if status[b, 0] == kcl.CRASH_NONFINITE or any(e.t <= s.duration for e in p.scenario):
-            out.append(simulate(p, s.duration))
-            continue
-        # the batch flies the longest duration: a crash after this flight's own end is not its crash
-        crashed = status[b, 0] != kcl.CRASH_NONE and status[b, 1] <= (own + 1) * dt * (1 + 1e-12)
-        r = int(rows[b]) if crashed else int(min(rows[b], own // every + 1))
-        records = Records(0, n)
-        records.arrays = tuple(a[b] for a in rec)
-        records.saturated = (records.arrays[3] < su.plant[3][:, kp.R_FMIN] - 1e-12) | (
-            records.arrays[3] > su.plant[3][:, kp.R_FMAX] + 1e-12)  # fmt: skip
-        records.rows = r
-        out.append(_result(records, crash_from_status(status[b], s) if crashed else None, p.name))
-    return out
+    if duration is not None:
+        duration = check_number(duration, "duration", LIMITS["duration"])
+    n = min(len(presets), workers or batch_workers())
+    if n == 1:
+        with one_blas_thread():
+            return [simulate(p, duration) for p in presets]
+    with one_blas_thread(), ThreadPoolExecutor(n, thread_name_prefix="nrotor-batch") as pool:
+        return list(pool.map(lambda p: simulate(p, duration), presets))
