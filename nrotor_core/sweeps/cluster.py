@@ -1,0 +1,128 @@
+"""Flying a sweep's chunks on a Dask distributed cluster (``client=`` of :func:`~nrotor_core.sweeps.sweep`).
+
+``client`` is a ``dask.distributed.Client``, a scheduler address (``"tcp://host:8786"``)
+or ``"local:N"``: a ``LocalCluster`` of N worker processes with one thread each, started
+for the sweep and closed after it. Dask is optional (``pip install 'nrotor-lab[sweep]'``);
+it is imported only here, when a cluster is asked for.
+
+Each chunk is a task (:func:`nrotor_core.sweeps.chunks.run_chunk`) carrying the plan
+(without the sample's points) and its own flights' values; at most a few chunks per worker
+thread are submitted at a time, the next as each finishes. A worker process imports
+nrotor_core and loads the Numba kernels (from its cache, or compiling them) on its first
+chunk and keeps them for the next ones. When a worker dies mid-chunk the scheduler runs
+that chunk again on another worker (after ``distributed.scheduler.allowed-failures``
+losses of the same chunk it gives up: a :class:`~nrotor_core.sweeps.plan.SweepError`);
+the flights are deterministic, so the rows are the same as a local run's.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import re
+import uuid
+from dataclasses import replace
+
+from .chunks import run_chunk
+from .plan import SweepError, SweepPlan
+
+__all__ = ["connect", "run_on_cluster"]
+
+POLL_S = 0.1
+_LOCAL = re.compile(r"local:(\d+)")
+
+
+def _distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise SweepError("a Dask cluster needs dask.distributed: python3 -m pip install 'dask[distributed]' "
+                         "(or pip install 'nrotor-lab[sweep]')") from None  # fmt: skip
+    return distributed
+
+
+@contextlib.contextmanager
+def connect(spec):
+    """A ``Client`` for ``spec`` (a client, ``"local:N"`` or a scheduler address); one this
+    function made (and its LocalCluster) is closed on exit."""
+    if not isinstance(spec, str):
+        yield spec
+        return
+    d = _distributed()
+    local = _LOCAL.fullmatch(spec)
+    if local:
+        n = int(local.group(1))
+        if not 1 <= n <= 1024:
+            raise SweepError(f"local:N needs 1 to 1024 workers, got {n}")
+        with d.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                            silence_logs=logging.ERROR) as cluster, d.Client(cluster) as client:  # fmt: skip
+            yield client
+        return
+    try:
+        client = d.Client(spec, timeout=10)
+    except (OSError, TimeoutError, ValueError) as err:
+        raise SweepError(f"cannot reach the Dask scheduler at {spec!r}: {err}") from None
+    with client:
+        yield client
+
+
+def run_on_cluster(plan: SweepPlan, spec, chunk, progress, cancelled):
+    """``(results, complete, interrupted, info)`` of the plan's flights on a Dask cluster."""
+    d = _distributed()
+    with connect(spec) as client:
+        threads = max(1, sum(client.nthreads().values()))
+        n = plan.n_flights
+        size = chunk or max(1, min(250, math.ceil(n / (threads * 8))))
+        light = replace(plan, sampled=()) if plan.sampled is not None else plan  # each chunk carries its points
+        starts = iter(range(0, n, size))
+        token = uuid.uuid4().hex[:12]
+        pending, results = set(), []
+        done = 0
+        stopped = interrupted = False
+
+        def submit_next() -> None:
+            s = next(starts, None)
+            if s is not None:
+                points = plan.points(s, min(s + size, n))
+                pending.add(client.submit(run_chunk, light, s, points, key=f"nrotor-sweep-{token}-{s}", pure=False))
+
+        def collect(futures) -> int:
+            count = 0
+            for f in futures:
+                pending.discard(f)
+                try:
+                    r = f.result()
+                except d.KilledWorker as err:
+                    raise SweepError(f"the cluster lost a worker each time it flew the chunk of flights "
+                                     f"{f.key.rsplit('-', 1)[-1]}... ({err}); the flights done so far are lost "
+                                     "with this error") from None  # fmt: skip
+                results.append(r)
+                count += len(r.rows)
+            return count
+
+        try:
+            for _ in range(max(4, 3 * threads)):
+                submit_next()
+            while pending:
+                try:
+                    finished = d.wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED").done
+                except (TimeoutError, d.TimeoutError):
+                    finished = set()
+                done += collect(finished)
+                if cancelled():
+                    stopped = True
+                    client.cancel(list(pending))
+                    pending.clear()
+                for _ in finished:
+                    if not stopped:
+                        submit_next()
+                if finished and progress is not None:
+                    progress(done, n)
+        except KeyboardInterrupt:
+            interrupted = stopped = True
+            client.cancel(list(pending))
+        info = {"runner": "dask", "workers": len(client.nthreads()), "threads": threads,
+                "scheduler": client.scheduler.address}  # fmt: skip
+    complete = not stopped and sum(len(r.rows) for r in results) == n
+    return results, complete, interrupted, info
