@@ -793,6 +793,18 @@ def test_layout_of_the_smiley_octo_shows_the_letters_of_figure_2_8(capsys):
     assert "figure_2_8" not in run_json(capsys, "layout", HEXA)
 
 
+# ---------------------------------------------------------- simulate: yaw wrap
+def test_simulate_says_a_full_turn_yaw_step_wrapped(capsys, tmp_path):
+    """A yaw reference of 0 -> 2 pi is the same heading: no turn to measure, and the text says why."""
+    data = nc.load_preset(CRAZYFLIE).to_dict()
+    data["reference"] = {"z": 1.0, "yaw": {"type": "step", "initial": 0.0, "final": 2 * math.pi, "time": 0.5}}
+    path = write(tmp_path, json.dumps(data), "full_turn.yaml")
+    m = run_json(capsys, "simulate", path, "--duration", "2")["metrics"]["yaw"]
+    assert m["wrapped"] is True and m["rise_time"] is None and m["reference_step_size"] == pytest.approx(2 * math.pi)
+    rc, out, err = run(capsys, "simulate", path, "--duration", "2")
+    assert rc == 0 and err == "" and "yaw: the reference jumped by +6.28 rad, the same heading" in out
+
+
 # ------------------------------------------------------------------ rotation
 def rotation_json(capsys, *argv):
     return run_json(capsys, "rotation", *argv)
