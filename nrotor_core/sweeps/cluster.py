@@ -60,7 +60,7 @@ def connect(spec):
             yield client
         return
     try:
-        client = d.Client(spec, timeout=10)
+        client = d.Client(spec)  # waits distributed.comm.timeouts.connect (Dask's configuration) at most
     except (OSError, TimeoutError, ValueError) as err:
         raise SweepError(f"cannot reach the Dask scheduler at {spec!r}: {err}") from None
     with client:
