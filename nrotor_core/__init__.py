@@ -16,8 +16,9 @@ The modules, bottom to top: ``errors`` and ``validation``; the section schemas i
 front door ``presets``; the physics (``rotation``, ``actuators``, ``trim``, ``dynamics``,
 ``linearisation``) and packing for the kernels (``control/``, ``estimation``, ``packing``);
 the one loop runner ``runner``; then ``simulation``, the real-time ``engine/`` package,
-``analysis``, and on top of them ``responses``, ``prediction`` and ``tuning`` (the tuning
-loop of issue 13) and ``exercises/`` (the course's exercises). No module imports one above it.
+``analysis`` and ``explore/`` (the rotations and allocation explorers of sec. 2.6), and on
+top of them ``responses``, ``prediction`` and ``tuning`` (the tuning loop of issue 13) and
+``exercises/`` (the course's exercises). No module imports one above it.
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ _EXPORTS = {
     "simulation": ("SimulationResult", "simulate", "simulate_batch"),
     "analysis": ("Analysis", "analyse"),
     "engine": ("Engine",),
+    "explore": ("explore_allocation", "explore_rotation"),
+    "prediction": ("predict_step", "standard_step"),
+    "tuning": ("suggest_gains",),
     "config.vehicle": ("Rotor", "Vehicle"),
 }  # fmt: skip
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
