@@ -17,9 +17,7 @@ import nrotor_core as nc
 from nrotor_core.changes import apply_change, rotor_efficiency_change
 from nrotor_core.config.controller import controller_vehicle
 from nrotor_core.prediction import STEP_AT, standard_step
-from nrotor_core.sweeps import (
-    FAIL_ROTOR, METRICS, SweepError, Uniform, chunks, flight_metrics, plan_sweep, sweep,
-)  # fmt: skip
+from nrotor_core.sweeps import FAIL_ROTOR, METRICS, SweepError, Uniform, chunks, flight_metrics, plan_sweep, sweep
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets"
 #: short flights: the step at 0.1 s, held 1.4 s
@@ -74,7 +72,8 @@ def test_each_row_is_the_single_flight_of_its_values(cf):
                 assert row["stable"] == (run.crash is None)
                 assert row["peak_thrust_share"] == pytest.approx(float((run.commands / 0.15).max()), rel=1e-12)
                 assert row["worst_hover_error"] == pytest.approx(
-                    float(np.linalg.norm(run.states[:, :3] - run.references[:, :3], axis=1).max()), rel=1e-12)
+                    float(np.linalg.norm(run.states[:, :3] - run.references[:, :3], axis=1).max()), rel=1e-12
+                )
                 if fail is None:
                     assert row["stable"] and row["trim_margin"] == pytest.approx(nc.trim(flown.vehicle).margin)
                     assert row["overshoot_percent"] == pytest.approx(run.metrics()["x"]["overshoot_percent"])
@@ -193,8 +192,12 @@ def test_bad_input_is_refused_before_any_flight_naming_the_field(cf, no_flight, 
 
 
 def test_a_grid_over_the_limit_flies_when_confirmed(cf):
-    vary = {"estimation.seed": range(60), "vehicle.mass": np.linspace(0.02, 0.04, 60),
-            "controller.pid.position.x.kp": np.linspace(1, 10, 60), "controller.pid.position.y.kp": [1.0, 2.0] * 30}
+    vary = {
+        "estimation.seed": range(60),
+        "vehicle.mass": np.linspace(0.02, 0.04, 60),
+        "controller.pid.position.x.kp": np.linspace(1, 10, 60),
+        "controller.pid.position.y.kp": [1.0, 2.0] * 30,
+    }
     plan = plan_sweep(cf, vary, max_flights=None)
     assert plan.n_flights == 12_960_000
     assert plan.point(12_960_000 - 1) == (59, 0.04, 10.0, 2.0)  # decoded from the index, never listed

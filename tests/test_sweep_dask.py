@@ -35,9 +35,9 @@ def cf() -> nc.Preset:
 
 @pytest.fixture(scope="module")
 def client():
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        with Client(cluster) as c:
-            yield c
+    with (LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+          Client(cluster) as c):  # fmt: skip
+        yield c
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +102,7 @@ def test_the_cli_flies_on_a_local_cluster(tmp_path):
 def test_an_unreachable_scheduler_is_one_clear_error(cf, monkeypatch):
     flown = []
     monkeypatch.setattr(nc.sweeps.chunks, "simulate", lambda *a, **k: flown.append(a))
-    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
-        with pytest.raises(SweepError, match="cannot reach the Dask scheduler at 'tcp://127.0.0.1:9'"):
-            sweep(cf, {"vehicle.mass": [0.03]}, client="tcp://127.0.0.1:9")
+    with (dask.config.set({"distributed.comm.timeouts.connect": "1s"}),
+          pytest.raises(SweepError, match=r"cannot reach the Dask scheduler at 'tcp://127\.0\.0\.1:9'")):  # fmt: skip
+        sweep(cf, {"vehicle.mass": [0.03]}, client="tcp://127.0.0.1:9")
     assert flown == []

@@ -24,16 +24,16 @@ from __future__ import annotations
 from .chunks import ChunkResult, fly_point, run_chunk
 from .metrics import METRICS, TEXT_COLUMNS, flight_metrics
 from .plan import (
-           FAIL_ROTOR,
-           MAX_FLIGHTS,
-           TESTS,
-           SweepError,
-           SweepPlan,
-           Uniform,
-           apply_test,
-           field_change,
-           parse_path,
-           plan_sweep,
+    FAIL_ROTOR,
+    MAX_FLIGHTS,
+    TESTS,
+    SweepError,
+    SweepPlan,
+    Uniform,
+    apply_test,
+    field_change,
+    parse_path,
+    plan_sweep,
 )
 from .run import SweepInterrupted, sweep
 from .table import SweepTable
