@@ -23,6 +23,7 @@ no one has yet wait for one computation of it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 from collections import OrderedDict
@@ -276,16 +277,17 @@ def _freeze(value):
         return ("a", value.shape, value.dtype.str, value.tobytes())
     if isinstance(value, np.generic):
         return _freeze(value.item())
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):  # a Vehicle, a Rotor: its public fields
+        fields = (f.name for f in dataclasses.fields(value) if not f.name.startswith("_"))
+        return ("c", type(value).__name__, tuple(_freeze(getattr(value, name)) for name in fields))
     raise TypeError(f"internal error: no design key for a {type(value).__name__}")
 
 
-def vehicle_key(vehicle: Vehicle) -> bytes:
-    """Every number of ``vehicle``, bit for bit (what a design computed from it depends on)."""
-    head = [vehicle.mass, vehicle.gravity, *np.ravel(vehicle.inertia), *vehicle.cog_offset, *vehicle.body_drag,
-            vehicle.motor_time_constant]  # fmt: skip
-    rotors = [getattr(r, name) for r in vehicle.rotors for name in ("x", "y", "c", "thrust_min", "thrust_max",
-                                                                    "efficiency")]  # fmt: skip
-    return np.array(head + rotors, dtype=float).tobytes()
+def vehicle_key(vehicle: Vehicle):
+    """Every field of ``vehicle`` and of each of its rotors, bit for bit (what a design computed
+    from it depends on); a field added to :class:`~nrotor_core.config.vehicle.Vehicle` or
+    :class:`~nrotor_core.config.vehicle.Rotor` is part of the key without a change here."""
+    return _freeze(vehicle)
 
 
 def shared_controller_vehicle(vehicle: Vehicle, controller: ControllerConfig) -> Vehicle:

@@ -10,11 +10,19 @@ uses as well (:mod:`nrotor_core.runner`), and the rows unpacked here.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import functools
 import os
-from concurrent.futures import ThreadPoolExecutor
+import pickle
+import queue
+import signal
+import subprocess
+import sys
+import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
+from multiprocessing.connection import Connection
 
 import numpy as np
 from threadpoolctl import ThreadpoolController
@@ -30,7 +38,9 @@ from .packing import (  # noqa: F401 - re-exported (the packing boundary used to
 from .runner import (  # noqa: F401 - re-exported
     CRASH_REASONS, Crash, LoopRunner, Records, allocate_records, crash_from_status, kick_impulse,
 )  # fmt: skip
+from .presets import load_preset
 from .scenario_player import Plan, PlayState, derive_chain
+from .userpresets import SHIPPED_DIR
 from .validation import check_number
 
 _allocate_records = allocate_records  # the old private name (benchmarks)
@@ -136,6 +146,41 @@ def simulate(preset, duration: float | None = None, **overrides) -> SimulationRe
         A scenario event cannot be applied to the configuration it meets (checked,
         with every configuration packed, before the flight starts).
     """
+    return fly(prepare(preset, duration, **overrides))
+
+
+@dataclass(frozen=True, eq=False)
+class Flight:
+    """A flight of :func:`simulate` set up and ready for the kernel (:func:`prepare`; flown by :func:`fly`).
+
+    Attributes
+    ----------
+    name : str
+        The preset's name (the result's ``preset_name``).
+    chain : tuple of Packed
+        The configuration at the start, then after each scenario event
+        (:func:`nrotor_core.scenario_player.derive_chain`).
+    events : tuple of Event
+        The scenario events within the flight's duration.
+    n_steps : int
+        Plant steps flown.
+    record_every : int
+    process : int
+        The id of the process that set it up (:class:`SetupProcesses` or this one).
+    """
+
+    name: str
+    chain: tuple
+    events: tuple
+    n_steps: int
+    record_every: int
+    process: int = 0
+
+
+def prepare(preset, duration: float | None = None, **overrides) -> Flight:
+    """Everything :func:`simulate` does before its kernel runs: the overrides applied, every
+    configuration validated and packed (trim, LQR design, every scenario event's).
+    Parameters and errors are :func:`simulate`'s."""
     sim = overrides.get("simulation") or preset.simulation
     if duration is not None:
         sim = replace(sim, duration=check_number(duration, "duration", LIMITS["duration"]))
@@ -147,17 +192,26 @@ def simulate(preset, duration: float | None = None, **overrides) -> SimulationRe
     def packer(p):
         return pack(p, record_every=sim.record_every)
 
-    chain = derive_chain(current, events, 0, packer)
+    return Flight(preset.name, derive_chain(current, events, 0, packer), events, n_steps, sim.record_every,
+                  os.getpid())  # fmt: skip
+
+
+def fly(flight: Flight, *, copy: bool = True) -> SimulationResult:
+    """Fly a :func:`prepare`-d flight: the loop runner (:mod:`nrotor_core.runner`) and its result.
+
+    ``copy=False``: the result's arrays are the rows of the records the kernel wrote (views
+    keeping one spare row), not copies of them: the same numbers without copying them again."""
+    chain, events = flight.chain, flight.events
     runner = LoopRunner(chain[0])
-    records = Records(n_steps // sim.record_every + 2, chain[0].n_rotors)
+    records = Records(flight.n_steps // flight.record_every + 2, chain[0].n_rotors)
     log = [(f.t, f.text) for f, _e in runner.arm(PlayState(Plan(0, events, 0, chain), True))]
-    _done, fired = runner.advance(n_steps + 1, records)
+    _done, fired = runner.advance(flight.n_steps + 1, records)
     log += [(f.t, f.text) for f, _e in fired]
-    return _result(records, runner.crash, preset.name, tuple(log))
+    return _result(records, runner.crash, flight.name, tuple(log), copy)
 
 
-def _result(records: Records, crash, name, events=()) -> SimulationResult:
-    c = {key: a.copy() for key, a in records.columns().items()}
+def _result(records: Records, crash, name, events=(), copy: bool = True) -> SimulationResult:
+    c = {key: a.copy() if copy else a for key, a in records.columns().items()}
     return SimulationResult(c["t"], c["state"], c["reference"], c["commands"], c["thrusts"], c["internals"],
                             c["saturated"], crash, name, events, estimates=c["estimate"],
                             body_rates=c["body_rates"], attitude_references=c["attitude_reference"])  # fmt: skip
@@ -192,18 +246,23 @@ def _blas_controller() -> ThreadpoolController:
     return ThreadpoolController()  # scans the loaded libraries once (a few ms)
 
 
-def simulate_batch(presets, duration: float | None = None, *, workers: int | None = None) -> list[SimulationResult]:
+def simulate_batch(presets, duration: float | None = None, *, workers: int | None = None,
+                   processes: bool | None = None) -> list[SimulationResult]:  # fmt: skip
     """:func:`simulate` for many presets at once, spread over the cores.
 
-    Each preset is flown by :func:`simulate` itself, so each result is exactly
-    :func:`simulate`'s (scenario events, crashes, divergences and all), for its own duration
-    (or ``duration``); presets may differ in anything, rotor count and ``dt`` included.
+    Each flight is :func:`simulate`'s own (:func:`prepare`, then :func:`fly`), so each result
+    is exactly :func:`simulate`'s (scenario events, crashes, divergences and all), for its own
+    duration (or ``duration``); presets may differ in anything, rotor count and ``dt``
+    included.
 
-    The flights run in ``workers`` threads (default :func:`batch_workers`, the cores): a
-    flight's set-up (validation, trim, LQR design, packing) is Python holding the GIL, its
-    kernel is Numba releasing it, so while one thread sets a flight up the others fly
-    theirs. Flights that need the same design share it
-    (:data:`nrotor_core.packing.DESIGNS`). BLAS runs with one thread meanwhile
+    A flight's set-up (validation, trim, python-control's LQR design, packing) is Python
+    holding the GIL; its kernel is Numba releasing it. The kernels fly in ``workers`` threads
+    (default :func:`batch_workers`, the cores); the set-ups run in the set-up processes
+    (:class:`SetupProcesses`, one per core) where they are ready, else in these threads.
+    ``processes``: None (default) uses the set-up processes once they are running and starts
+    them, in the background, for a batch of :data:`PROCESS_MIN_FLIGHTS` or more; True starts
+    them and waits for them; False never uses them. Flights that need the same design share it
+    (:data:`nrotor_core.packing.DESIGNS`, per process). BLAS runs with one thread meanwhile
     (:func:`one_blas_thread`).
 
     Returns
@@ -214,17 +273,225 @@ def simulate_batch(presets, duration: float | None = None, *, workers: int | Non
     Raises
     ------
     PresetError
-        The first preset (in order) that :func:`simulate` refuses; the flights already
-        started finish first.
+        The first preset (in order) that :func:`simulate` refuses, after the other flights.
     """
     presets = list(presets)
     if not presets:
         return []
     if duration is not None:
         duration = check_number(duration, "duration", LIMITS["duration"])
-    n = min(len(presets), workers or batch_workers())
-    if n == 1:
-        with one_blas_thread():
-            return [simulate(p, duration) for p in presets]
-    with one_blas_thread(), ThreadPoolExecutor(n, thread_name_prefix="nrotor-batch") as pool:
-        return list(pool.map(lambda p: simulate(p, duration), presets))
+    n = max(1, workers or batch_workers())
+    prepare_one, children = batch_setup(len(presets), n, processes)
+    results, errors = [None] * len(presets), {}
+    jobs, lock, stop = iter(range(len(presets))), threading.Lock(), threading.Event()
+
+    def work():
+        while not stop.is_set():
+            with lock:
+                i = next(jobs, None)
+            if i is None:
+                return
+            try:
+                results[i] = fly(prepare_one(presets[i], duration), copy=False)
+            except Exception as err:  # noqa: BLE001 - raised below, in order, once every flight is done
+                errors[i] = err
+
+    threads = [threading.Thread(target=work, name=f"nrotor-batch-{k}", daemon=True)
+               for k in range(min(len(presets), n + children))]  # fmt: skip
+    with one_blas_thread():
+        for t in threads:
+            t.start()
+        try:
+            for t in threads:
+                while t.is_alive():
+                    t.join(0.1)
+        except BaseException:  # Ctrl-C: the running flights finish, no new one starts
+            stop.set()
+            for t in threads:
+                t.join()
+            raise
+    if errors:
+        raise errors[min(errors)]
+    return results
+
+
+# ------------------------------------------------------------------ set-up processes
+#: a batch of this many flights starts the set-up processes (in the background)
+PROCESS_MIN_FLIGHTS = 8
+_POOL = None
+_POOL_LOCK = threading.Lock()
+_CHILD_CODE = ("import sys; from nrotor_core.simulation import serve_setups; "
+               "serve_setups(int(sys.argv[1]), int(sys.argv[2]))")  # fmt: skip
+
+
+class _Child:
+    """One set-up process and its two pipes (jobs in, flights out)."""
+
+    def __init__(self):
+        r_job, w_job = os.pipe()
+        r_out, w_out = os.pipe()
+        path = os.pathsep.join(p for p in sys.path if p)  # this process's nrotor_core, installed or not
+        env = dict(os.environ, OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", OMP_NUM_THREADS="1",
+                   PYTHONPATH=path, NROTOR_QUIET="1")  # fmt: skip
+        try:
+            self.proc = subprocess.Popen([sys.executable, "-c", _CHILD_CODE, str(r_job), str(w_out)],
+                                         pass_fds=(r_job, w_out), env=env, stdin=subprocess.DEVNULL,
+                                         stdout=subprocess.DEVNULL)  # fmt: skip
+        finally:
+            os.close(r_job)
+            os.close(w_out)
+        self.tx = Connection(w_job, readable=False)
+        self.rx = Connection(r_out, writable=False)
+
+    def close(self) -> None:
+        for c in (self.tx, self.rx):
+            with contextlib.suppress(OSError):
+                c.close()
+        try:
+            self.proc.wait(timeout=2)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+
+
+class SetupProcesses:
+    """Child interpreters that :func:`prepare` flights for :func:`simulate_batch`.
+
+    A set-up holds the GIL, so threads cannot spread set-ups over the cores; these
+    processes do, while this process flies the kernels. Each is a fresh ``python -c``
+    interpreter started with :data:`sys.executable` (this process is never forked, so its
+    threads and the libraries' thread pools cannot deadlock a child, and the user's script is
+    never run again), with BLAS at one thread, talking over a pipe: a preset and a duration
+    in, the pickled :class:`Flight` out. A child is *ready* once it has imported nrotor_core
+    and loaded the small kernels a set-up calls (from the Numba cache), a few seconds; until
+    then flights are set up in this process. A set-up the child refuses is set up again here
+    (so the error raised is the genuine one); a child that dies is dropped. The children end
+    with this process (their pipes close) or :meth:`close`. ``NROTOR_SETUP_PROCESSES=0`` in
+    the environment turns them off.
+    """
+
+    def __init__(self, n: int):
+        self._idle: queue.Queue = queue.Queue()
+        self._lock = threading.Lock()
+        self._children = [_Child() for _ in range(n)]
+        self._ready = 0
+        self._starting = len(self._children)
+        self._changed = threading.Condition(self._lock)
+        for c in self._children:
+            threading.Thread(target=self._wait_ready, args=(c,), name="nrotor-setup-start", daemon=True).start()
+
+    @property
+    def ready(self) -> int:
+        """Children ready for work (busy or not)."""
+        return self._ready
+
+    def wait(self, timeout: float = 120.0) -> int:
+        """Wait until no child is still starting (at most ``timeout`` s); returns :attr:`ready`."""
+        with self._changed:
+            self._changed.wait_for(lambda: self._starting == 0, timeout)
+            return self._ready
+
+    def _wait_ready(self, child: _Child) -> None:
+        try:
+            ok = child.rx.recv() == "ready"
+        except (EOFError, OSError):
+            ok = False
+        with self._changed:
+            self._starting -= 1
+            if ok:
+                self._ready += 1
+                self._idle.put(child)
+            self._changed.notify_all()
+        if not ok:
+            child.close()
+
+    def _drop(self, child: _Child) -> None:
+        with self._changed:
+            self._ready -= 1
+            self._changed.notify_all()
+        child.close()
+
+    def prepare(self, preset, duration: float | None = None) -> Flight:
+        """:func:`prepare` in a child process (in this one when none is left)."""
+        child = None
+        while child is None and self._ready > 0:
+            with contextlib.suppress(queue.Empty):
+                child = self._idle.get(timeout=0.1)
+        if child is None:
+            return prepare(preset, duration)
+        try:
+            child.tx.send((preset, duration))
+            kind, value = child.rx.recv()
+        except (EOFError, OSError, pickle.PicklingError):
+            self._drop(child)
+            return prepare(preset, duration)
+        self._idle.put(child)
+        return value if kind == "ok" else prepare(preset, duration)  # the genuine error, raised here
+
+    def close(self) -> None:
+        """End the children (they finish their current set-up first)."""
+        with self._changed:
+            self._ready = 0
+        for c in self._children:
+            c.close()
+
+
+def serve_setups(fd_in: int, fd_out: int) -> None:
+    """The loop of a set-up process (:class:`SetupProcesses`): ``(preset, duration)`` in,
+    ``("ok", Flight)`` or ``("error", text)`` out, until its pipe closes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; the pipe ends us
+    rx, tx = Connection(fd_in, writable=False), Connection(fd_out, readable=False)
+    with contextlib.suppress(Exception):  # load the set-up's small kernels before saying ready
+        cf = load_preset(SHIPPED_DIR / "crazyflie2.yaml")
+        for kind in ("pid", "lqr"):
+            prepare(cf.replace(controller=replace(cf.controller, type=kind)), 0.01)
+    tx.send("ready")
+    while True:
+        try:
+            preset, duration = rx.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            tx.send(("ok", prepare(preset, duration)))
+        except Exception as err:  # noqa: BLE001 - the parent sets it up again and raises the genuine error
+            tx.send(("error", f"{type(err).__name__}: {err}"))
+
+
+def setup_processes(n: int | None = None, *, wait: bool = False) -> SetupProcesses | None:
+    """The set-up processes of this process (started with ``n`` children, default the cores,
+    on the first call); None where they are turned off (``NROTOR_SETUP_PROCESSES=0``).
+    ``wait``: until they are ready."""
+    global _POOL
+    if os.environ.get("NROTOR_SETUP_PROCESSES", "1") == "0" or not sys.executable:
+        return None
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = SetupProcesses(n or batch_workers())
+            atexit.register(close_setup_processes)
+        pool = _POOL
+    if wait:
+        pool.wait()
+    return pool
+
+
+def batch_setup(n_flights: int, workers: int, processes: bool | None = None):
+    """The function that sets flights up for a batch of ``n_flights`` on ``workers`` threads:
+    :meth:`SetupProcesses.prepare` where the set-up processes are ready (started, in the
+    background, for :data:`PROCESS_MIN_FLIGHTS` flights or more; ``processes`` as in
+    :func:`simulate_batch`), else :func:`prepare`. Returns ``(function, ready children)``."""
+    if processes is False or workers < 2 or n_flights < 2:
+        return prepare, 0
+    pool = _POOL
+    if processes or n_flights >= PROCESS_MIN_FLIGHTS or pool is not None:
+        pool = setup_processes(workers, wait=bool(processes))
+    if pool is None or pool.ready == 0:
+        return prepare, 0  # still starting: this batch sets up here
+    return pool.prepare, pool.ready
+
+
+def close_setup_processes() -> None:
+    """End the set-up processes (a later batch starts new ones)."""
+    global _POOL
+    with _POOL_LOCK:
+        pool, _POOL = _POOL, None
+    if pool is not None:
+        pool.close()

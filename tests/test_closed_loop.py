@@ -8,15 +8,19 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from threadpoolctl import ThreadpoolController
 
 import nrotor_core as nc
+from nrotor_core.config.scenario import Event
 from nrotor_core.kernels import closed_loop as kcl
+from nrotor_core.packing import DESIGNS
 from nrotor_core.references import Reference, Signal, reference_from_dict
-from nrotor_core.simulation import simulate, simulate_batch
+from nrotor_core.simulation import fly, one_blas_thread, setup_processes, simulate, simulate_batch
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
 
@@ -407,3 +411,67 @@ def test_batch_plays_scenarios_as_simulate_does(preset):
     assert [t for t, _ in batch[0].events] == pytest.approx([0.5, 1.0, 2.0])
     assert np.abs(batch[0].states[:, 0]).max() > 1e-3  # the kick moved it
 
+
+def test_batch_of_different_rotor_counts_and_steps_is_simulate_on_each(preset):
+    hexa = nc.load_preset(PRESETS_DIR / "hexa_x.yaml")
+    fine = preset.replace(name="dt 0.5 ms", simulation=dataclasses.replace(preset.simulation, dt=0.0005))
+    variants = [preset, hexa, fine, _variants(preset)[1]]
+    batch = simulate_batch(variants, duration=2.0, processes=False)
+    for p, b in zip(variants, batch, strict=True):
+        assert_same_result(b, simulate(p, 2.0))
+    assert batch[1].thrusts.shape[1] == 6 and batch[2].t[1] == pytest.approx(0.0005)
+
+
+def test_batch_set_up_in_child_processes_is_simulate_bit_for_bit(preset):
+    """The set-ups run in child interpreters (issue 15): the flights are still simulate()'s."""
+    pool = setup_processes(wait=True)
+    assert pool is not None and pool.ready >= 1
+    flight = pool.prepare(_variants(preset)[1], 3.0)
+    assert flight.process not in (0, os.getpid())  # set up in a child
+    np.testing.assert_array_equal(fly(flight).states, simulate(_variants(preset)[1], 3.0).states)
+    variants = [v.replace(vehicle=v.vehicle.replace(mass=v.vehicle.mass * k)) for v in _variants(preset)
+                for k in (0.95, 1.0, 1.05)]  # fmt: skip
+    batch = simulate_batch(variants, duration=3.0, processes=True)
+    for p, b in zip(variants, batch, strict=True):
+        single = simulate(p, 3.0)
+        for name in ("t", "states", "commands", "thrusts", "internals", "estimates", "saturated"):
+            np.testing.assert_array_equal(getattr(b, name), getattr(single, name), err_msg=name)
+
+
+def test_a_batch_raises_the_genuine_error_of_a_refused_preset(preset):
+    bad = preset.replace(name="bad event", scenario=(Event(0.5, "fail_rotor", 7),))
+    for processes in (True, False):
+        with pytest.raises(nc.PresetError, match="event 1 of 1") as info:
+            simulate_batch([preset] * 4 + [bad] + [preset] * 4, duration=1.0, processes=processes)
+        assert info.value.path == "scenario"
+
+
+def test_flights_that_need_the_same_design_share_it_and_fly_the_same(preset):
+    """A gain sweep designs once (issue 15); a shared design is bit for bit the flight's own."""
+    lqr = preset.replace(controller=dataclasses.replace(preset.controller, type="lqr"))
+    DESIGNS.clear()
+    fresh = simulate(lqr, 2.0)
+    misses = DESIGNS.misses
+    assert misses >= 2 and DESIGNS.hits == 0
+    again = simulate(lqr, 2.0)
+    assert DESIGNS.misses == misses and DESIGNS.hits >= 2  # nothing designed twice
+    np.testing.assert_array_equal(again.states, fresh.states)
+    # another PID gain reuses the design (only the PID table is the flight's); another LQR weight does not
+    pid_gain = lqr.replace(controller=dataclasses.replace(
+        lqr.controller, pid=lqr.controller.pid.with_gain("position", "x", kp=3.0)))  # fmt: skip
+    simulate(pid_gain, 2.0)
+    assert DESIGNS.misses == misses
+    heavier_q = lqr.replace(controller=dataclasses.replace(lqr.controller, lqr=dataclasses.replace(
+        lqr.controller.lqr, x=dataclasses.replace(lqr.controller.lqr.x, R=3.0))))  # fmt: skip
+    other = simulate(heavier_q, 2.0)
+    assert DESIGNS.misses > misses and not np.array_equal(other.commands, fresh.commands)
+    DESIGNS.clear()
+    np.testing.assert_array_equal(simulate(heavier_q, 2.0).states, other.states)
+
+
+def test_a_batch_runs_blas_with_one_thread_and_restores_it():
+    blas = ThreadpoolController()
+    before = [(i["filepath"], i["num_threads"]) for i in blas.info() if i["user_api"] == "blas"]
+    with one_blas_thread():
+        assert all(i["num_threads"] == 1 for i in blas.info() if i["user_api"] == "blas")
+    assert [(i["filepath"], i["num_threads"]) for i in blas.info() if i["user_api"] == "blas"] == before

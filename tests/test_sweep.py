@@ -161,7 +161,7 @@ def test_a_random_sample_is_reproducible_and_stays_in_its_ranges(cf):
 @pytest.fixture
 def no_flight(monkeypatch):
     flown = []
-    monkeypatch.setattr(chunks, "simulate", lambda p, *a, **k: flown.append(p))
+    monkeypatch.setattr(chunks, "fly", lambda f, *a, **k: flown.append(f))
     yield flown
     assert flown == [], "a flight ran before the input was refused"
 

@@ -82,7 +82,7 @@ def test_json_output_is_strict_and_a_csv_is_written(tmp_path, capsys):
 ])  # fmt: skip
 def test_bad_input_is_one_line_before_any_flight(tmp_path, capsys, monkeypatch, argv, words):
     flown = []
-    monkeypatch.setattr(chunks, "simulate", lambda *a, **k: flown.append(a))
+    monkeypatch.setattr(chunks, "fly", lambda *a, **k: flown.append(a))
     out = tmp_path / "s.csv"
     if "--out" not in argv:
         argv = [*argv, "--out", str(out)]

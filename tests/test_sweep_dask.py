@@ -101,7 +101,7 @@ def test_the_cli_flies_on_a_local_cluster(tmp_path):
 
 def test_an_unreachable_scheduler_is_one_clear_error(cf, monkeypatch):
     flown = []
-    monkeypatch.setattr(nc.sweeps.chunks, "simulate", lambda *a, **k: flown.append(a))
+    monkeypatch.setattr(nc.sweeps.chunks, "fly", lambda *a, **k: flown.append(a))
     with (dask.config.set({"distributed.comm.timeouts.connect": "1s"}),
           pytest.raises(SweepError, match=r"cannot reach the Dask scheduler at 'tcp://127\.0\.0\.1:9'")):  # fmt: skip
         sweep(cf, {"vehicle.mass": [0.03]}, client="tcp://127.0.0.1:9")

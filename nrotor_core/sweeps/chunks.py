@@ -1,9 +1,10 @@
 """One chunk of a sweep's flights, flown the same on a local thread and on a Dask worker.
 
 Each flight's preset is built from its values (:meth:`~nrotor_core.sweeps.plan.SweepPlan.flight`),
-flown by :func:`nrotor_core.simulation.simulate` and reduced to its metrics
-(:func:`nrotor_core.sweeps.metrics.flight_metrics`): a row is that single flight's, bit for
-bit, wherever it ran.
+flown as :func:`nrotor_core.simulation.simulate` flies it (:func:`~nrotor_core.simulation.prepare`,
+possibly in a set-up process, then :func:`~nrotor_core.simulation.fly`) and reduced to its
+metrics (:func:`nrotor_core.sweeps.metrics.flight_metrics`): a row is that single flight's,
+bit for bit, wherever it ran.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PresetError
-from ..simulation import simulate
+from ..simulation import fly, prepare
 from .metrics import flight_metrics
 from .plan import SweepPlan
 
@@ -39,20 +40,21 @@ class ChunkResult:
     first: bool
 
 
-def fly_point(plan: SweepPlan, point) -> tuple:
-    """The row of one flight: the plan's metrics, then ``crash`` and ``error``."""
+def fly_point(plan: SweepPlan, point, setup=prepare) -> tuple:
+    """The row of one flight: the plan's metrics, then ``crash`` and ``error``; ``setup`` sets
+    the flight up (:func:`~nrotor_core.simulation.prepare`, or a set-up process's)."""
     try:
         flown = plan.flight(point)
     except PresetError as err:  # a combination the validation refuses: a row that says why
         return tuple(False if m == "stable" else math.nan for m in plan.metrics) + ("", str(err))
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        m = flight_metrics(simulate(flown), flown, plan.test)
+        m = flight_metrics(fly(setup(flown), copy=False), flown, plan.test)
     return tuple(m[name] for name in plan.metrics) + (m["crash"], "")
 
 
-def run_chunk(plan: SweepPlan, start: int, points, stop=None) -> ChunkResult:
+def run_chunk(plan: SweepPlan, start: int, points, stop=None, setup=prepare) -> ChunkResult:
     """Fly ``points`` (the values of flights ``start, start + 1, ...``); ``stop()`` True ends
-    the chunk before its next flight."""
+    the chunk before its next flight; ``setup`` as in :func:`fly_point`."""
     global _chunks_run
     with _count_lock:
         first = _chunks_run == 0
@@ -61,5 +63,5 @@ def run_chunk(plan: SweepPlan, start: int, points, stop=None) -> ChunkResult:
     for point in points:
         if stop is not None and stop():
             break
-        rows.append(fly_point(plan, point))
+        rows.append(fly_point(plan, point, setup))
     return ChunkResult(start, rows, os.getpid(), first)

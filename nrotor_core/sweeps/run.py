@@ -5,9 +5,11 @@ A sweep is cut into **chunks** of consecutive flights, each flown by
 flight's, bit for bit, on any runner.
 
 * **Local threads** (the default): the chunks run in a thread pool, one thread per core
-  (:func:`nrotor_core.simulation.batch_workers`). A flight's set-up (validation, trim, LQR
-  design) holds the GIL, its kernel releases it, so the threads overlap; flights that need
-  the same design share it (:data:`nrotor_core.packing.DESIGNS`).
+  (:func:`nrotor_core.simulation.batch_workers`). A flight's set-up (trim, LQR design,
+  packing) holds the GIL, so it runs in the set-up processes of
+  :func:`nrotor_core.simulation.simulate_batch` where they are ready (they start, in the
+  background, for a sweep of 8 flights or more); its kernel releases the GIL. Flights that
+  need the same design share it (:data:`nrotor_core.packing.DESIGNS`, per process).
 * **A Dask cluster** (``client=``, :mod:`nrotor_core.sweeps.cluster`): the chunks are
   tasks. Each worker process loads the Numba kernels on its first chunk and keeps them; a
   worker lost mid-sweep loses no flight (the scheduler runs its chunk again elsewhere).
@@ -27,7 +29,7 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
 from ..errors import PresetError
-from ..simulation import batch_workers, one_blas_thread
+from ..simulation import batch_setup, batch_workers, one_blas_thread
 from .chunks import run_chunk
 from .cluster import run_on_cluster
 from .metrics import TEXT_COLUMNS
@@ -83,6 +85,7 @@ def _run_local(plan: SweepPlan, workers, chunk, progress, cancelled):
     """``(results, complete, interrupted)`` of the plan's flights on local threads."""
     n = plan.n_flights
     size = chunk or max(1, min(16, n // (workers * 8)))
+    setup, children = batch_setup(n, workers)
     starts = iter(range(0, n, size))
     stop = threading.Event()
     results, pending = [], set()
@@ -92,7 +95,7 @@ def _run_local(plan: SweepPlan, workers, chunk, progress, cancelled):
     def submit_next(pool) -> None:
         s = next(starts, None)
         if s is not None:
-            pending.add(pool.submit(run_chunk, plan, s, plan.points(s, min(s + size, n)), stop.is_set))
+            pending.add(pool.submit(run_chunk, plan, s, plan.points(s, min(s + size, n)), stop.is_set, setup))
 
     def collect(futures) -> int:
         count = 0
@@ -103,9 +106,10 @@ def _run_local(plan: SweepPlan, workers, chunk, progress, cancelled):
             count += len(r.rows)
         return count
 
-    with one_blas_thread(), ThreadPoolExecutor(workers, thread_name_prefix="nrotor-sweep") as pool:
+    threads = workers + children
+    with one_blas_thread(), ThreadPoolExecutor(threads, thread_name_prefix="nrotor-sweep") as pool:
         try:
-            for _ in range(2 * workers):
+            for _ in range(2 * threads):
                 submit_next(pool)
             while pending:
                 finished, _ = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
@@ -126,7 +130,7 @@ def _run_local(plan: SweepPlan, workers, chunk, progress, cancelled):
             stop.set()
             raise
     complete = not stop.is_set() and sum(len(r.rows) for r in results) == n
-    return results, complete, interrupted
+    return results, complete, interrupted, children
 
 
 def sweep(preset, vary: dict, *, test: str = "step-x", metrics=None, sample: int | None = None, seed: int = 0,
@@ -200,8 +204,8 @@ def sweep(preset, vary: dict, *, test: str = "step-x", metrics=None, sample: int
         progress(0, plan.n_flights)
     if client is None:
         n = workers or batch_workers()
-        results, complete, interrupted = _run_local(plan, n, chunk, progress, cancelled)
-        info = {"runner": "threads", "workers": n}
+        results, complete, interrupted, children = _run_local(plan, n, chunk, progress, cancelled)
+        info = {"runner": "threads", "workers": n, "setup_processes": children}
     else:
         results, complete, interrupted, info = run_on_cluster(plan, client, chunk, progress, cancelled)
     info["seconds"] = time.perf_counter() - t0
