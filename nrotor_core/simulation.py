@@ -281,7 +281,8 @@ def simulate_batch(presets, duration: float | None = None, *, workers: int | Non
     if duration is not None:
         duration = check_number(duration, "duration", LIMITS["duration"])
     n = max(1, workers or batch_workers())
-    prepare_one, children = batch_setup(len(presets), n, processes)
+    pool = batch_setup(len(presets), n, processes)
+    prepare_one, children = (pool.prepare, pool.ready) if pool is not None else (prepare, 0)
     results, errors = [None] * len(presets), {}
     jobs, lock, stop = iter(range(len(presets))), threading.Lock(), threading.Event()
 
@@ -357,16 +358,19 @@ class SetupProcesses:
     """Child interpreters that :func:`prepare` flights for :func:`simulate_batch`.
 
     A set-up holds the GIL, so threads cannot spread set-ups over the cores; these
-    processes do, while this process flies the kernels. Each is a fresh ``python -c``
-    interpreter started with :data:`sys.executable` (this process is never forked, so its
-    threads and the libraries' thread pools cannot deadlock a child, and the user's script is
-    never run again), with BLAS at one thread, talking over a pipe: a preset and a duration
-    in, the pickled :class:`Flight` out. A child is *ready* once it has imported nrotor_core
-    and loaded the small kernels a set-up calls (from the Numba cache), a few seconds; until
-    then flights are set up in this process. A set-up the child refuses is set up again here
-    (so the error raised is the genuine one); a child that dies is dropped. The children end
-    with this process (their pipes close) or :meth:`close`. ``NROTOR_SETUP_PROCESSES=0`` in
-    the environment turns them off.
+    processes do, while this process flies the kernels (and a local sweep runs whole chunks of
+    flights in them, :mod:`nrotor_core.sweeps`). Each is a fresh ``python -c`` interpreter
+    started with :data:`sys.executable` (this process is never forked, so its threads and the
+    libraries' thread pools cannot deadlock a child, and the user's script is never run
+    again), with BLAS at one thread, talking over a pipe: a function and its arguments in
+    (pickled; :meth:`prepare`: a preset and a duration), its result out (:class:`Flight`). A
+    child is *ready* once it has imported nrotor_core and loaded the kernels (from the Numba
+    cache), a few seconds; until then the work is done in this process. Work a child refuses
+    is done again here (so the error raised is the genuine one); a child that dies is
+    dropped. A child runs the code as installed: a function replaced in this process (a
+    test's monkeypatch) is not replaced there (use ``processes=False``). The children end with
+    this process (their pipes close) or :meth:`close`. ``NROTOR_SETUP_PROCESSES=0`` in the
+    environment turns them off.
     """
 
     def __init__(self, n: int):
@@ -410,22 +414,29 @@ class SetupProcesses:
             self._changed.notify_all()
         child.close()
 
-    def prepare(self, preset, duration: float | None = None) -> Flight:
-        """:func:`prepare` in a child process (in this one when none is left)."""
+    def call(self, function, *args):
+        """``function(*args)`` in a child process (``function`` a module-level function of
+        nrotor_core, pickled by name; the child imports its module); runs it here instead
+        when no child is left, and when the child raised (so the error raised is the
+        genuine one)."""
         child = None
         while child is None and self._ready > 0:
             with contextlib.suppress(queue.Empty):
                 child = self._idle.get(timeout=0.1)
         if child is None:
-            return prepare(preset, duration)
+            return function(*args)
         try:
-            child.tx.send((preset, duration))
+            child.tx.send((function, args))
             kind, value = child.rx.recv()
         except (EOFError, OSError, pickle.PicklingError):
             self._drop(child)
-            return prepare(preset, duration)
+            return function(*args)
         self._idle.put(child)
-        return value if kind == "ok" else prepare(preset, duration)  # the genuine error, raised here
+        return value if kind == "ok" else function(*args)
+
+    def prepare(self, preset, duration: float | None = None) -> Flight:
+        """:func:`prepare` in a child process (see :meth:`call`)."""
+        return self.call(prepare, preset, duration)
 
     def close(self) -> None:
         """End the children (they finish their current set-up first)."""
@@ -436,23 +447,23 @@ class SetupProcesses:
 
 
 def serve_setups(fd_in: int, fd_out: int) -> None:
-    """The loop of a set-up process (:class:`SetupProcesses`): ``(preset, duration)`` in,
-    ``("ok", Flight)`` or ``("error", text)`` out, until its pipe closes."""
+    """The loop of a set-up process (:class:`SetupProcesses`): ``(function, args)`` in,
+    ``("ok", function(*args))`` or ``("error", text)`` out, until its pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; the pipe ends us
     rx, tx = Connection(fd_in, writable=False), Connection(fd_out, readable=False)
-    with contextlib.suppress(Exception):  # load the set-up's small kernels before saying ready
+    with contextlib.suppress(Exception):  # load the kernels (set-up and flight) before saying ready
         cf = load_preset(SHIPPED_DIR / "crazyflie2.yaml")
         for kind in ("pid", "lqr"):
-            prepare(cf.replace(controller=replace(cf.controller, type=kind)), 0.01)
+            fly(prepare(cf.replace(controller=replace(cf.controller, type=kind)), 0.01))
     tx.send("ready")
     while True:
         try:
-            preset, duration = rx.recv()
+            function, args = rx.recv()
         except (EOFError, OSError):
             return
         try:
-            tx.send(("ok", prepare(preset, duration)))
-        except Exception as err:  # noqa: BLE001 - the parent sets it up again and raises the genuine error
+            tx.send(("ok", function(*args)))
+        except Exception as err:  # noqa: BLE001 - the parent runs it again and raises the genuine error
             tx.send(("error", f"{type(err).__name__}: {err}"))
 
 
@@ -474,18 +485,18 @@ def setup_processes(n: int | None = None, *, wait: bool = False) -> SetupProcess
 
 
 def batch_setup(n_flights: int, workers: int, processes: bool | None = None):
-    """The function that sets flights up for a batch of ``n_flights`` on ``workers`` threads:
-    :meth:`SetupProcesses.prepare` where the set-up processes are ready (started, in the
-    background, for :data:`PROCESS_MIN_FLIGHTS` flights or more; ``processes`` as in
-    :func:`simulate_batch`), else :func:`prepare`. Returns ``(function, ready children)``."""
+    """The set-up processes to use for a batch of ``n_flights`` on ``workers`` threads: those
+    of :func:`setup_processes` once ready (started, in the background, for
+    :data:`PROCESS_MIN_FLIGHTS` flights or more; ``processes`` as in :func:`simulate_batch`),
+    else None (set up in this process)."""
     if processes is False or workers < 2 or n_flights < 2:
-        return prepare, 0
+        return None
     pool = _POOL
     if processes or n_flights >= PROCESS_MIN_FLIGHTS or pool is not None:
         pool = setup_processes(workers, wait=bool(processes))
     if pool is None or pool.ready == 0:
-        return prepare, 0  # still starting: this batch sets up here
-    return pool.prepare, pool.ready
+        return None  # still starting: this batch sets up here
+    return pool
 
 
 def close_setup_processes() -> None:

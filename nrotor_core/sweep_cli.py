@@ -199,7 +199,8 @@ def _report(args, preset, table, interrupted: bool) -> None:
         print(json.dumps(_strict(payload), allow_nan=False))
         return
     rate = info.get("flights_per_second") or 0.0
-    runner = f"{info.get('workers')} {'threads' if info.get('runner') == 'threads' else 'Dask workers'}"
+    kind = {"threads": "threads", "processes": "local processes", "dask": "Dask workers"}.get(info.get("runner"), "")
+    runner = f"{info.get('workers')} {kind}"
     lines = [
         f"{escape_text(preset.name)}: {len(table):,} of {table.planned:,} flights of {table.test} in "
         f"{info.get('seconds', 0.0):.1f} s ({rate:.1f} flights/s on {runner}): {s['stable']:,} stable, "
@@ -224,7 +225,8 @@ def cmd_sweep(args) -> None:
     try:
         table = sweep(preset, vary, test=args.test, metrics=metrics, sample=args.sample, seed=args.seed,
                       duration=args.duration, client=args.dask, progress=bar, workers=args.workers,
-                      chunk=args.chunk, max_flights=None if args.yes else MAX_FLIGHTS)  # fmt: skip
+                      chunk=args.chunk, processes=args.processes,
+                      max_flights=None if args.yes else MAX_FLIGHTS)  # fmt: skip
     except SweepInterrupted as stop:
         if bar is not None:
             bar.close()
@@ -261,6 +263,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--dask", metavar="ADDRESS|local:N",
                    help="fly on a Dask cluster: a scheduler address, or local:N for N local worker processes")  # fmt: skip
     p.add_argument("--workers", type=int, metavar="N", help="local threads (default: the cores)")
+    p.add_argument("--no-processes", dest="processes", action="store_false", default=None,
+                   help="fly in threads of this process only (no set-up processes)")  # fmt: skip
     p.add_argument("--chunk", type=int, metavar="N", help="flights per chunk (default: automatic)")
     p.add_argument("--yes", action="store_true", help=f"fly a grid of more than {MAX_FLIGHTS:,} flights")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import threading
 from pathlib import Path
 
@@ -111,6 +112,16 @@ def test_sweeps_on_several_threads_and_one_give_the_same_table(cf):
     y_lqr = [r["peak_thrust_share"] for r in one.rows() if r["controller.type"] == "lqr"]
     y_pid = [r["peak_thrust_share"] for r in one.rows() if r["controller.type"] == "pid"]
     assert y_lqr[0] != y_lqr[1] and y_pid[0] == y_pid[1]
+
+
+def test_chunks_flown_in_child_processes_give_the_same_table(cf):
+    vary = {"controller.type": ["pid", "lqr"], "vehicle.mass": [0.029, 0.035], FAIL_ROTOR: [None, 4]}
+    here = sweep(cf, vary, test="step-z", duration=DURATION, processes=False, chunk=2)
+    there = sweep(cf, vary, test="step-z", duration=DURATION, processes=True, chunk=2)
+    assert here.info["runner"] == "threads" and here.info["processes"] == [os.getpid()]
+    assert there.info["runner"] == "processes" and os.getpid() not in there.info["processes"]
+    for name in here.names:
+        assert all(same(a, b) for a, b in zip(here.columns[name], there.columns[name], strict=True)), name
 
 
 def test_a_hover_sweep_over_noise_seeds_flies_each_seed(cf):

@@ -2,8 +2,7 @@
 
 Each flight's preset is built from its values (:meth:`~nrotor_core.sweeps.plan.SweepPlan.flight`),
 flown as :func:`nrotor_core.simulation.simulate` flies it (:func:`~nrotor_core.simulation.prepare`,
-possibly in a set-up process, then :func:`~nrotor_core.simulation.fly`) and reduced to its
-metrics (:func:`nrotor_core.sweeps.metrics.flight_metrics`): a row is that single flight's,
+then :func:`~nrotor_core.simulation.fly`) and reduced to its metrics (:func:`nrotor_core.sweeps.metrics.flight_metrics`): a row is that single flight's,
 bit for bit, wherever it ran.
 """
 
@@ -40,21 +39,20 @@ class ChunkResult:
     first: bool
 
 
-def fly_point(plan: SweepPlan, point, setup=prepare) -> tuple:
-    """The row of one flight: the plan's metrics, then ``crash`` and ``error``; ``setup`` sets
-    the flight up (:func:`~nrotor_core.simulation.prepare`, or a set-up process's)."""
+def fly_point(plan: SweepPlan, point) -> tuple:
+    """The row of one flight: the plan's metrics, then ``crash`` and ``error``."""
     try:
         flown = plan.flight(point)
     except PresetError as err:  # a combination the validation refuses: a row that says why
         return tuple(False if m == "stable" else math.nan for m in plan.metrics) + ("", str(err))
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        m = flight_metrics(fly(setup(flown), copy=False), flown, plan.test)
+        m = flight_metrics(fly(prepare(flown), copy=False), flown, plan.test)
     return tuple(m[name] for name in plan.metrics) + (m["crash"], "")
 
 
-def run_chunk(plan: SweepPlan, start: int, points, stop=None, setup=prepare) -> ChunkResult:
+def run_chunk(plan: SweepPlan, start: int, points, stop=None) -> ChunkResult:
     """Fly ``points`` (the values of flights ``start, start + 1, ...``); ``stop()`` True ends
-    the chunk before its next flight; ``setup`` as in :func:`fly_point`."""
+    the chunk before its next flight."""
     global _chunks_run
     with _count_lock:
         first = _chunks_run == 0
@@ -63,5 +61,5 @@ def run_chunk(plan: SweepPlan, start: int, points, stop=None, setup=prepare) -> 
     for point in points:
         if stop is not None and stop():
             break
-        rows.append(fly_point(plan, point, setup))
+        rows.append(fly_point(plan, point))
     return ChunkResult(start, rows, os.getpid(), first)

@@ -4,12 +4,15 @@ A sweep is cut into **chunks** of consecutive flights, each flown by
 :func:`nrotor_core.sweeps.chunks.run_chunk` wherever it runs, so every row is the single
 flight's, bit for bit, on any runner.
 
-* **Local threads** (the default): the chunks run in a thread pool, one thread per core
-  (:func:`nrotor_core.simulation.batch_workers`). A flight's set-up (trim, LQR design,
-  packing) holds the GIL, so it runs in the set-up processes of
-  :func:`nrotor_core.simulation.simulate_batch` where they are ready (they start, in the
-  background, for a sweep of 8 flights or more); its kernel releases the GIL. Flights that
-  need the same design share it (:data:`nrotor_core.packing.DESIGNS`, per process).
+* **Locally** (the default, ``client=None``): one thread per core
+  (:func:`nrotor_core.simulation.batch_workers`) hands each chunk to one of the set-up
+  processes of :func:`nrotor_core.simulation.simulate_batch` (fresh interpreters, one per
+  core, started in the background for a sweep of 8 flights or more) once they are ready,
+  and flies it itself until then (``processes=False``: always). A flight's validation,
+  trim and LQR design hold the GIL: in threads of one process only its kernel (which
+  releases the GIL) runs in parallel; in the child processes everything does, and the
+  calling process (a dashboard's engine thread) keeps its GIL free. Flights that need the
+  same design share it (:data:`nrotor_core.packing.DESIGNS`, per process).
 * **A Dask cluster** (``client=``, :mod:`nrotor_core.sweeps.cluster`): the chunks are
   tasks. Each worker process loads the Numba kernels on its first chunk and keeps them; a
   worker lost mid-sweep loses no flight (the scheduler runs its chunk again elsewhere).
@@ -27,6 +30,7 @@ from __future__ import annotations
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from dataclasses import replace
 
 from ..errors import PresetError
 from ..simulation import batch_setup, batch_workers, one_blas_thread
@@ -81,11 +85,12 @@ def _poll(cancel):
     raise PresetError(f"must be a threading.Event or a callable, got {type(cancel).__name__}", "cancel")
 
 
-def _run_local(plan: SweepPlan, workers, chunk, progress, cancelled):
+def _run_local(plan: SweepPlan, workers, chunk, progress, cancelled, processes=None):
     """``(results, complete, interrupted)`` of the plan's flights on local threads."""
     n = plan.n_flights
     size = chunk or max(1, min(16, n // (workers * 8)))
-    setup, children = batch_setup(n, workers)
+    children = batch_setup(n, workers, processes)
+    light = replace(plan, sampled=()) if plan.sampled is not None else plan  # a chunk carries its own points
     starts = iter(range(0, n, size))
     stop = threading.Event()
     results, pending = [], set()
@@ -95,7 +100,11 @@ def _run_local(plan: SweepPlan, workers, chunk, progress, cancelled):
     def submit_next(pool) -> None:
         s = next(starts, None)
         if s is not None:
-            pending.add(pool.submit(run_chunk, plan, s, plan.points(s, min(s + size, n)), stop.is_set, setup))
+            points = plan.points(s, min(s + size, n))
+            if children is not None:  # a whole chunk in a child process
+                pending.add(pool.submit(children.call, run_chunk, light, s, points))
+            else:
+                pending.add(pool.submit(run_chunk, plan, s, points, stop.is_set))
 
     def collect(futures) -> int:
         count = 0
@@ -106,7 +115,7 @@ def _run_local(plan: SweepPlan, workers, chunk, progress, cancelled):
             count += len(r.rows)
         return count
 
-    threads = workers + children
+    threads = max(workers, children.ready) if children is not None else workers
     with one_blas_thread(), ThreadPoolExecutor(threads, thread_name_prefix="nrotor-sweep") as pool:
         try:
             for _ in range(2 * threads):
@@ -130,12 +139,13 @@ def _run_local(plan: SweepPlan, workers, chunk, progress, cancelled):
             stop.set()
             raise
     complete = not stop.is_set() and sum(len(r.rows) for r in results) == n
-    return results, complete, interrupted, children
+    return results, complete, interrupted, 0 if children is None else children.ready
 
 
 def sweep(preset, vary: dict, *, test: str = "step-x", metrics=None, sample: int | None = None, seed: int = 0,
           duration: float | None = None, client=None, progress=None, cancel=None, workers: int | None = None,
-          chunk: int | None = None, max_flights: int | None = MAX_FLIGHTS) -> SweepTable:  # fmt: skip
+          chunk: int | None = None, processes: bool | None = None,
+          max_flights: int | None = MAX_FLIGHTS) -> SweepTable:  # fmt: skip
     """Fly ``preset`` over a grid or a random sample of field values and tabulate each flight.
 
     Parameters
@@ -170,6 +180,11 @@ def sweep(preset, vary: dict, *, test: str = "step-x", metrics=None, sample: int
         Set (or returning True): stop after the running flights; returns the partial table.
     workers : int, optional
         Local threads (default: the cores).
+    processes : bool, optional
+        Local runs: fly whole chunks in the set-up processes of
+        :func:`nrotor_core.simulation.simulate_batch` (one per core, fresh interpreters)
+        once they are ready. None (default): when ready, starting them in the background for
+        8 flights or more; True: start them and wait; False: threads in this process only.
     chunk : int, optional
         Flights per chunk (default: about 8 chunks per thread or worker, at most 16
         locally and 250 on a cluster).
@@ -204,8 +219,8 @@ def sweep(preset, vary: dict, *, test: str = "step-x", metrics=None, sample: int
         progress(0, plan.n_flights)
     if client is None:
         n = workers or batch_workers()
-        results, complete, interrupted, children = _run_local(plan, n, chunk, progress, cancelled)
-        info = {"runner": "threads", "workers": n, "setup_processes": children}
+        results, complete, interrupted, children = _run_local(plan, n, chunk, progress, cancelled, processes)
+        info = {"runner": "processes" if children else "threads", "workers": children or n}
     else:
         results, complete, interrupted, info = run_on_cluster(plan, client, chunk, progress, cancelled)
     info["seconds"] = time.perf_counter() - t0
