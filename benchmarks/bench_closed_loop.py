@@ -22,12 +22,11 @@ the PID and the LQR controller. Prints, in this order:
    Numba kernel and of the NumPy implementation, measured in the same
    process, their ratio, and PASS/MISS against the targets (on one core);
 3. the wall time of a whole 10 s flight through ``nc.simulate``;
-4. the batch: ``nc.simulate_batch`` on ``BATCH`` variants of the preset over
-   all cores (Numba ``prange``), total closed-loop steps per second, and the
-   speed-up over running the same variants one by one with ``nc.simulate``,
-   each split into setup, kernel and result parts;
-5. the same batch section in a fresh process with ``OPENBLAS_NUM_THREADS=1``
-   (see :func:`batch_child`).
+4. the batch: ``nc.simulate_batch`` on ``BATCH`` variants of the preset (set-ups in
+   the set-up processes, kernels in one thread per core; and with threads only), total
+   closed-loop steps per second, and the speed-up over running the same variants one by
+   one with ``nc.simulate``, each split into setup, kernel and result parts, and the
+   flying alone (prepared flights, threads against one after the other).
 
 The exit status is 0 whether the targets are met or not. Nothing is pinned to
 a core; on a small shared machine (2 cores) expect the figures to move by
@@ -43,9 +42,10 @@ import math
 import os
 import platform
 import statistics
-import subprocess
 import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -108,7 +108,7 @@ def run_chunks(np, sim, loop, su, chunks, record_every=1):
             break
     # the rows the NumPy loop records too, and the controller's memory (not the loop's own slots)
     return {"rows": rows, "status": status, "rec": [a[:rows] for a in rec[:7]],
-            "final": [x, motor, cmd, mem[: sim.kcl.M_ATT_REF]]}  # fmt: skip
+            "final": [x, motor, cmd, mem[: su.mem0.size]]}  # fmt: skip
 
 
 def agreement_cases(nc, Reference, Signal, preset):
@@ -336,16 +336,17 @@ def batch_variants(nc, Reference, Signal, base):
 
 
 class PartTimer:
-    """Adds up the time spent in some functions of ``nrotor_core.simulation`` while active.
+    """Adds up the time spent in some functions while active (summed over threads: thread-seconds).
 
     The functions are looked up as module attributes at call time, so wrapping them there
     splits a ``simulate`` or ``simulate_batch`` wall time into its parts; restored on exit.
+    Set-ups done in the set-up processes are not seen here (they run in other processes).
     """
 
-    def __init__(self, sim):
-        self.sim = sim
-        self.targets = [(sim, "setup_loop"), (sim.kcl, "closed_loop"), (sim.kcl, "closed_loop_batch"), (sim, "_result")]
+    def __init__(self, sim, packing, kcl):
+        self.targets = [(packing, "setup_loop"), (kcl, "closed_loop"), (sim, "_result")]
         self.total = {}
+        self.lock = threading.Lock()
 
     def _wrap(self, name, f):
         def timed(*args, **kwargs):
@@ -353,7 +354,8 @@ class PartTimer:
             try:
                 return f(*args, **kwargs)
             finally:
-                self.total[name] = self.total.get(name, 0.0) + time.perf_counter() - t
+                with self.lock:
+                    self.total[name] = self.total.get(name, 0.0) + time.perf_counter() - t
 
         return timed
 
@@ -368,93 +370,113 @@ class PartTimer:
             setattr(mod, name, f)
 
     def parts(self):
-        """(setup_loop, kernel, result arrays) in seconds."""
+        """(setup_loop here, kernel, result arrays) in thread-seconds."""
         t = self.total
-        return t.get("setup_loop", 0.0), t.get("closed_loop", 0.0) + t.get("closed_loop_batch", 0.0), t.get("_result", 0.0)
+        return t.get("setup_loop", 0.0), t.get("closed_loop", 0.0), t.get("_result", 0.0)
+
+
+def fresh(variants, k):
+    """``variants`` with every mass scaled by ``1 + 1e-9 k``: for each ``k`` a set of flights no
+    earlier one shares a design with (in this process or a set-up process), so that every
+    repeat of every row designs all its flights, as 32 really different flights would."""
+    return [p.replace(vehicle=p.vehicle.replace(mass=p.vehicle.mass * (1.0 + 1e-9 * k))) for p in variants]
+
+
+BATCH_TARGET = 1.8  # simulate_batch of the 32 variants over one flight after the other, whole call, 2 cores
 
 
 def bench_batch(np, nc, sim, reps):
     import numba
 
+    from nrotor_core import packing
+    from nrotor_core.kernels import closed_loop as kcl
     from nrotor_core.references import Reference, Signal
 
     base = nc.load_preset(str(PRESET))
     variants = batch_variants(nc, Reference, Signal, base)
-    threads = numba.get_num_threads()
+    workers = sim.batch_workers()
     print(
         f"== batch: nc.simulate_batch on {BATCH} variants ({FLIGHT_S:g} s flights, PID and LQR alternately, "
-        f"mass +-10 %, x steps 0.5-2 m), {threads} Numba threads, {os.cpu_count()} logical CPUs =="
+        f"mass +-10 %, x steps 0.5-2 m), {workers} threads, {os.cpu_count()} logical CPUs, "
+        f"numba {numba.__version__} =="
     )
     t = time.perf_counter()
-    nc.simulate_batch(variants[:2], duration=0.01)  # compile / load from cache
-    first = time.perf_counter() - t
-    runs = {"batch": [], "single": []}  # (wall, (setup_loop, kernel, results)) per repeat
-    for _ in range(reps):  # interleaved, so that both see the same load
-        with PartTimer(sim) as pt:
+    pool = sim.setup_processes(wait=True)
+    print(f"set-up processes: {pool.ready if pool else 0} ready after {time.perf_counter() - t:.2f} s "
+          "(started once per process; a child interpreter each)")  # fmt: skip
+    t = time.perf_counter()
+    nc.simulate_batch(variants, duration=0.01, processes=True)  # compile / load from cache, both ways
+    nc.simulate_batch(variants[:2], duration=0.01, processes=False)
+    print(f"first simulate_batch calls of this process (kernels from the cache): {time.perf_counter() - t:.2f} s")
+    rows = {
+        "procs": ("nc.simulate_batch (set-up processes)", lambda v: nc.simulate_batch(v, FLIGHT_S, processes=True)),
+        "threads": ("nc.simulate_batch(processes=False)", lambda v: nc.simulate_batch(v, FLIGHT_S, processes=False)),
+        "single": ("nc.simulate, one after the other", lambda v: [nc.simulate(p, FLIGHT_S) for p in v]),
+    }
+    runs = {key: [] for key in rows}  # (wall, parts) per repeat
+    flights = {key: [] for key in ("fly2", "fly1")}
+    k = 0
+    results = {}
+    for _ in range(reps):  # interleaved, so that all see the same load
+        for key, (_label, run) in rows.items():
+            k += 1
+            v = fresh(variants, k)
+            with PartTimer(sim, packing, kcl) as pt:
+                t = time.perf_counter()
+                results[key] = run(v)
+                runs[key].append((time.perf_counter() - t, pt.parts()))
+        # the flying alone (runner, kernel, rows), the set-ups done beforehand
+        k += 1
+        prepared = [sim.prepare(p, FLIGHT_S) for p in fresh(variants, k)]
+        with ThreadPoolExecutor(workers) as ex:
             t = time.perf_counter()
-            batch = nc.simulate_batch(variants, duration=FLIGHT_S)
-            runs["batch"].append((time.perf_counter() - t, pt.parts()))
-        with PartTimer(sim) as pt:
-            t = time.perf_counter()
-            single = [nc.simulate(p, FLIGHT_S) for p in variants]
-            runs["single"].append((time.perf_counter() - t, pt.parts()))
-    steps = sum(r.t.size for r in batch)
-    if any(r.crash is not None for r in batch) or steps != BATCH * (round(FLIGHT_S / base.simulation.dt) + 1):
+            list(ex.map(lambda f: sim.fly(f, copy=False), prepared))
+            flights["fly2"].append(time.perf_counter() - t)
+        t = time.perf_counter()
+        [sim.fly(f, copy=False) for f in prepared]
+        flights["fly1"].append(time.perf_counter() - t)
+    steps = sum(r.t.size for r in results["single"])
+    if any(r.crash is not None for r in results["single"]) or steps != BATCH * (round(FLIGHT_S / base.simulation.dt) + 1):
         raise RuntimeError("a batch flight did not run to the end")
-    diff = max(float(np.max(np.abs(a.states - b.states))) for a, b in zip(batch, single))
-    head = (
-        f"{'run':<42}{'reps':>5}{'best':>10}{'median':>10}{'steps/s':>11}   "
-        f"{'setup_loop':>10}{'kernel':>8}{'results':>9}{'other':>7}{'kernel steps/s':>16}"
-    )
+    # the same flights every way (the timed rows each flew their own masses)
+    same = fresh(variants, 0)
+    single = [nc.simulate(p, FLIGHT_S) for p in same]
+    diff = max(float(np.max(np.abs(a.states - b.states))) for processes in (True, False)
+               for a, b in zip(nc.simulate_batch(same, FLIGHT_S, processes=processes), single, strict=True))  # fmt: skip
+    head = (f"{'run':<40}{'reps':>5}{'best':>10}{'median':>10}{'steps/s':>10}   "
+            f"{'setup_loop here':>15}{'kernel':>8}{'results':>9}   (thread-seconds, best repeat)")  # fmt: skip
     print(head)
     print("-" * len(head))
     best = {}
-    for key, label in (("batch", "nc.simulate_batch (prange over variants)"),
-                       ("single", "nc.simulate, one variant after the other")):  # fmt: skip
+    for key, (label, _run) in rows.items():
         walls = [w for w, _ in runs[key]]
         wall, (setup, kernel, res) = min(runs[key])
-        best[key] = (wall, statistics.median(walls), kernel)
-        print(
-            f"{label:<42}{reps:>5}{wall * 1e3:>8.1f}ms{statistics.median(walls) * 1e3:>8.1f}ms{steps / wall / 1e6:>9.3f} M   "
-            f"{setup * 1e3:>8.1f}ms{kernel * 1e3:>6.1f}ms{res * 1e3:>7.1f}ms{(wall - setup - kernel - res) * 1e3:>5.1f}ms"
-            f"{steps / kernel / 1e6:>14.3f} M"
-        )
-    (bw, bm, bk), (sw, sm, sk) = best["batch"], best["single"]
-    print(
-        f"speed-up of the batch over one by one: {sw / bw:.2f}x best wall ({sm / bm:.2f}x median), "
-        f"{sk / bk:.2f}x in the kernel alone, on {threads} threads"
-    )
-    print("(parts of the best repeat: setup_loop = validation, trim, LQR design, packing, serial Python;")
-    print(" kernel = closed_loop_batch or the closed_loop calls; results = copying out the SimulationResults)")
-    print(f"first simulate_batch call of this process (compile or cache load of closed_loop_batch): {first:.2f} s")
+        best[key] = (wall, statistics.median(walls))
+        print(f"{label:<40}{reps:>5}{wall * 1e3:>8.1f}ms{statistics.median(walls) * 1e3:>8.1f}ms"
+              f"{steps / wall / 1e6:>8.3f} M   {setup * 1e3:>13.1f}ms{kernel * 1e3:>6.1f}ms{res * 1e3:>7.1f}ms")  # fmt: skip
+    f2, f1 = min(flights["fly2"]), min(flights["fly1"])
+    print(f"{'fly 32 prepared flights, ' + str(workers) + ' threads':<40}{reps:>5}{f2 * 1e3:>8.1f}ms"
+          f"{statistics.median(flights['fly2']) * 1e3:>8.1f}ms{steps / f2 / 1e6:>8.3f} M")  # fmt: skip
+    print(f"{'fly 32 prepared flights, one thread':<40}{reps:>5}{f1 * 1e3:>8.1f}ms"
+          f"{statistics.median(flights['fly1']) * 1e3:>8.1f}ms{steps / f1 / 1e6:>8.3f} M")  # fmt: skip
+    (pw, pm), (tw, tm), (sw, sm) = best["procs"], best["threads"], best["single"]
+    ratio = sw / pw
+    print(f"speed-up over one by one, whole call: {ratio:.2f}x best ({sm / pm:.2f}x median) with set-up processes, "
+          f"{sw / tw:.2f}x ({sm / tm:.2f}x) threads only; flying alone {f1 / f2:.2f}x on {workers} threads   "
+          f"target >= {BATCH_TARGET}x   {'PASS' if ratio >= BATCH_TARGET else 'MISS'}")  # fmt: skip
+    print("(every repeat of every row flies 32 flights that share no design with any earlier one; setup_loop here =")
+    print(" set-ups done in this process (validation, trim, LQR design, packing), the rest ran in the set-up")
+    print(" processes; kernel = closed_loop calls; results = copying out the SimulationResults, which")
+    print(" simulate_batch skips: it keeps the kernel's rows)")
     print(f"batch vs one by one: max |state difference| {diff:.1e}")
     print()
-
-
-def batch_child(reps):
-    """The batch section again in a fresh process with ``OPENBLAS_NUM_THREADS=1``.
-
-    ``setup_loop`` (LQR design, trim) calls LAPACK through OpenBLAS, whose worker threads keep
-    spinning for a while after each call and so compete with the Numba threads of the batch
-    kernel on a 2-core machine; the child shows the batch without them.
-    """
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, __file__, "--batch-only", str(reps)], env=env, cwd=ROOT,
-                         capture_output=True, text=True, check=False)  # fmt: skip
-    print("== the same batch in a fresh process with OPENBLAS_NUM_THREADS=1 (BLAS worker threads off) ==")
-    if out.returncode != 0:
-        print(f"(child failed: {out.stderr.strip().splitlines()[-1] if out.stderr.strip() else out.returncode})")
-    else:
-        lines = out.stdout.strip().splitlines()
-        first = next(i for i, line in enumerate(lines) if line.startswith("run "))
-        print("\n".join(line for line in lines[first:] if not line.startswith("first simulate_batch")))
-    print()
+    return ratio
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats")
-    ap.add_argument("--batch-only", type=int, metavar="REPS", help=argparse.SUPPRESS)
+    ap.add_argument("--batch-only", type=int, metavar="REPS", help="only the batch section, REPS repeats")
     args = ap.parse_args(argv)
     if args.batch_only:
         import numpy as np
@@ -503,7 +525,6 @@ def main(argv=None):
     print_targets(results)
     bench_flight(np, nc, sim, flight_reps)
     bench_batch(np, nc, sim, batch_reps)
-    batch_child(batch_reps)
     return 0
 
 
