@@ -397,6 +397,12 @@ def _plant_step(vehicle, tau: float, dt: float) -> np.ndarray:
     return P
 
 
+def _tilted(rotors: np.ndarray) -> bool:
+    """Whether a plant rotor table has a thrust direction other than +z (``R_DX..R_DZ``)."""
+    d = rotors[:, kp.R_DX : kp.R_DZ + 1]
+    return bool(np.any(d[:, :2] != 0.0) or np.any(d[:, 2] != 1.0))
+
+
 def _replica(setup, vehicle, hover_ref) -> _Replica:
     """Linearise the controller kernels and the allocation at hover; the plant from ``vehicle``
     (the true one: mass, inertia, motor lag) and the true rotors (layout, efficiency)."""
@@ -421,7 +427,10 @@ def _replica(setup, vehicle, hover_ref) -> _Replica:
         return mem
 
     rotors = setup.plant[3]
-    produced = np.vstack([np.ones(len(rotors)), rotors[:, kp.R_Y], -rotors[:, kp.R_X], rotors[:, kp.R_C]])
+    if _tilted(rotors):  # f_z and the torques of M_wrench (the sideways force is not an actuator here)
+        produced = rotors[:, kp.R_DZ : kp.R_KZ + 1].T.copy()
+    else:
+        produced = np.vstack([np.ones(len(rotors)), rotors[:, kp.R_Y], -rotors[:, kp.R_X], rotors[:, kp.R_C]])
     produced = produced * rotors[:, kp.R_EFF]  # M_layout of the true rotors, times their efficiency
     scratch, cmd = np.empty(len(rotors)), np.empty(len(rotors))
 

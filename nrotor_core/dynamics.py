@@ -9,15 +9,26 @@ Two forms of the same physics:
   singularity-free internal state (quaternion and body rates, see
   :mod:`nrotor_core.kernels.plant`) with the actuator model in between, and
   reports the 12-state.
+
+:func:`euler_angle_replay` puts the two side by side (discussion 2.6.3 f): it integrates
+eq. 2.15 itself with the thrusts a (quaternion) flight produced, and says where the two
+part: near pitch +-90 deg the Euler-angle form predicts a motion the vehicle did not make,
+or cannot go on at all (:class:`~nrotor_core.errors.SingularityError`).
+
+Tilted rotors (discussion 2.6.4 d): rotor ``i`` pushes along its unit direction ``d_i``, so
+the thrust of eq. 2.4 is ``sum f_i d_i`` and the torque of eq. 2.8 ``sum f_i (r_i x d_i +
+c_i d_i)`` (:func:`nrotor_core.actuators.wrench_matrix`); the rest of eq. 2.15 is unchanged.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import PresetError
+from .actuators import wrench_matrix
+from .errors import PresetError, SingularityError
 from .kernels import plant as kp
 from .rotation import euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv, rotation_matrix
 from .config.vehicle import Vehicle
@@ -48,10 +59,24 @@ def _as_thrusts(vehicle: Vehicle, thrusts, name="thrusts") -> np.ndarray:
 
 
 def body_torques(vehicle: Vehicle, thrusts) -> np.ndarray:
-    """``tau^(B)`` of eq. 2.8: ``[sum f_i y_i, -sum f_i x_i, sum c_i f_i]`` about the CoG."""
+    """``tau^(B)`` of eq. 2.8: ``[sum f_i y_i, -sum f_i x_i, sum c_i f_i]`` about the CoG.
+
+    Tilted rotors: ``sum f_i (r_i x d_i + c_i d_i)`` (the moment of each thrust ``f_i d_i`` and
+    its drag torque about the rotor's own axis).
+    """
     f = _as_thrusts(vehicle, thrusts)
+    if vehicle.tilted:
+        return wrench_matrix(vehicle)[3:6] @ f
     arms = vehicle.lever_arms
     return np.array([f @ arms[:, 1], -f @ arms[:, 0], f @ vehicle.torque_ratios])
+
+
+def body_force(vehicle: Vehicle, thrusts) -> np.ndarray:
+    """``f_thrust^(B)`` of eq. 2.4: ``[0, 0, sum f_i]``, or ``sum f_i d_i`` for tilted rotors [N]."""
+    f = _as_thrusts(vehicle, thrusts)
+    if vehicle.tilted:
+        return wrench_matrix(vehicle)[0:3] @ f
+    return np.array([0.0, 0.0, f.sum()])
 
 
 def state_derivative(vehicle: Vehicle, state, thrusts) -> np.ndarray:
@@ -77,6 +102,11 @@ def state_derivative(vehicle: Vehicle, state, thrusts) -> np.ndarray:
     ------
     SingularityError
         At pitch = +-90 deg, where ``T(psi)`` is not invertible.
+
+    Notes
+    -----
+    With tilted rotors the thrust force is ``sum f_i d_i`` and the torque ``sum f_i (r_i x
+    d_i + c_i d_i)`` (:func:`body_force`, :func:`body_torques`).
     """
     s = _as_state(state)
     f = _as_thrusts(vehicle, thrusts)
@@ -85,7 +115,7 @@ def state_derivative(vehicle: Vehicle, state, thrusts) -> np.ndarray:
     R = rotation_matrix(psi)
     v_body = R.T @ p_dot
     drag_body = -np.asarray(vehicle.body_drag) * v_body * np.abs(v_body)
-    thrust_body = np.array([0.0, 0.0, f.sum()])
+    thrust_body = body_force(vehicle, f)  # eq. 2.4: [0, 0, sum f_i], or sum f_i d_i (tilted)
     gravity = np.array([0.0, 0.0, -vehicle.mass * vehicle.gravity])
     p_ddot = (R @ (thrust_body + drag_body) + gravity) / vehicle.mass  # eq. 2.5
     J = vehicle.inertia
@@ -180,3 +210,197 @@ def integrate(vehicle: Vehicle, state0, thrust_commands, dt: float, *, motor_thr
         angles reported jump there, as they must (sec. 2.3.2).
     """
     return integrate_trajectory(vehicle, state0, thrust_commands, dt, motor_thrust0=motor_thrust0).states
+
+
+# ------------------------------------------------------------ Euler replay
+#: the replay and the flight have parted once their attitudes differ by more than this [deg] ...
+REPLAY_ATTITUDE_TOLERANCE_DEG = 1.0
+#: ... or their positions by more than this [m]
+REPLAY_POSITION_TOLERANCE = 0.01
+
+
+@dataclass(frozen=True)
+class EulerReplay:
+    """Result of :func:`euler_angle_replay`: eq. 2.15 integrated beside a quaternion flight.
+
+    Attributes
+    ----------
+    t : (K,) ndarray
+        The flight's times [s].
+    states : (K, 12) ndarray
+        The replay's 12-state; NaN from where it stopped. Its Euler angles are not wrapped:
+        a pitch beyond 90 deg is what the Euler-angle form integrated to.
+    attitude_error : (K,) ndarray
+        Angle between the replay's attitude ``R(psi)`` (eq. 2.3) and the flight's [rad].
+    position_error : (K,) ndarray
+        Distance between their positions [m].
+    parted_at : float or None
+        First time the attitudes differ by more than :data:`REPLAY_ATTITUDE_TOLERANCE_DEG` or
+        the positions by more than :data:`REPLAY_POSITION_TOLERANCE` [s]; None if never.
+    parted_index : int or None
+        Its row.
+    stopped_at : float or None
+        Time the replay could not go on [s] (``T(psi)`` singular, or its numbers overflowed).
+    reason : str
+        Why it stopped; empty when it ran to the end.
+    max_euler_rate : float
+        Largest ``|psi_dot|`` component of the replay up to where it parted (or the end)
+        [rad/s]: near pitch 90 deg ``T^-1`` (eq. 2.13) makes roll and yaw rates grow without
+        bound although the body rates stay finite.
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    attitude_error: np.ndarray
+    position_error: np.ndarray
+    parted_at: float | None
+    parted_index: int | None
+    stopped_at: float | None
+    reason: str
+    max_euler_rate: float
+
+    def summary(self, flight_states: np.ndarray) -> str:
+        """One sentence: where the replay parts from the flight (``flight_states``: its 12-states)."""
+        if self.parted_index is None:
+            tail = f"; it stopped at t = {self.stopped_at:.4f} s: {self.reason}" if self.stopped_at is not None else ""
+            return (f"the Euler-angle replay follows the flight to its end (attitudes within "
+                    f"{np.degrees(np.nanmax(self.attitude_error)):.3g} deg, positions within "
+                    f"{np.nanmax(self.position_error):.3g} m){tail}")  # fmt: skip
+        k = self.parted_index
+        pitch = math.degrees(flight_states[k, 7])
+        if np.isnan(self.states[k, 0]):
+            what = f"it stopped: {self.reason}"
+        else:
+            what = (f"there its attitude is {math.degrees(self.attitude_error[k]):.3g} deg and its position "
+                    f"{self.position_error[k]:.3g} m off the flight's, its pitch "
+                    f"{math.degrees(self.states[k, 7]):.4g} deg, its Euler rates up to "
+                    f"{self.max_euler_rate:.3g} rad/s")  # fmt: skip
+            if self.stopped_at is not None:
+                what += f"; it stopped at t = {self.stopped_at:.4f} s: {self.reason}"
+        return (f"the Euler-angle replay (eq. 2.15) parts from the flight at t = {self.parted_at:.4f} s, where the "
+                f"flight's pitch is {pitch:.4g} deg: {what}")  # fmt: skip
+
+
+def _kick_steps(vehicle: Vehicle, kicks, dt: float) -> dict:
+    """Per boundary ``k``: the ``(dv, dw)`` a kick adds there, as :mod:`nrotor_core.runner` spreads it
+    (``n = max(1, round(duration / dt))`` steps from ``round(t / dt)``, ``F d / (m n)`` and
+    ``J^-1 tau d / n`` each)."""
+    out: dict = {}
+    J_inv = vehicle.inertia_inv
+    for t0, force, torque, duration in kicks:
+        n = max(1, round(duration / dt))
+        dv = np.asarray(force, dtype=float) * (duration / vehicle.mass / n)
+        dw = (J_inv @ np.asarray(torque, dtype=float)) * (duration / n)
+        k0 = round(t0 / dt)
+        for k in range(k0, k0 + n):
+            v0, w0 = out.get(k, (np.zeros(3), np.zeros(3)))
+            out[k] = (v0 + dv, w0 + dw)
+    return out
+
+
+def euler_angle_replay(vehicle: Vehicle, result, *, kicks=()) -> EulerReplay:
+    """Integrate eq. 2.15 (:func:`state_derivative`, Euler angles) with the thrusts a flight produced.
+
+    The flight (``result``, a :class:`~nrotor_core.simulation.SimulationResult` recorded at every
+    plant step) integrated a quaternion; this replays the same produced thrusts, step for step
+    with RK4 on the script's 12-state, from the flight's first state, and compares the two
+    (discussion 2.6.3 f). Away from pitch +-90 deg they agree to the integrators' error; near it
+    ``T^-1(psi)`` (eq. 2.13) has entries like ``tan(pitch)`` and ``sec(pitch)``: the replay's roll
+    and yaw rates run away and its attitude leaves the flight's (a motion the vehicle did not
+    make), or :class:`~nrotor_core.errors.SingularityError` stops it.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The true vehicle flown (thrust directions, mass, inertia, drag, motor lag).
+    result : SimulationResult
+        Rows one plant step apart (``record_every`` 1). Without motor lag the thrust over step
+        ``k`` is the one recorded at row ``k + 1``; with it the thrust follows the exact
+        first-order response between the two rows, as the plant kernel does.
+    kicks : sequence of (t, force, torque, duration)
+        The flight's kicks (scenario ``kick`` events), spread over their plant steps as the
+        runner does (:mod:`nrotor_core.runner`).
+
+    Returns
+    -------
+    EulerReplay
+
+    Raises
+    ------
+    PresetError
+        The rows are not one plant step apart.
+
+    Notes
+    -----
+    The ground is not modelled: the replay flies on where a flight would touch down. Rotor
+    efficiencies changed by a scenario event mid-flight are taken from the recorded thrusts.
+    """
+    t = np.asarray(result.t, dtype=float)
+    states = np.asarray(result.states, dtype=float)
+    thrusts = np.asarray(result.thrusts, dtype=float)
+    K = t.size
+    if K >= 2:
+        steps = np.diff(t)
+        dt = float(steps[0])
+        if dt <= 0.0 or np.max(np.abs(steps - dt)) > 1e-9 * max(1.0, t[-1]):
+            raise PresetError("the flight must be recorded at every plant step (simulation.record_every: 1) "
+                              "for its thrusts to be replayed", "simulation.record_every")  # fmt: skip
+    else:
+        dt = 1.0
+    tau = vehicle.motor_time_constant
+    impulses = _kick_steps(vehicle, kicks, dt)
+    out = np.full((K, 12), np.nan)
+    x = states[0].copy()
+    out[0] = x
+    stopped_at, reason = None, ""
+
+    def derivative(s, f):
+        return state_derivative(vehicle, s, f)
+
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(K - 1):
+            try:
+                if k > 0 and k in impulses:
+                    dv, dw = impulses[k]
+                    x[3:6] += dv
+                    omega = euler_rate_matrix(x[6:9]) @ x[9:12] + dw
+                    x[9:12] = euler_rate_matrix_inv(x[6:9]) @ omega
+                    out[k] = x
+                f_end = thrusts[k + 1]
+                if tau > 0.0:
+                    d_full = math.exp(-dt / tau)
+                    d_half = math.exp(-0.5 * dt / tau)
+                    target = (f_end - d_full * thrusts[k]) / (1.0 - d_full)
+                    f0, fh = thrusts[k], target + (thrusts[k] - target) * d_half
+                else:
+                    f0 = fh = f_end
+                k1 = derivative(x, f0)
+                k2 = derivative(x + 0.5 * dt * k1, fh)
+                k3 = derivative(x + 0.5 * dt * k2, fh)
+                k4 = derivative(x + dt * k3, f_end)
+                x = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                if not np.all(np.isfinite(x)):
+                    raise FloatingPointError("the Euler-angle rates overflowed")
+            except (SingularityError, FloatingPointError, PresetError) as err:
+                stopped_at = float(t[k])
+                reason = (f"{err}" if isinstance(err, SingularityError) else
+                          "the Euler-angle rates overflowed: T^-1(psi) (eq. 2.13) grows without bound near pitch "
+                          "+-90 deg")  # fmt: skip
+                break
+            out[k + 1] = x
+    att = np.full(K, np.nan)
+    pos = np.full(K, np.nan)
+    for k in range(K):
+        if np.isnan(out[k, 0]):
+            continue
+        R1, R2 = rotation_matrix(out[k, 6:9]), rotation_matrix(states[k, 6:9])
+        att[k] = math.acos(max(-1.0, min(1.0, 0.5 * (float(np.trace(R1.T @ R2)) - 1.0))))
+        pos[k] = float(np.linalg.norm(out[k, 0:3] - states[k, 0:3]))
+    apart = (np.nan_to_num(att, nan=np.inf) > math.radians(REPLAY_ATTITUDE_TOLERANCE_DEG)) | (
+        np.nan_to_num(pos, nan=np.inf) > REPLAY_POSITION_TOLERANCE)  # fmt: skip
+    parted = int(np.argmax(apart)) if np.any(apart) else None
+    upto = K if parted is None else parted + 1
+    rates = np.abs(out[:upto, 9:12])
+    max_rate = float(np.nanmax(rates)) if np.any(np.isfinite(rates)) else math.nan
+    return EulerReplay(t, out, att, pos, None if parted is None else float(t[parted]), parted, stopped_at, reason,
+                       max_rate)  # fmt: skip

@@ -4,6 +4,13 @@ The hover equilibrium is flat (roll = pitch = 0), at rest, at any position
 and yaw, with thrusts satisfying eq. 4.1. Body drag is quadratic in the
 velocity, so it drops out at rest. All matrices are in the script's state
 order ``[p, p_dot, psi, psi_dot]``.
+
+Tilted rotors (discussion 2.6.4 d): at the trim of :mod:`nrotor_core.trim` the body force is
+still ``[0, 0, m g]`` (no sideways force), so ``A`` is eq. A.10 / A.11 unchanged; only ``B``
+changes: ``d p_ddot / d f = Rz(yaw) D / m`` with ``D`` the (3, N) thrust directions (eq. A.13
+generalised: the thrusts push sideways too) and ``d psi_ddot / d f = J^-1 K`` with ``K`` the
+torque rows of ``M_wrench`` (eq. A.24 with ``r_i x d_i + c_i d_i``). :func:`wrench_model`
+takes the six body-frame force and torque components as inputs (eq. A.26 generalised).
 """
 
 from __future__ import annotations
@@ -12,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .actuators import ACTUATORS, layout_matrix
+from .actuators import ACTUATORS, WRENCH, layout_matrix, wrench_matrix
 from .dynamics import STATE_NAMES
 from .config.vehicle import Vehicle
 
@@ -57,11 +64,37 @@ def hover_linearisation(vehicle: Vehicle, yaw: float = 0.0):
     A[0:3, 3:6] = np.eye(3)
     A[3:6, 6:9] = _attitude_block(vehicle.gravity, yaw)
     A[6:9, 9:12] = np.eye(3)
-    M = layout_matrix(vehicle)
     B = np.zeros((12, vehicle.n_rotors))
+    if vehicle.tilted:
+        W = wrench_matrix(vehicle)
+        B[3:6, :] = _yaw_rotation(yaw) @ W[0:3] / vehicle.mass
+        B[9:12, :] = np.linalg.solve(vehicle.inertia, W[3:6])
+        return A, B
+    M = layout_matrix(vehicle)
     B[5, :] = 1.0 / vehicle.mass
     B[9:12, :] = np.linalg.solve(vehicle.inertia, M[1:4])
     return A, B
+
+
+def _yaw_rotation(yaw: float) -> np.ndarray:
+    """``(I)R(B)`` of eq. 2.3 at roll = pitch = 0: the yaw rotation about ``z^(I)``."""
+    sa, ca = np.sin(yaw), np.cos(yaw)
+    return np.array([[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]])
+
+
+def wrench_model(vehicle: Vehicle, yaw: float = 0.0) -> LinearModel:
+    """Eq. A.26 for six inputs: the body-frame force and torque ``[f_x, f_y, f_z, tau_x, tau_y, tau_z]``.
+
+    ``B_wrench`` (12, 6) satisfies ``B_hover = B_wrench M_wrench`` for any layout, tilted or
+    not (:func:`~nrotor_core.actuators.wrench_matrix`); its force columns are ``Rz(yaw) / m``,
+    the torque columns ``J^-1``. For untilted rotors the ``f_x, f_y`` inputs are ones no thrust
+    can give (``M_wrench``'s first two rows are zero).
+    """
+    A, _ = hover_linearisation(vehicle, yaw)
+    B = np.zeros((12, 6))
+    B[3:6, 0:3] = _yaw_rotation(yaw) / vehicle.mass
+    B[9:12, 3:6] = np.linalg.inv(vehicle.inertia)
+    return LinearModel(A, B, STATE_NAMES, WRENCH)
 
 
 def hover_model(vehicle: Vehicle, yaw: float = 0.0) -> LinearModel:
@@ -73,7 +106,9 @@ def hover_model(vehicle: Vehicle, yaw: float = 0.0) -> LinearModel:
 def actuator_model(vehicle: Vehicle, yaw: float = 0.0) -> LinearModel:
     """Eq. A.26: inputs ``[Delta f_total, tau_x, tau_y, tau_z]`` instead of rotor thrusts.
 
-    ``B_act`` satisfies ``B_hover = B_act M_layout``.
+    ``B_act`` satisfies ``B_hover = B_act M_layout`` for untilted rotors. With tilted ones it is
+    the model of the cascade's four actuators when the allocation asks for no sideways force
+    (``f_total`` is then the thrust along ``z^(B)``); :func:`wrench_model` has all six.
     """
     A, _ = hover_linearisation(vehicle, yaw)
     B = np.zeros((12, 4))

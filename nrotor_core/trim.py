@@ -9,16 +9,24 @@ controller adjusts thrusts both ways. This module picks the solution that
 limits** (a linear programme); among those it takes the one nearest to the
 middle of each rotor's range, which makes the answer unique. The
 pseudo-inverse is not used: for N >= 5 it can put thrusts at zero.
+
+**Tilted rotors.** With thrust directions other than +z the hover of sec. 4.1 (flat, at
+rest) needs the whole body force: eq. 4.1 becomes the six rows of
+:func:`~nrotor_core.actuators.wrench_matrix`, ``M_wrench f = [0, 0, m g, 0, 0, 0]``
+(no sideways force, the weight along ``z^(B)``, no torque). A layout whose tilts leave a
+sideways force that no thrusts within the limits cancel has no flat hover: it would hover
+tilted, which this trim does not model, and :class:`TrimError` says by how much.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linprog, minimize
 
-from .actuators import ACTUATORS, actuation_report, layout_matrix
+from .actuators import ACTUATORS, actuation_report, layout_matrix, wrench_matrix
 from .errors import TrimError
 from .config.vehicle import Vehicle
 
@@ -84,10 +92,33 @@ def _trim_cached(key, vehicle):
     return hit
 
 
+def hover_equations(vehicle: Vehicle):
+    """``(M, w)`` of the hover equilibrium ``M f = w``: eq. 4.1 (``M_layout``, ``[m g, 0, 0, 0]``),
+    or for tilted rotors its six rows (``M_wrench``, ``[0, 0, m g, 0, 0, 0]``)."""
+    if vehicle.tilted:
+        return wrench_matrix(vehicle), np.array([0.0, 0.0, vehicle.weight, 0.0, 0.0, 0.0])
+    return layout_matrix(vehicle), np.array([vehicle.weight, 0.0, 0.0, 0.0])
+
+
+def _independent_rows(M: np.ndarray, w: np.ndarray):
+    """``(M', w')`` with independent rows and the same solutions as ``M f = w`` where it has any
+    (the rows of ``M_wrench`` are dependent unless it has rank 6: a solver's equality constraints
+    must not be)."""
+    U, s, _ = np.linalg.svd(M, full_matrices=False)
+    tol = max(M.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)
+    r = int(np.sum(s > tol))
+    return U[:, :r].T @ M, U[:, :r].T @ w
+
+
 def _solve_trim(vehicle: Vehicle) -> TrimResult:
-    M = layout_matrix(vehicle)
+    M, w = hover_equations(vehicle)
+    M_full, w_full = M, w
+    if vehicle.tilted:
+        healthy_cols = vehicle.efficiency > 0.0
+        Mh = M.copy()
+        Mh[:, ~healthy_cols] = 0.0
+        M, w = _independent_rows(Mh, w)
     n = vehicle.n_rotors
-    w = np.array([vehicle.weight, 0.0, 0.0, 0.0])
     lo, hi, healthy = _bounds(vehicle)
     idx = np.flatnonzero(healthy)
     if idx.size == 0:
@@ -100,7 +131,7 @@ def _solve_trim(vehicle: Vehicle) -> TrimResult:
     for row, i in enumerate(idx):
         A_ub[2 * row, i], A_ub[2 * row, -1], b_ub[2 * row] = -1.0, 1.0, -lo[i]
         A_ub[2 * row + 1, i], A_ub[2 * row + 1, -1], b_ub[2 * row + 1] = 1.0, 1.0, hi[i]
-    A_eq = np.hstack([M, np.zeros((4, 1))])
+    A_eq = np.hstack([M, np.zeros((M.shape[0], 1))])
     res = linprog(
         cost,
         A_ub=A_ub,
@@ -110,8 +141,12 @@ def _solve_trim(vehicle: Vehicle) -> TrimResult:
         bounds=[(lo[i], hi[i]) for i in range(n)] + [(0.0, None)],
         method="highs",
     )
+    if res.status == 0 and vehicle.tilted:  # the independent rows hold; do all six (consistent)?
+        residual = M_full @ res.x[:n] - w_full
+        if np.max(np.abs(residual)) > 1e-9 * vehicle.weight * max(1.0, np.max(np.abs(M_full))):
+            res.status = 2
     if res.status != 0:
-        raise TrimError(_infeasible_reason(vehicle, M, lo, hi))
+        raise TrimError(_infeasible_reason(vehicle, M_full, lo, hi))
     margin = float(res.x[-1])
     f = _central_solution(M, w, lo, hi, healthy, margin, res.x[:n])
     gaps = np.where(healthy, np.minimum(f - lo, hi - f), np.inf)
@@ -166,11 +201,18 @@ def _polish(M, w, f, idx):
 def _infeasible_reason(vehicle, M, lo, hi) -> str:
     weight = vehicle.weight
     need = f"hover needs f_total = m g = {vehicle.mass:g} kg x {vehicle.gravity:g} m/s^2 = {weight:.4g} N"
-    if weight > hi.sum() * (1 + 1e-12):
-        return f"too heavy: {need}, but the rotors give at most {hi.sum():.4g} N together"
-    if weight < lo.sum() * (1 - 1e-12):
+    up = np.maximum(vehicle.directions[:, 2], 0.0) if vehicle.tilted else 1.0
+    top = float(np.sum(hi * up))
+    if weight > top * (1 + 1e-12):
+        along = " along z^(B)" if vehicle.tilted else ""
+        return f"too heavy: {need}, but the rotors give at most {top:.4g} N together{along}"
+    if not vehicle.tilted and weight < lo.sum() * (1 - 1e-12):
         return f"too light: {need}, but the rotors' minimum thrusts add up to {lo.sum():.4g} N"
     report = actuation_report(vehicle, healthy_only=True)
+    if vehicle.tilted:
+        side = _sideways_reason(vehicle, lo, hi)
+        if side:
+            return f"no flat hover: {need} along z^(B) with no torque, but {side}"
     ranges = torque_ranges(vehicle)
     bad = [
         f"{name} can only reach [{a:.4g}, {b:.4g}] N m"
@@ -182,12 +224,45 @@ def _infeasible_reason(vehicle, M, lo, hi) -> str:
     return f"cannot balance the torques at hover: {need} and zero torque, but at that thrust {detail}{extra}"
 
 
+def _sideways_reason(vehicle, lo, hi) -> str:
+    """Why tilted rotors cannot hover flat, if it is the sideways force: the smallest sideways
+    force any thrusts within the limits leave while giving ``m g`` along ``z^(B)`` and no torque,
+    and the tilt a hover would need to carry it. Empty when that force can be zero."""
+    W = wrench_matrix(vehicle, healthy_only=True)
+    n = vehicle.n_rotors
+    # minimise |f_x| + |f_y| (as u_x + u_y with -u <= F_side <= u) subject to the other four rows
+    cost = np.r_[np.zeros(n), 1.0, 1.0]
+    A_ub = np.zeros((4, n + 2))
+    A_ub[0, :n], A_ub[0, n] = W[0], -1.0
+    A_ub[1, :n], A_ub[1, n] = -W[0], -1.0
+    A_ub[2, :n], A_ub[2, n + 1] = W[1], -1.0
+    A_ub[3, :n], A_ub[3, n + 1] = -W[1], -1.0
+    A_eq = np.hstack([W[2:], np.zeros((4, 2))])
+    b_eq = np.array([vehicle.weight, 0.0, 0.0, 0.0])
+    res = linprog(cost, A_ub=A_ub, b_ub=np.zeros(4), A_eq=A_eq, b_eq=b_eq,
+                  bounds=list(zip(lo, hi)) + [(0.0, None)] * 2, method="highs")  # fmt: skip
+    if res.status != 0:
+        return ""
+    fx, fy = float(W[0] @ res.x[:n]), float(W[1] @ res.x[:n])
+    side = math.hypot(fx, fy)
+    if side <= 1e-9 * vehicle.weight:
+        return ""
+    tilt = math.degrees(math.atan2(side, vehicle.weight))
+    return (f"the rotors' tilts leave at least {side:.4g} N of sideways force (f_x {fx:+.4g} N, f_y {fy:+.4g} N) "
+            f"that no thrusts within the limits cancel: the vehicle would hover tilted by about {tilt:.3g} deg, "
+            "which the flat hover of sec. 4.1 (and this lab's trim) does not model")  # fmt: skip
+
+
 def torque_ranges(vehicle: Vehicle) -> dict[str, tuple[float | None, float | None]]:
     """Reachable range of each body torque alone while ``f_total = m g`` and the other two torques are zero.
 
     This is the roll, pitch and yaw authority left at hover (discussion
     2.6.2 b ii). Values are ``(None, None)`` where even that is impossible.
+    With tilted rotors the sideways force must stay zero too (``f_x = f_y = 0``,
+    ``f_z = m g``: the six rows of :func:`hover_equations`).
     """
+    if vehicle.tilted:
+        return _tilted_torque_ranges(vehicle)
     M = layout_matrix(vehicle)
     lo, hi, _ = _bounds(vehicle)
     out = {}
@@ -200,6 +275,24 @@ def torque_ranges(vehicle: Vehicle) -> dict[str, tuple[float | None, float | Non
             res = linprog(sign * M[axis], A_eq=A_eq, b_eq=b_eq, bounds=list(zip(lo, hi)), method="highs")
             ends.append(sign * res.fun if res.status == 0 else None)
         out[ACTUATORS[axis]] = (ends[0], ends[1])
+    return out
+
+
+def _tilted_torque_ranges(vehicle: Vehicle) -> dict:
+    W = wrench_matrix(vehicle)
+    lo, hi, _ = _bounds(vehicle)
+    out = {}
+    for axis in (3, 4, 5):
+        rows = [r for r in range(6) if r != axis]
+        b_eq = np.array([vehicle.weight if r == 2 else 0.0 for r in rows])
+        A_eq, b_eq = _independent_rows(W[rows], b_eq)
+        ends = []
+        for sign in (1.0, -1.0):
+            res = linprog(sign * W[axis], A_eq=A_eq, b_eq=b_eq, bounds=list(zip(lo, hi)), method="highs")
+            ok = res.status == 0 and np.max(np.abs(W[rows] @ res.x - np.array(
+                [vehicle.weight if r == 2 else 0.0 for r in rows]))) <= 1e-9 * vehicle.weight * max(1.0, np.max(np.abs(W)))
+            ends.append(sign * res.fun if ok else None)
+        out[ACTUATORS[axis - 2]] = (ends[0], ends[1])
     return out
 
 

@@ -10,22 +10,67 @@ construction; derive changed copies with :meth:`Vehicle.replace` and
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import PresetError
-from ..validation import LIMITS, MAX_ROTORS, check_inertia, check_number, check_vector, describe_value, reject_unknown
+from ..validation import (
+    LIMITS, MAX_ROTORS, Limit, check_inertia, check_number, check_vector, describe_value, reject_unknown,
+)  # fmt: skip
 
 VEHICLE_KEYS = ("mass", "gravity", "inertia", "cog_offset", "body_drag", "motor_time_constant", "rotors")
 VEHICLE_REQUIRED = ("mass", "inertia", "rotors")
-ROTOR_KEYS = ("x", "y", "c", "thrust_min", "thrust_max", "efficiency")
+ROTOR_KEYS = ("x", "y", "c", "thrust_min", "thrust_max", "efficiency", "direction")
 ROTOR_REQUIRED = ("x", "y", "c", "thrust_max")
+#: the thrust direction of the script's rotors (sec. 2.1 ii): along +z of the body frame
+UP = (0.0, 0.0, 1.0)
+#: each component of a rotor's ``direction`` (normalised to unit length afterwards)
+DIRECTION_COMPONENT = Limit(-1.0, 1.0, "")
+#: shortest ``direction`` accepted before normalising: anything shorter has no direction to speak of
+DIRECTION_MIN_NORM = 1.0e-3
+#: a direction this close to unit length is kept as it is (normalising it again could move the
+#: last bit, and a vehicle copied through its dict form must be the same bit for bit)
+_UNIT_TOLERANCE = 1.0e-12
+
+
+def normalised_direction(value, path: str = "rotor.direction") -> tuple[float, float, float]:
+    """A rotor's thrust direction as a unit vector in the body frame, checked.
+
+    Three finite numbers, each in [-1, 1], not (nearly) the zero vector; normalised to unit
+    length unless already unit to 1e-12 (so normalising twice changes nothing).
+
+    Raises
+    ------
+    PresetError
+        Naming ``path`` (``vehicle.rotors[2].direction``).
+    """
+    d = check_vector(value, path, 3, DIRECTION_COMPONENT)
+    norm = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if norm < DIRECTION_MIN_NORM:
+        raise PresetError(f"must be a direction, not (nearly) the zero vector: got length {norm:.3g} (at least "
+                          f"{DIRECTION_MIN_NORM:g}; it is normalised to unit length)", path)  # fmt: skip
+    if abs(norm - 1.0) <= _UNIT_TOLERANCE:
+        return d
+    return (d[0] / norm, d[1] / norm, d[2] / norm)
+
+
+def tilt_direction(about_x: float, about_y: float) -> tuple[float, float, float]:
+    """The unit thrust direction of a rotor tilted from +z by ``about_x`` about the body x axis,
+    then by ``about_y`` about the body y axis [rad]: ``R_y(about_y) R_x(about_x) e_z``.
+
+    ``tilt_direction(a, 0) = (0, -sin a, cos a)`` (a positive angle about x tips the thrust
+    towards -y, right-hand rule); ``tilt_direction(0, b) = (sin b, 0, cos b)``.
+    """
+    sa, ca = math.sin(about_x), math.cos(about_x)
+    sb, cb = math.sin(about_y), math.cos(about_y)
+    return (sb * ca, -sa, cb * ca)
 
 
 @dataclass(frozen=True)
 class Rotor:
-    """One propeller: position, spin and thrust limits.
+    """One propeller: position, spin, thrust limits and thrust direction.
 
     Parameters
     ----------
@@ -42,6 +87,13 @@ class Rotor:
     efficiency : float in [0, 1], default 1
         Produced thrust and drag torque are ``efficiency`` times the command:
         1 is a healthy propeller, 0 a failed one.
+    direction : (float, float, float), default (0, 0, 1)
+        The rotor's axis: the unit vector ``d_i`` in the body frame along which its thrust
+        ``f_i d_i`` acts (normalised on construction; each component in [-1, 1]). The script's
+        vehicles have every rotor along +z (sec. 2.1 ii); a tilted one generalises eq. 2.4 to
+        the thrust force ``sum f_i d_i`` and eq. 2.8 to the torque ``sum f_i (r_i x d_i + c_i
+        d_i)``: the drag torque ``c_i f_i`` acts about the rotor's own axis (see
+        :func:`nrotor_core.actuators.wrench_matrix`).
     """
 
     x: float
@@ -50,6 +102,7 @@ class Rotor:
     thrust_max: float
     thrust_min: float = 0.0
     efficiency: float = 1.0
+    direction: tuple[float, float, float] = UP
 
     def validated(self, path: str = "rotor") -> "Rotor":
         values = {
@@ -61,11 +114,29 @@ class Rotor:
                 f"must be greater than thrust_min ({values['thrust_min']:g} N), got {values['thrust_max']:g} N",
                 f"{path}.thrust_max",
             )
+        values["direction"] = normalised_direction(self.direction, f"{path}.direction")
         return Rotor(**values)
 
     @property
     def failed(self) -> bool:
         return self.efficiency == 0.0
+
+    @property
+    def tilted(self) -> bool:
+        """Whether the thrust direction is anything but +z of the body frame."""
+        return tuple(self.direction) != UP
+
+    @property
+    def tilt(self) -> float:
+        """Angle between the thrust direction and +z of the body frame [rad]."""
+        return math.acos(max(-1.0, min(1.0, float(self.direction[2]))))
+
+    def to_dict(self) -> dict:
+        """Plain-data form, as in a preset; ``direction`` only when it is not +z (the format's default)."""
+        out = {name: getattr(self, name) for name in ("x", "y", "c", "thrust_max", "thrust_min", "efficiency")}
+        if self.tilted:
+            out["direction"] = list(self.direction)
+        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,19 +248,36 @@ class Vehicle:
         return self._column("efficiency")
 
     @property
+    def directions(self) -> np.ndarray:
+        """(N, 3) unit thrust directions ``d_i`` in the body frame (rows ``(0, 0, 1)`` when untilted)."""
+        return np.array([r.direction for r in self.rotors], dtype=float)
+
+    @property
+    def tilted(self) -> bool:
+        """Whether any rotor's thrust is not along +z of the body frame (sec. 2.1 ii relaxed, 2.6.4 d)."""
+        return any(r.tilted for r in self.rotors)
+
+    @property
     def inertia_inv(self) -> np.ndarray:
         return np.linalg.inv(self.inertia)
 
     def plant_arrays(self):
-        """``(body, J, J_inv, rotors)``: the arrays the Numba kernels take (see :mod:`nrotor_core.kernels.plant`)."""
+        """``(body, J, J_inv, rotors)``: the arrays the Numba kernels take (see :mod:`nrotor_core.kernels.plant`).
+
+        ``rotors`` has the columns ``R_*`` of the plant kernel: ``[x, y, c, thrust_min, thrust_max,
+        efficiency]`` (lever arm about the CoG), then the rotor's unit wrench per newton of thrust,
+        ``[d (3), r x d + c d (3)]`` (eq. 2.4 and 2.8 generalised; ``[0, 0, 1, y, -x, c]`` for a
+        rotor along +z, written as exactly those numbers).
+        """
         if self._arrays is None:
             body = np.array(
                 [self.mass, self.gravity, *self.body_drag, self.motor_time_constant], dtype=float
             )
             arms = self.lever_arms
             rotors = np.column_stack(
-                [arms[:, 0], arms[:, 1], self.torque_ratios, self.thrust_min, self.thrust_max, self.efficiency]
-            )
+                [arms[:, 0], arms[:, 1], self.torque_ratios, self.thrust_min, self.thrust_max, self.efficiency,
+                 unit_wrenches(self).T]
+            )  # fmt: skip
             J = np.array(self.inertia, dtype=float)
             arrays = (body, J, np.linalg.inv(J), np.ascontiguousarray(rotors))
             for a in arrays:
@@ -227,13 +315,35 @@ class Vehicle:
             "cog_offset": list(self.cog_offset),
             "body_drag": list(self.body_drag),
             "motor_time_constant": self.motor_time_constant,
-            "rotors": [dataclasses.asdict(r) for r in self.rotors],
+            "rotors": [r.to_dict() for r in self.rotors],
         }
 
     def __eq__(self, other):
         return isinstance(other, Vehicle) and self.to_dict() == other.to_dict()
 
     __hash__ = None
+
+
+def unit_wrenches(vehicle: Vehicle) -> np.ndarray:
+    """(6, N): per rotor, the body-frame force and torque about the CoG of one newton of its thrust.
+
+    Column ``i`` is ``[d_i, r_i x d_i + c_i d_i]`` with ``d_i`` the rotor's unit direction and
+    ``r_i = (x_i, y_i, 0)`` its lever arm about the CoG (the rotors sit in the body's x-y plane,
+    sec. 2.1 i): the thrust ``f_i d_i`` acts at ``r_i`` (moment ``r_i x f_i d_i``) and the drag
+    torque ``c_i f_i`` acts about the rotor's own axis (sec. 2.2). For a rotor along +z this is
+    ``[0, 0, 1, y_i, -x_i, c_i]``, eq. 2.16's column; those entries are written exactly (no
+    arithmetic), so an untilted vehicle's numbers are today's bit for bit.
+    """
+    arms = vehicle.lever_arms
+    out = np.empty((6, vehicle.n_rotors))
+    for i, r in enumerate(vehicle.rotors):
+        x, y = float(arms[i, 0]), float(arms[i, 1])
+        if not r.tilted:
+            out[:, i] = (0.0, 0.0, 1.0, y, -x, r.c)
+            continue
+        dx, dy, dz = r.direction
+        out[:, i] = (dx, dy, dz, y * dz + r.c * dx, -x * dz + r.c * dy, x * dy - y * dx + r.c * dz)
+    return out
 
 
 # ------------------------------------------------------------------ parsing

@@ -12,8 +12,16 @@ healthy (efficiency > 0):
   (the pseudo-inverse is fine for these adjustments; sec. 4.3.1 warns against
   it only for the equilibrium itself).
 
-Priority when limits bind (see :func:`nrotor_core.kernels.control.allocate`):
-roll and pitch torque first, then the collective thrust, then yaw torque.
+**Tilted rotors** (:attr:`nrotor_core.config.vehicle.Vehicle.tilted`): the columns solve
+the four rows of ``M_layout`` (thrust along ``z^(B)``, torques) exactly and, among those
+solutions, give the least sideways force ``(f_x, f_y)`` (none where ``M_wrench`` has rank 6);
+two more columns give a sideways force alone, for the full-wrench mode
+(:data:`nrotor_core.kernels.control.MODE_WRENCH`). The collective direction is the trim's,
+which tilted rotors solve with all six rows (no sideways force, :mod:`nrotor_core.trim`).
+
+Priority when limits bind (see :func:`nrotor_core.kernels.control.allocate_wrench`):
+roll and pitch torque first, then the collective thrust, then the sideways force, then
+yaw torque.
 :func:`torque_authority` is the torque this allocation can produce about each
 axis at hover; the rate loops limit their requests to it (anti-windup).
 """
@@ -22,37 +30,99 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..actuators import layout_matrix
+from ..actuators import actuation_report, layout_matrix, wrench_matrix
 from ..kernels import control as kc
 from ..trim import trim
 from ..config.vehicle import Vehicle
 
 
 def allocation_arrays(vehicle_c: Vehicle) -> np.ndarray:
-    """(N, 7) allocation table of the controller model (columns ``A_*`` of the kernel)."""
+    """(N, 9) allocation table of the controller model (columns ``A_*`` of the kernel)."""
     t = trim(vehicle_c)
     M = layout_matrix(vehicle_c, healthy_only=True)
-    P = np.linalg.pinv(M)
     eff = vehicle_c.efficiency
-    table = np.zeros((vehicle_c.n_rotors, 7))
+    table = np.zeros((vehicle_c.n_rotors, kc.N_ALLOC))
     table[:, kc.A_DT] = t.thrusts / vehicle_c.weight
-    table[:, kc.A_PX : kc.A_PZ + 1] = P[:, 1:4]
+    if vehicle_c.tilted:
+        P, side = tilted_directions(vehicle_c)
+        table[:, kc.A_PX : kc.A_PZ + 1] = P
+        table[:, kc.A_FX : kc.A_FY + 1] = side
+    else:
+        P = np.linalg.pinv(M)
+        table[:, kc.A_PX : kc.A_PZ + 1] = P[:, 1:4]
     table[:, kc.A_LO] = eff * vehicle_c.thrust_min
     table[:, kc.A_HI] = eff * vehicle_c.thrust_max
     table[:, kc.A_EFF] = eff
     return table
 
 
-def allocate(vehicle_c: Vehicle, f_total: float, tau) -> np.ndarray:
+def tilted_directions(vehicle_c: Vehicle) -> tuple[np.ndarray, np.ndarray]:
+    """``(P, S)``: (N, 3) torque and (N, 2) sideways-force directions of tilted rotors (healthy ones only).
+
+    With ``M4`` the healthy ``M_layout`` (rows ``f_z, tau``), ``L`` the sideways rows of
+    ``M_wrench`` (``f_x, f_y``) and ``Z`` an orthonormal basis of the null space of ``M4``:
+    ``P = (I - Z (L Z)^+ L) M4^+`` restricted to the torque columns, so ``M4 P = [0; I]``
+    exactly (the torque alone, no thrust along ``z^(B)``) with the least sideways force
+    ``L P`` that any such columns have (none when ``M_wrench`` has rank 6); ``S = Z (L Z)^+``
+    gives a sideways force and nothing of ``M4``'s (exactly, when ``M_wrench`` has rank 6).
+    """
+    W = wrench_matrix(vehicle_c, healthy_only=True)
+    M4, L = W[2:6], W[0:2]
+    P4 = np.linalg.pinv(M4)
+    _, s, Vt = np.linalg.svd(M4, full_matrices=True)
+    tol = max(M4.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)
+    Z = Vt[int(np.sum(s > tol)) :].T
+    G = np.linalg.pinv(L @ Z) if Z.shape[1] else np.zeros((0, 2))
+    P = P4 - Z @ (G @ (L @ P4))
+    return P[:, 1:4], Z @ G
+
+
+def fully_actuated(vehicle_c: Vehicle) -> bool:
+    """Whether the controller model's ``M_wrench`` of its healthy rotors has rank 6: the full-wrench
+    mode (:data:`nrotor_core.kernels.control.MODE_WRENCH`) can fly it."""
+    return vehicle_c.tilted and actuation_report(vehicle_c, healthy_only=True).fully_actuated
+
+
+def side_force_authority(vehicle_c: Vehicle, table: np.ndarray | None = None) -> float:
+    """The sideways force [N] the allocation delivers at hover along body x and y, the least of
+    the four directions ``+-x``, ``+-y`` (each alone, no torque, ``f_total = m g``); 0 when the
+    layout is not fully actuated."""
+    if not fully_actuated(vehicle_c):
+        return 0.0
+    if table is None:
+        table = allocation_arrays(vehicle_c)
+    W = wrench_matrix(vehicle_c)
+    eff = vehicle_c.efficiency
+    big = 4.0 * float(np.sum(np.abs(W[:2]), axis=0) @ np.abs(table[:, kc.A_HI])) + 1.0
+    cmd = np.empty(vehicle_c.n_rotors)
+    scratch = np.empty(vehicle_c.n_rotors)
+    reach = []
+    for axis in (0, 1):
+        for sign in (-1.0, 1.0):
+            side = [0.0, 0.0]
+            side[axis] = sign * big
+            kc.allocate_wrench(side[0], side[1], vehicle_c.weight, 0.0, 0.0, 0.0, table, scratch, cmd)
+            reach.append(max(0.0, sign * float(W[axis] @ (cmd * eff))))
+    return float(min(reach))
+
+
+def allocate(vehicle_c: Vehicle, f_total: float, tau, side=None) -> np.ndarray:
     """Rotor thrust *commands* for the requested actuation (Python entry point of the kernel).
 
     Within the limits the thrusts produced (command x efficiency) satisfy
-    ``M_layout f = [f_total, tau_x, tau_y, tau_z]`` exactly.
+    ``M_layout f = [f_total, tau_x, tau_y, tau_z]`` exactly. ``side`` (tilted rotors): a
+    body-frame sideways force ``(f_x, f_y)`` [N] as well (:func:`tilted_directions`); without
+    it, tilted rotors give the least sideways force the layout allows.
     """
     table = allocation_arrays(vehicle_c)
     cmd = np.zeros(vehicle_c.n_rotors)
     tau = np.asarray(tau, dtype=float)
-    kc.allocate(float(f_total), float(tau[0]), float(tau[1]), float(tau[2]), table, np.empty_like(cmd), cmd)
+    if side is None:
+        kc.allocate(float(f_total), float(tau[0]), float(tau[1]), float(tau[2]), table, np.empty_like(cmd), cmd)
+    else:
+        fx, fy = (float(v) for v in side)
+        kc.allocate_wrench(fx, fy, float(f_total), float(tau[0]), float(tau[1]), float(tau[2]), table,
+                           np.empty_like(cmd), cmd)  # fmt: skip
     return cmd
 
 

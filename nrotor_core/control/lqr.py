@@ -13,6 +13,14 @@ yaw        yaw                       omega_z,ref          eq. 4.10 / 4.12
 rate axis  omega_i                   tau_i                eq. 4.11, (J^-1)_ii
 =========  =======================  ===================  ==========================
 
+In the full-wrench mode of tilted rotors (:data:`nrotor_core.kernels.control.MODE_WRENCH`)
+x and y ask for the force itself, so each is the double integrator ``p'' = a`` (eq. 2.5 with
+the sideways acceleration ``a = F / m`` as input, states ``[p, v]``) designed with the
+channel's own weights: ``Q`` without its angle entry (``[p, v]``, plus the integral's), ``R``
+on ``a`` in (m/s^2)^2; the row holds the gains times ``m`` (the kernel asks for newtons).
+Roll and pitch hold an attitude like yaw does (``psi_dot = omega_ref``, eq. 4.10): the
+row's angle gain ``k_att`` is the yaw design's proportional gain.
+
 Continuous loops use ``control.lqr``; a loop running at a discrete rate uses
 ``control.dlqr`` on the zero-order-hold discretisation at that rate. Integral
 action augments a channel with the integral of its first state's error; in
@@ -80,15 +88,31 @@ def channel_gain(A, B, Q, R, h=None, integral=False) -> np.ndarray:
     return np.asarray(K).ravel()
 
 
-def design_gains(config: LQRConfig, vehicle_c, h_outer=None, h_inner=None) -> np.ndarray:
+def design_gains(config: LQRConfig, vehicle_c, h_outer=None, h_inner=None, *, wrench: bool = False) -> np.ndarray:
     """(7, 4) gain table of the kernel, ``h_*`` None for continuous loops.
 
     Rows x, y: ``[k_p, k_v, k_angle, k_int]``; z: ``[k_p, k_v, 0, k_int]``;
     yaw: ``[k_yaw, 0, 0, k_int]``; rate axes: ``[k_omega, k_int, 0, 0]``. The design runs
-    with one BLAS thread (:data:`_BLAS`), whatever the process's setting.
+    with one BLAS thread (:data:`_BLAS`), whatever the process's setting. ``wrench``: the
+    full-wrench mode's x and y rows (module notes).
     """
     with _BLAS.limit(limits=1, user_api="blas"):
-        return _design_gains(config, vehicle_c, h_outer, h_inner)
+        table = _design_gains(config, vehicle_c, h_outer, h_inner)
+        if wrench:
+            _wrench_rows(config, vehicle_c, h_outer, table)
+    return table
+
+
+def _wrench_rows(config: LQRConfig, vehicle_c, h_outer, table) -> None:
+    """The x and y rows of the full-wrench mode (module notes), in place."""
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    m = vehicle_c.mass
+    for name, row in (("x", kc.L_X), ("y", kc.L_Y)):
+        w = config.weights(name)
+        Q = [w.Q[0], w.Q[1]] + ([w.Q[3]] if w.integral else [])
+        K = channel_gain(A, B, Q, w.R, h_outer, w.integral)
+        table[row] = [m * K[0], m * K[1], table[kc.L_YAW, 0], m * K[2] if w.integral else 0.0]
 
 
 def _design_gains(config: LQRConfig, vehicle_c, h_outer, h_inner) -> np.ndarray:

@@ -1,4 +1,12 @@
-"""Turn a controller configuration and the controller's model into the kernel's arrays."""
+"""Turn a controller configuration and the controller's model into the kernel's arrays.
+
+The controller's **mode** (``cs[C_MODE]``, :mod:`nrotor_core.kernels.control`) follows from
+the controller's model: the cascade of sec. 4.3 for every layout, except one whose tilted
+rotors can set all six of body force and torque (``M_wrench`` of rank 6,
+:func:`~nrotor_core.control.allocation.fully_actuated`), which flies in the full-wrench mode:
+the position loops ask for a force, the attitude loop holds the attitude the vehicle starts
+in (``cs[C_HOLD_*]`` NaN: the one measured at the first outer update).
+"""
 
 from __future__ import annotations
 
@@ -8,7 +16,7 @@ import numpy as np
 
 from ..kernels import control as kc
 from ..config.vehicle import Vehicle
-from .allocation import allocation_arrays, torque_authority
+from .allocation import allocation_arrays, fully_actuated, side_force_authority, torque_authority
 from ..config.controller import CONTINUOUS, PID_GROUPS, ControllerConfig, decimation
 from .lqr import design_gains
 
@@ -59,17 +67,27 @@ def controller_arrays(config: ControllerConfig, vehicle_c: Vehicle, dt: float) -
     cs[kc.C_MAX_TILT] = config.limits.max_tilt
     cs[kc.C_MAX_RATE] = config.limits.max_rate
     cs[kc.C_MAX_YAW_RATE] = config.limits.max_yaw_rate
-    cs[kc.C_FMIN] = alloc[:, kc.A_LO].sum()
-    cs[kc.C_FMAX] = alloc[:, kc.A_HI].sum()
+    if vehicle_c.tilted:  # the range of the thrust along z^(B) (each rotor's d_z of its own)
+        up = vehicle_c.directions[:, 2]
+        cs[kc.C_FMIN] = float(np.minimum(alloc[:, kc.A_LO] * up, alloc[:, kc.A_HI] * up).sum())
+        cs[kc.C_FMAX] = float(np.maximum(alloc[:, kc.A_LO] * up, alloc[:, kc.A_HI] * up).sum())
+    else:
+        cs[kc.C_FMIN] = alloc[:, kc.A_LO].sum()
+        cs[kc.C_FMAX] = alloc[:, kc.A_HI].sum()
     authority = torque_authority(vehicle_c, alloc)  # the rate loops' torque limits (anti-windup)
     cs[kc.C_TAU_LO : kc.C_TAU_LO + 3] = authority[:, 0]
     cs[kc.C_TAU_HI : kc.C_TAU_HI + 3] = authority[:, 1]
+    wrench = fully_actuated(vehicle_c)
+    cs[kc.C_MODE] = kc.MODE_WRENCH if wrench else kc.MODE_CASCADE
+    cs[kc.C_HOLD_ROLL] = cs[kc.C_HOLD_PITCH] = np.nan if wrench else 0.0
+    cs[kc.C_F_LAT] = side_force_authority(vehicle_c, alloc) if wrench else 0.0
     if config.type == "lqr":
         lqr = design_gains(
             config.lqr,
             vehicle_c,
             None if config.outer_rate_hz == CONTINUOUS else h_outer,
             None if config.inner_rate_hz == CONTINUOUS else h_inner,
+            wrench=wrench,
         )
     else:
         lqr = np.zeros((7, 4))
@@ -88,7 +106,7 @@ def controller_arrays(config: ControllerConfig, vehicle_c: Vehicle, dt: float) -
 
 def initial_memory(arrays: ControllerArrays, omega0) -> np.ndarray:
     """Controller memory at start: integrators and filters zero, thrust at the model's weight."""
-    mem = np.zeros(kc.N_MEM)
+    mem = np.zeros(kc.N_MEM)  # also: no sideways force, no attitude held yet (M_HOLD_SET 0)
     mem[kc.M_PREV_W : kc.M_PREV_W + 3] = omega0
     mem[kc.M_F_TOTAL] = arrays.cs[kc.C_MASS] * arrays.cs[kc.C_G]
     return mem

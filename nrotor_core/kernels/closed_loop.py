@@ -128,9 +128,14 @@ def attitude_reference(meas, ref, cs, pid, mem, int_x, int_y, att):
     (``u = kp e + I + D`` of :func:`.control.pid_channel` with the derivative
     state it stored), so the value is the one the attitude loop chased.
     LQR has no attitude reference (its outer loop commands body rates):
-    roll and pitch are NaN. ``att`` (3,) gets ``[roll, pitch, yaw]`` [rad].
+    roll and pitch are NaN. In the full-wrench mode (:data:`.control.MODE_WRENCH`) roll and
+    pitch are the attitude it holds, PID or LQR. ``att`` (3,) gets ``[roll, pitch, yaw]`` [rad].
     """
     att[2] = ref[3]
+    if cs[kc.C_MODE] == kc.MODE_WRENCH:  # the attitude it holds, whatever the position loop does
+        att[0] = mem[kc.M_HOLD]
+        att[1] = mem[kc.M_HOLD + 1]
+        return
     if cs[kc.C_TYPE] != kc.TYPE_PID:
         att[0] = math.nan
         att[1] = math.nan
@@ -241,7 +246,8 @@ def closed_loop(
             updated = True
         if k % n_inner == 0:
             kc.inner_update(meas, cs, pid, lqr, Jc, mem, h_inner)
-            kc.allocate(mem[kc.M_F_TOTAL], mem[kc.M_TAU], mem[kc.M_TAU + 1], mem[kc.M_TAU + 2], alloc, scratch, cmd)
+            kc.allocate_wrench(mem[kc.M_F_LAT], mem[kc.M_F_LAT + 1], mem[kc.M_F_TOTAL], mem[kc.M_TAU],
+                               mem[kc.M_TAU + 1], mem[kc.M_TAU + 2], alloc, scratch, cmd)  # fmt: skip
             updated = True
         if updated and not _outputs_finite(mem, cmd):
             status[0], status[1], status[2] = CRASH_NONFINITE, t, NONFINITE_OUTPUT

@@ -8,6 +8,10 @@ Array conventions (built by :func:`nrotor_core.control.pack.controller_arrays`):
     allocation at hover per body axis, ``cs[C_TAU_LO + i] < 0 < cs[C_TAU_HI + i]``
     (:func:`nrotor_core.control.allocation.torque_authority`; ``-+BIG`` on a
     side without authority). The rate loops clamp their torque request to it.
+    ``cs[C_MODE]`` chooses how the outer loop makes a force (see "Modes" below);
+    ``cs[C_HOLD_ROLL]``, ``cs[C_HOLD_PITCH]`` the attitude the full-wrench mode holds
+    (NaN: the attitude measured at its first outer update); ``cs[C_F_LAT]`` the sideways
+    force the allocation delivers at hover along body x or y [N] (full-wrench mode's limit).
 ``pid`` (9, 5)
     Rows ``P_X, P_Y, P_Z`` (position, output m/s^2), ``A_ROLL, A_PITCH, A_YAW``
     (attitude, output rad/s), ``R_ROLL, R_PITCH, R_YAW`` (body rates, output
@@ -19,15 +23,35 @@ Array conventions (built by :func:`nrotor_core.control.pack.controller_arrays`):
     ``u = -K x``; a zero integral gain means no integral action.
 ``Jc`` (3, 3)
     The controller model's inertia.
-``alloc`` (N, 7)
+``alloc`` (N, 9)
     Per rotor: collective direction ``d_T`` (trim thrust / m g), the three
     torque columns of a right inverse of the healthy layout, the produced
-    thrust bounds ``lo, hi`` the controller believes in, its efficiency.
+    thrust bounds ``lo, hi`` the controller believes in, the two columns that
+    give a body-frame sideways force ``f_x``, ``f_y`` (zero unless rotors tilt),
+    its efficiency.
 ``mem`` (N_MEM,)
     The controller's memory: integrators, derivative filters, the previous
-    gyro reading and the held outputs ``omega_ref``, ``f_total``, ``tau``.
+    gyro reading and the held outputs ``omega_ref``, ``f_total``, ``tau``, the
+    sideways force request ``f_x, f_y`` (body frame) and the attitude held in
+    full-wrench mode.
 
 Measurements ``meas`` (15,): ``[p, p_dot, psi, psi_dot, omega]``.
+
+Modes (``cs[C_MODE]``):
+
+* :data:`MODE_CASCADE` (every vehicle whose rotors cannot set all six of force and
+  torque, i.e. every untilted one): sec. 4.3's cascade. The only force is ``f_total``
+  along ``z^(B)``; x and y are flown by tilting (eq. 4.12: pitch for x, roll for y).
+  The sideways request stays 0: the allocation asks tilted rotors for none.
+* :data:`MODE_WRENCH` (a controller model whose ``M_wrench`` has rank 6, tilted rotors
+  only): the outer loop asks for the force itself. The position loops give a desired
+  acceleration in the yaw frame ``a`` (PID: the same gains, m/s^2 per m; LQR: x and y
+  designed like z, the double integrator ``m p'' = F``), the force is ``F = m (a + g
+  e_z)`` turned into the body frame by the measured roll and pitch (``(B)R(A1)`` of eq.
+  2.2: ``f_x, f_y, f_z``), and the attitude loop holds a roll and pitch of its own
+  (``cs[C_HOLD_*]``, by default the attitude the vehicle starts in) with the yaw
+  reference: attitude and position are independent, so the vehicle can hover in place
+  tilted. The allocation produces the six-dimensional wrench.
 """
 
 import math
@@ -40,15 +64,20 @@ from .plant import INLINE, JIT
 C_TYPE, C_MASS, C_G, C_MAX_TILT, C_MAX_RATE, C_MAX_YAW_RATE, C_FMIN, C_FMAX = range(8)
 C_TAU_LO = 8  # torque authority at hover, lower ends (roll, pitch, yaw) [N m]
 C_TAU_HI = 11  # upper ends (roll, pitch, yaw) [N m]
-N_CS = 14
+C_MODE = 14  # MODE_CASCADE or MODE_WRENCH
+C_HOLD_ROLL, C_HOLD_PITCH = 15, 16  # attitude held in MODE_WRENCH [rad]; NaN: the first one measured
+C_F_LAT = 17  # sideways force the allocation delivers at hover along body x or y [N] (MODE_WRENCH's limit)
+N_CS = 18
 TYPE_PID, TYPE_LQR = 0, 1
+MODE_CASCADE, MODE_WRENCH = 0, 1
 # pid rows and columns
 P_X, P_Y, P_Z, A_ROLL, A_PITCH, A_YAW, R_ROLL, R_PITCH, R_YAW = range(9)
 K_P, K_I, K_D, K_FILTER, K_ILIMIT = range(5)
 # lqr rows
 L_X, L_Y, L_Z, L_YAW, L_RROLL, L_RPITCH, L_RYAW = range(7)
-# alloc columns
-A_DT, A_PX, A_PY, A_PZ, A_LO, A_HI, A_EFF = range(7)
+# alloc columns (efficiency last)
+A_DT, A_PX, A_PY, A_PZ, A_LO, A_HI, A_FX, A_FY, A_EFF = range(9)
+N_ALLOC = 9
 # mem layout: integrators, derivative filter states (same channel order as pid rows), ...
 M_INT = 0  # 9 integrators, indexed by pid row (LQR uses the rows of its channels)
 M_DER = 9  # 9 derivative filter states
@@ -56,7 +85,10 @@ M_PREV_W = 18  # previous gyro reading (3)
 M_OMEGA_REF = 21  # held outer outputs: omega_ref (3), f_total
 M_F_TOTAL = 24
 M_TAU = 25  # held inner output (3)
-N_MEM = 28
+M_F_LAT = 28  # held outer output: body-frame sideways force f_x, f_y (MODE_WRENCH; else 0)
+M_HOLD = 30  # attitude held in MODE_WRENCH: roll, pitch [rad]
+M_HOLD_SET = 32  # 1 once M_HOLD is set (at the first outer update in MODE_WRENCH)
+N_MEM = 33
 N_MEAS = 15
 
 BIG = 1.0e300
@@ -134,6 +166,9 @@ def outer_update(meas, ref, cs, pid, lqr, mem, h):
     max_yaw_rate = cs[C_MAX_YAW_RATE]
     a_lo = cs[C_FMIN] / m - g
     a_hi = cs[C_FMAX] / m - g
+    if cs[C_MODE] == MODE_WRENCH:
+        _outer_wrench(meas, cs, pid, lqr, mem, h, ebx, eby, ez, vbx, vby, vz, eyaw, a_lo, a_hi)
+        return
     if cs[C_TYPE] == TYPE_PID:
         a_tilt = g * math.tan(max_tilt)
         ax = pid_channel(pid, P_X, mem, ebx, vbx, h, -a_tilt, a_tilt)
@@ -175,6 +210,75 @@ def outer_update(meas, ref, cs, pid, lqr, mem, h):
     # collective: trim thrust m g plus the adjustment, compensated for tilt
     tilt_cos = max(math.cos(roll) * math.cos(pitch), 0.5)
     mem[M_F_TOTAL] = clamp((m * g + df) / tilt_cos, cs[C_FMIN], cs[C_FMAX])
+    mem[M_OMEGA_REF + 0] = wx
+    mem[M_OMEGA_REF + 1] = wy
+    mem[M_OMEGA_REF + 2] = wz
+
+
+@njit(**INLINE)
+def _outer_wrench(meas, cs, pid, lqr, mem, h, ebx, eby, ez, vbx, vby, vz, eyaw, a_lo, a_hi):
+    """Outer loop of :data:`MODE_WRENCH` (module notes): force from position, attitude held.
+
+    The position channels give the force in the yaw frame ``(F_x, F_y, F_z)``; it is
+    turned into the body frame by ``(B)R(A1) = (B)R(A2) (A2)R(A1)`` (Figure 2.6: pitch, then
+    roll) of the measured angles and stored as ``f_total`` (``z^(B)``) and the sideways
+    request ``mem[M_F_LAT:M_F_LAT+2]``. Roll and pitch follow the held attitude
+    ``mem[M_HOLD:M_HOLD+2]`` (set at the first update: ``cs[C_HOLD_*]``, or the attitude
+    measured then where those are NaN), yaw its reference. Sideways accelerations are
+    limited to ``min(g tan(max_tilt), cs[C_F_LAT] / m)``.
+    """
+    g = cs[C_G]
+    m = cs[C_MASS]
+    roll, pitch = meas[6], meas[7]
+    if mem[M_HOLD_SET] == 0.0:
+        hr, hp = cs[C_HOLD_ROLL], cs[C_HOLD_PITCH]
+        mem[M_HOLD] = roll if math.isnan(hr) else hr
+        mem[M_HOLD + 1] = pitch if math.isnan(hp) else hp
+        mem[M_HOLD_SET] = 1.0
+    roll_ref = mem[M_HOLD]
+    pitch_ref = mem[M_HOLD + 1]
+    max_rate = cs[C_MAX_RATE]
+    max_yaw_rate = cs[C_MAX_YAW_RATE]
+    a_side = min(g * math.tan(cs[C_MAX_TILT]), cs[C_F_LAT] / m)
+    if cs[C_TYPE] == TYPE_PID:
+        fx = m * pid_channel(pid, P_X, mem, ebx, vbx, h, -a_side, a_side)
+        fy = m * pid_channel(pid, P_Y, mem, eby, vby, h, -a_side, a_side)
+        fz = m * (g + pid_channel(pid, P_Z, mem, ez, vz, h, a_lo, a_hi))
+        wx = pid_channel(pid, A_ROLL, mem, roll_ref - roll, meas[9], h, -max_rate, max_rate)
+        wy = pid_channel(pid, A_PITCH, mem, pitch_ref - pitch, meas[10], h, -max_rate, max_rate)
+        wz = pid_channel(pid, A_YAW, mem, eyaw, meas[11], h, -max_yaw_rate, max_yaw_rate)
+    else:
+        f_side = m * a_side
+        k = lqr[L_X]
+        u = -(k[0] * -ebx + k[1] * vbx + k[3] * mem[M_INT + P_X])
+        fx = clamp(u, -f_side, f_side)
+        if k[3] != 0.0:
+            _integrate_error(mem, P_X, -ebx, h, u, -f_side, f_side)
+        wy = clamp(-k[2] * (pitch - pitch_ref), -max_rate, max_rate)
+        k = lqr[L_Y]
+        u = -(k[0] * -eby + k[1] * vby + k[3] * mem[M_INT + P_Y])
+        fy = clamp(u, -f_side, f_side)
+        if k[3] != 0.0:
+            _integrate_error(mem, P_Y, -eby, h, u, -f_side, f_side)
+        wx = clamp(-k[2] * (roll - roll_ref), -max_rate, max_rate)
+        k = lqr[L_Z]
+        u = -(k[0] * -ez + k[1] * vz + k[3] * mem[M_INT + P_Z])
+        fz = m * g + clamp(u, m * a_lo, m * a_hi)
+        if k[3] != 0.0:
+            _integrate_error(mem, P_Z, -ez, h, u, m * a_lo, m * a_hi)
+        k = lqr[L_YAW]
+        u = -(k[0] * -eyaw + k[3] * mem[M_INT + A_YAW])
+        wz = clamp(u, -max_yaw_rate, max_yaw_rate)
+        if k[3] != 0.0:
+            _integrate_error(mem, A_YAW, -eyaw, h, u, -max_yaw_rate, max_yaw_rate)
+    # (B)R(A1): the yaw-frame force in body axes, pitch (A2)R(A1) first, then roll (B)R(A2)
+    cb, sb = math.cos(pitch), math.sin(pitch)
+    cg, sg = math.cos(roll), math.sin(roll)
+    f2x = cb * fx - sb * fz
+    f2z = sb * fx + cb * fz
+    mem[M_F_LAT] = f2x
+    mem[M_F_LAT + 1] = cg * fy + sg * f2z
+    mem[M_F_TOTAL] = clamp(-sg * fy + cg * f2z, cs[C_FMIN], cs[C_FMAX])
     mem[M_OMEGA_REF + 0] = wx
     mem[M_OMEGA_REF + 1] = wy
     mem[M_OMEGA_REF + 2] = wz
@@ -262,6 +366,17 @@ def allocate(f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
     Commands are the produced thrusts divided by the believed efficiency;
     rotors believed failed get 0. ``d_rp`` is (N,) scratch.
     """
+    allocate_wrench(0.0, 0.0, f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd)
+
+
+@njit(**JIT)
+def allocate_wrench(f_x, f_y, f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
+    """:func:`allocate` of the six-dimensional wrench ``[f_x, f_y, f_total, tau]`` (body frame).
+
+    The sideways force comes after the collective and before yaw: its share in [0, 1]
+    is the largest that keeps every rotor within bounds. With ``f_x = f_y = 0`` (every
+    vehicle in :data:`MODE_CASCADE`) this is :func:`allocate` operation for operation.
+    """
     n = alloc.shape[0]
     for i in range(n):
         d_rp[i] = alloc[i, A_PX] * tau_x + alloc[i, A_PY] * tau_y
@@ -279,12 +394,27 @@ def allocate(f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
         s = lo_s
         ok, f_lo, f_hi = _collective_range(s, alloc, d_rp)
     f = clamp(f_total, f_lo, f_hi) if ok else f_total
+    side = f_x != 0.0 or f_y != 0.0
+    s_l = 0.0
+    if side:  # largest sideways share s_l in [0, 1] that keeps every healthy rotor within bounds
+        s_l = 1.0
+        for i in range(n):
+            if alloc[i, A_EFF] <= 0.0:
+                continue
+            base = f * alloc[i, A_DT] + s * d_rp[i]
+            dl = alloc[i, A_FX] * f_x + alloc[i, A_FY] * f_y
+            if dl > 0.0 and base + dl > alloc[i, A_HI]:
+                s_l = min(s_l, max(0.0, (alloc[i, A_HI] - base) / dl))
+            elif dl < 0.0 and base + dl < alloc[i, A_LO]:
+                s_l = min(s_l, max(0.0, (alloc[i, A_LO] - base) / dl))
     # largest yaw share s_z in [0, 1] that keeps every healthy rotor within bounds
     s_z = 1.0
     for i in range(n):
         if alloc[i, A_EFF] <= 0.0:
             continue
         base = f * alloc[i, A_DT] + s * d_rp[i]
+        if side:
+            base += s_l * (alloc[i, A_FX] * f_x + alloc[i, A_FY] * f_y)
         dz = alloc[i, A_PZ] * tau_z
         if dz > 0.0 and base + dz > alloc[i, A_HI]:
             s_z = min(s_z, max(0.0, (alloc[i, A_HI] - base) / dz))
@@ -294,5 +424,8 @@ def allocate(f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
         eff = alloc[i, A_EFF]
         if eff <= 0.0:
             cmd[i] = 0.0
+        elif side:
+            lat = s_l * (alloc[i, A_FX] * f_x + alloc[i, A_FY] * f_y)
+            cmd[i] = (f * alloc[i, A_DT] + s * d_rp[i] + lat + s_z * alloc[i, A_PZ] * tau_z) / eff
         else:
             cmd[i] = (f * alloc[i, A_DT] + s * d_rp[i] + s_z * alloc[i, A_PZ] * tau_z) / eff

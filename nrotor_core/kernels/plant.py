@@ -6,11 +6,14 @@ Array conventions (all float64, built by :func:`nrotor_core.vehicle.plant_arrays
     ``[m, g, c_dx, c_dy, c_dz, motor_time_constant]``.
 ``J``, ``J_inv`` (3, 3)
     Inertia about the CoG in body axes, and its inverse.
-``rotors`` (N, 6)
+``rotors`` (N, 12)
     One row per rotor: ``[x, y, c, thrust_min, thrust_max, efficiency]`` where
     ``(x, y)`` is the rotor's position relative to the **centre of gravity**
     (the body-frame origin of sec. 2.1), so a CoG offset already moved every
-    lever arm.
+    lever arm; then its wrench per newton of thrust, ``[d_x, d_y, d_z, k_x, k_y,
+    k_z]``: the unit thrust direction ``d`` in the body frame and the torque
+    ``k = r x d + c d`` about the CoG (:func:`nrotor_core.config.vehicle.unit_wrenches`;
+    ``[0, 0, 1, y, -x, c]`` for a rotor along +z, as in the script).
 
 The internal state (13,) is singularity-free: ``[p (3, inertial), pdot (3,
 inertial), q (4, unit quaternion w, x, y, z, body to inertial), omega (3, body
@@ -23,7 +26,13 @@ thrust_max]`` and held for the step (zero-order hold); the motor follows it
 with a first-order lag of time constant ``tau`` (solved exactly, so RK4 sees the
 true thrust at each stage time; ``tau = 0`` means at once); the produced thrust
 and drag torque are ``efficiency`` times the motor's thrust (a damaged
-propeller). Drag torque is ``tau_i = c_i f_i`` (sec. 2.2).
+propeller). Drag torque is ``tau_i = c_i f_i`` (sec. 2.2), about the rotor's axis.
+
+Tilted rotors (discussion 2.6.4 d): the thrust force is ``sum f_i d_i`` in the body frame
+(eq. 2.4 generalised) and the torque ``sum f_i (r_i x d_i + c_i d_i)`` (eq. 2.8
+generalised). The sideways force ``(f_x, f_y)`` is added to the body force only when it is
+not zero, so a vehicle whose rotors all point along +z steps through exactly the
+operations it did before rotors could tilt (bit for bit the same trajectory).
 """
 
 import math
@@ -41,9 +50,10 @@ INLINE = dict(JIT, inline="always")
 # body vector
 B_MASS, B_GRAVITY, B_DRAG_X, B_DRAG_Y, B_DRAG_Z, B_MOTOR_TAU = range(6)
 N_BODY = 6
-# rotor table columns
+# rotor table columns: position about the CoG, limits, efficiency; then the unit wrench
 R_X, R_Y, R_C, R_FMIN, R_FMAX, R_EFF = range(6)
-N_ROTOR_COLS = 6
+R_DX, R_DY, R_DZ, R_KX, R_KY, R_KZ = range(6, 12)
+N_ROTOR_COLS = 12
 # internal state
 X_P, X_V, X_Q, X_W = 0, 3, 6, 10
 N_X = 13
@@ -65,34 +75,47 @@ def saturate(command, rotors, out):
 
 @njit(**INLINE)
 def wrench(motor, decay, target, rotors):
-    """Total thrust and body torques (eq. 2.16) from the motors' thrusts.
+    """Body force and torques (eq. 2.16, generalised to tilted rotors) from the motors' thrusts.
 
     Each motor's thrust is ``target + (motor - target) * decay`` (the exact
     first-order response after some elapsed time; ``decay = 0`` gives the
-    target), times its efficiency. Returns ``(f_total, tau_x, tau_y, tau_z)``.
+    target), times its efficiency: ``f_i``. Returns ``(f_x, f_y, f_z, tau_x, tau_y,
+    tau_z) = sum_i f_i [d_i, r_i x d_i + c_i d_i]`` (body frame; ``f_z`` is ``f_total``
+    and ``f_x = f_y = 0`` when every rotor points along +z).
     """
-    f_total = 0.0
+    f_x = 0.0
+    f_y = 0.0
+    f_z = 0.0
     tau_x = 0.0
     tau_y = 0.0
     tau_z = 0.0
     for i in range(rotors.shape[0]):
         f = rotors[i, R_EFF] * (target[i] + (motor[i] - target[i]) * decay)
-        f_total += f
-        tau_x += f * rotors[i, R_Y]
-        tau_y -= f * rotors[i, R_X]
-        tau_z += f * rotors[i, R_C]
-    return f_total, tau_x, tau_y, tau_z
+        f_x += f * rotors[i, R_DX]
+        f_y += f * rotors[i, R_DY]
+        f_z += f * rotors[i, R_DZ]
+        tau_x += f * rotors[i, R_KX]
+        tau_y += f * rotors[i, R_KY]
+        tau_z += f * rotors[i, R_KZ]
+    return f_x, f_y, f_z, tau_x, tau_y, tau_z
 
 
 @njit(**INLINE)
 def rigid_body_derivative(x, f_total, tau_x, tau_y, tau_z, body, J, J_inv, dx):
+    """:func:`wrench_derivative` with the thrust along +z of the body frame only (the script's rotors)."""
+    wrench_derivative(x, 0.0, 0.0, f_total, tau_x, tau_y, tau_z, body, J, J_inv, dx)
+
+
+@njit(**INLINE)
+def wrench_derivative(x, f_x, f_y, f_total, tau_x, tau_y, tau_z, body, J, J_inv, dx):
     """Time derivative of the internal 13-state, written into ``dx``.
 
     Translation: eq. 2.5 with the thrust of eq. 2.4 and quadratic body drag
-    ``-c_d,j v_j |v_j|`` on the body-frame velocity. Rotation: Euler's equation
-    eq. 2.8, ``J omega_dot = tau - omega x J omega``, and the quaternion
-    kinematics ``q_dot = q (x) (0, omega) / 2`` in place of eq. 2.14, which is
-    singular at pitch +-90 deg.
+    ``-c_d,j v_j |v_j|`` on the body-frame velocity; the thrust force in the
+    body frame is ``(f_x, f_y, f_total)`` (sideways only with tilted rotors).
+    Rotation: Euler's equation eq. 2.8, ``J omega_dot = tau - omega x J omega``,
+    and the quaternion kinematics ``q_dot = q (x) (0, omega) / 2`` in place of
+    eq. 2.14, which is singular at pitch +-90 deg.
     """
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     # rotation body -> inertial, (I)R(B) of eq. 2.3, of the quaternion's direction: at the
@@ -116,6 +139,9 @@ def rigid_body_derivative(x, f_total, tau_x, tau_y, tau_z, body, J, J_inv, dx):
     fbx = -body[B_DRAG_X] * ub * abs(ub)
     fby = -body[B_DRAG_Y] * vb * abs(vb)
     fbz = -body[B_DRAG_Z] * wb * abs(wb) + f_total
+    if f_x != 0.0 or f_y != 0.0:  # tilted rotors: added only then, so untilted is bit for bit as before
+        fbx += f_x
+        fby += f_y
     m = body[B_MASS]
     dx[0] = vx
     dx[1] = vy
@@ -163,19 +189,19 @@ def rk4_step(x, motor, command, dt, body, J, J_inv, rotors, work, target):
     k3 = work[2]
     k4 = work[3]
     xs = work[4]
-    f, tx, ty, tz = wrench(motor, 1.0 if tau > 0.0 else 0.0, target, rotors)
-    rigid_body_derivative(x, f, tx, ty, tz, body, J, J_inv, k1)
-    f, tx, ty, tz = wrench(motor, d_half, target, rotors)
+    fx, fy, f, tx, ty, tz = wrench(motor, 1.0 if tau > 0.0 else 0.0, target, rotors)
+    wrench_derivative(x, fx, fy, f, tx, ty, tz, body, J, J_inv, k1)
+    fx, fy, f, tx, ty, tz = wrench(motor, d_half, target, rotors)
     for j in range(N_X):
         xs[j] = x[j] + 0.5 * dt * k1[j]
-    rigid_body_derivative(xs, f, tx, ty, tz, body, J, J_inv, k2)
+    wrench_derivative(xs, fx, fy, f, tx, ty, tz, body, J, J_inv, k2)
     for j in range(N_X):
         xs[j] = x[j] + 0.5 * dt * k2[j]
-    rigid_body_derivative(xs, f, tx, ty, tz, body, J, J_inv, k3)
-    f, tx, ty, tz = wrench(motor, d_full, target, rotors)
+    wrench_derivative(xs, fx, fy, f, tx, ty, tz, body, J, J_inv, k3)
+    fx, fy, f, tx, ty, tz = wrench(motor, d_full, target, rotors)
     for j in range(N_X):
         xs[j] = x[j] + dt * k3[j]
-    rigid_body_derivative(xs, f, tx, ty, tz, body, J, J_inv, k4)
+    wrench_derivative(xs, fx, fy, f, tx, ty, tz, body, J, J_inv, k4)
     for j in range(N_X):
         x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
     qn = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
