@@ -55,11 +55,12 @@ COG_OFFSET = (0.03, -0.02)
 
 TIERS = ("fast", "engine", "browser")
 ENGINE_FILES = ("test_engine", "test_app", "test_dashboard")  # name prefixes
-#: Files that would be fast by the rules but cost too much CPU for that tier (measured with a warm
-#: Numba cache, CPU seconds of the file's tests and their subprocesses, 2-core development box).
+#: Files (name prefixes) that would be fast by the rules but cost too much for that tier, with
+#: their CPU seconds (tests and their subprocesses, warm Numba cache, 2-core development box).
 SLOW_FILES = {
-    "test_readme.py": "engine",  # ~24 s: the README's Python block and each of its commands in a subprocess
-    "test_shipped_scenarios.py": "engine",  # ~12 s: every demonstration scenario flown to its end, PID and LQR
+    "test_readme": "engine",  # ~30 s: the README's Python block and each of its commands in a subprocess
+    "test_exercises": "engine",  # ~25 s: students' solutions checked on many cases, some compiled by Numba
+    "test_tuning": "engine",  # ~13 s: gain suggestions searched, then flown again
 }
 
 
@@ -99,7 +100,7 @@ def tier_of(path: Path, module: types.ModuleType | None = None) -> str:
         return "browser"
     if path.name.startswith(ENGINE_FILES) or (module is not None and _uses(module, {"servers"})):
         return "engine"
-    return SLOW_FILES.get(path.name, "fast")
+    return next((tier for prefix, tier in SLOW_FILES.items() if path.name.startswith(prefix)), "fast")
 
 
 @pytest.hookimpl(tryfirst=True)  # before -m deselects by marker
