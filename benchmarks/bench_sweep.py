@@ -191,11 +191,11 @@ def scaling_model(flight, per_chunk):
     print("== scaling model (an ESTIMATE from the numbers above, not a measurement) ==")
     print("T(W) = N t_flight / W + (N / c) t_chunk / W, and at least (N / c) t_chunk on the one scheduler;")
     print(f"t_flight = {flight * 1e3:.1f} ms (ten-second flight, one worker), t_chunk = {per_chunk * 1e3:.1f} ms, "
-          "c = the default chunk (about 8 chunks per worker, at most 250 flights)")  # fmt: skip
+          "c = the default chunk (about 4 chunks per worker, at most 250 flights)")  # fmt: skip
     print(f"{'workers':>8}{'flights':>12}{'chunk':>8}{'tasks/worker':>14}{'T estimate':>13}{'efficiency':>12}")
     for W in (8, 64):
         for N in (10_000, 1_000_000):
-            c = max(1, min(250, math.ceil(N / (W * 8))))
+            c = max(1, min(250, math.ceil(N / (W * 4))))
             tasks = math.ceil(N / c)
             work = N * flight / W
             T = max(work + tasks * per_chunk / W, tasks * per_chunk)

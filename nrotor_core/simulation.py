@@ -5,7 +5,9 @@ plant, ground) runs in one Numba kernel (:mod:`nrotor_core.kernels.closed_loop`)
 the configurations are packed once (:mod:`nrotor_core.packing`, every scenario
 event's too, before the flight), flown by the loop runner the real-time engine
 uses as well (:mod:`nrotor_core.runner`), and the rows unpacked here.
-:func:`simulate_batch` flies many presets with :func:`simulate` in threads, one per core.
+A flight is :func:`prepare` (validation, packing, designs: Python) then :func:`fly` (the
+runner and the kernel). :func:`simulate_batch` flies many presets that way: set-ups in child
+processes (:class:`SetupProcesses`), kernels in threads, one per core.
 """
 
 from __future__ import annotations

@@ -6,8 +6,9 @@ for the sweep and closed after it. Dask is optional (``pip install 'nrotor-lab[s
 it is imported only here, when a cluster is asked for.
 
 Each chunk is a task (:func:`nrotor_core.sweeps.chunks.run_chunk`) carrying the plan
-(without the sample's points) and its own flights' values; at most a few chunks per worker
-thread are submitted at a time, the next as each finishes. A worker process imports
+(without the sample's points) and its own flights' values; about 4 chunks per worker thread
+by default (at most 250 flights each: a task costs the client and the scheduler a few ms),
+at most 4 per thread queued at a time, the next submitted as each finishes. A worker process imports
 nrotor_core and loads the Numba kernels (from its cache, or compiling them) on its first
 chunk and keeps them for the next ones. When a worker dies mid-chunk the scheduler runs
 that chunk again on another worker (after ``distributed.scheduler.allowed-failures``
@@ -29,7 +30,6 @@ from .plan import SweepError, SweepPlan
 
 __all__ = ["connect", "run_on_cluster"]
 
-POLL_S = 0.1
 _LOCAL = re.compile(r"local:(\d+)")
 
 
@@ -73,7 +73,7 @@ def run_on_cluster(plan: SweepPlan, spec, chunk, progress, cancelled):
     with connect(spec) as client:
         threads = max(1, sum(client.nthreads().values()))
         n = plan.n_flights
-        size = chunk or max(1, min(250, math.ceil(n / (threads * 8))))
+        size = chunk or max(1, min(250, math.ceil(n / (threads * 4))))
         light = replace(plan, sampled=()) if plan.sampled is not None else plan  # each chunk carries its points
         starts = iter(range(0, n, size))
         token = uuid.uuid4().hex[:12]
@@ -81,11 +81,13 @@ def run_on_cluster(plan: SweepPlan, spec, chunk, progress, cancelled):
         done = 0
         stopped = interrupted = False
 
-        def submit_next() -> None:
+        def submit_next(done_iter) -> None:
             s = next(starts, None)
             if s is not None:
                 points = plan.points(s, min(s + size, n))
-                pending.add(client.submit(run_chunk, light, s, points, key=f"nrotor-sweep-{token}-{s}", pure=False))
+                f = client.submit(run_chunk, light, s, points, key=f"nrotor-sweep-{token}-{s}", pure=False)
+                pending.add(f)
+                done_iter.add(f)
 
         def collect(futures) -> int:
             count = 0
@@ -101,24 +103,20 @@ def run_on_cluster(plan: SweepPlan, spec, chunk, progress, cancelled):
                 count += len(r.rows)
             return count
 
+        done_iter = d.as_completed()  # woken by each finished chunk (a Ctrl-C interrupts its wait)
         try:
-            for _ in range(max(4, 3 * threads)):
-                submit_next()
-            while pending:
-                try:
-                    finished = d.wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED").done
-                except (TimeoutError, d.TimeoutError):
-                    finished = set()
-                done += collect(finished)
+            for _ in range(4 * threads + 4):  # enough queued that no worker waits for the next chunk
+                submit_next(done_iter)
+            for f in done_iter:
+                done += collect([f])
+                if progress is not None:
+                    progress(done, n)
                 if cancelled():
                     stopped = True
                     client.cancel(list(pending))
                     pending.clear()
-                for _ in finished:
-                    if not stopped:
-                        submit_next()
-                if finished and progress is not None:
-                    progress(done, n)
+                    break
+                submit_next(done_iter)
         except KeyboardInterrupt:
             interrupted = stopped = True
             client.cancel(list(pending))

@@ -186,8 +186,8 @@ def sweep(preset, vary: dict, *, test: str = "step-x", metrics=None, sample: int
         once they are ready. None (default): when ready, starting them in the background for
         8 flights or more; True: start them and wait; False: threads in this process only.
     chunk : int, optional
-        Flights per chunk (default: about 8 chunks per thread or worker, at most 16
-        locally and 250 on a cluster).
+        Flights per chunk (default: about 8 chunks per thread, at most 16
+        locally; about 4 per worker thread, at most 250, on a cluster).
     max_flights : int or None
         A larger grid is refused (None: no limit; a sample is never refused).
 
