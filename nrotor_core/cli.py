@@ -13,6 +13,7 @@ a file, or the name of a shipped or saved preset.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import multiprocessing
@@ -131,6 +132,16 @@ def cmd_layout(args):
         trim_info = {"error": str(err)}
         trim_text = f"trim: impossible: {err}"
     letters = figure_2_8_letters(v)
+    wrench = {
+        "tilted": rep.tilted,
+        "M_wrench": rep.wrench_matrix.tolist(),
+        "wrench_rank": rep.wrench_rank,
+        "fully_actuated": rep.fully_actuated,
+        "wrench_condition_number": _finite_or_none(rep.wrench_condition_number),
+        "wrench_scaled_condition_number": _finite_or_none(rep.wrench_scaled_condition_number),
+        "wrench_missing_actuation": list(rep.wrench_missing),
+        "directions": v.directions.tolist(),
+    }
     payload = {
         "M_layout": rep.matrix.tolist(),
         "rank": rep.rank,
@@ -146,17 +157,10 @@ def cmd_layout(args):
             for c in failures
         ],
     }  # fmt: skip
+    payload.update(wrench)
     if letters is not None:
         payload["figure_2_8"] = letters
-    text = [
-        "M_layout (eq. 2.17), columns = rotors, positions relative to the CoG:",
-        _matrix(rep.matrix, actuators.ACTUATORS, _rotor_names(v.n_rotors)),
-        "",
-        f"rank: {rep.rank} of 4" + ("" if rep.full_rank else " -- cannot actuate independently:"),
-        *[f"  - {m}" for m in rep.missing],
-        f"condition number: {_fmt(rep.condition_number)} (rows in N and N m, so it changes with the size); "
-        f"scaled: {_fmt(rep.scaled_condition_number)} (torques over the arm length L = {rep.arm_length:.4g} m: "
-        "the layout's shape alone)",
+    text = _layout_matrix_text(v, rep) + [
         trim_text,
         "",
         "torque authority at hover (each torque alone, f_total = m g, others zero) [N m]:",
@@ -171,6 +175,46 @@ def cmd_layout(args):
     if letters is not None:
         text += ["", *_figure_2_8_text(letters)]
     _emit(args, payload, "\n".join(text))
+
+
+def _finite_or_none(v):
+    return v if np.isfinite(v) else None
+
+
+def _layout_matrix_text(v, rep) -> list[str]:
+    """``nrotor layout``'s matrix, rank and condition lines: ``M_layout`` (eq. 2.17) for rotors along
+    ``z^(B)``, ``M_wrench`` (6 x N) with the thrust directions for tilted ones."""
+    conditions = (f"(rows in N and N m, so it changes with the size); scaled: {{}} (torques over the arm length "
+                  f"L = {rep.arm_length:.4g} m: the layout's shape alone)")  # fmt: skip
+    if not rep.tilted:
+        return [
+            "M_layout (eq. 2.17), columns = rotors, positions relative to the CoG:",
+            _matrix(rep.matrix, actuators.ACTUATORS, _rotor_names(v.n_rotors)),
+            "",
+            f"rank: {rep.rank} of 4" + ("" if rep.full_rank else " -- cannot actuate independently:"),
+            *[f"  - {m}" for m in rep.missing],
+            f"condition number: {_fmt(rep.condition_number)} " + conditions.format(_fmt(rep.scaled_condition_number)),
+            f"thrust directions: every rotor along z^(B) (sec. 2.1 ii), so no thrust combination gives a sideways "
+            f"force (M_wrench, force and torque, 6 x {v.n_rotors}: rank {rep.wrench_rank} of 6)",
+        ]
+    tilts = [[i + 1, *r.direction, np.degrees(r.tilt)] for i, r in enumerate(v.rotors)]
+    six = ("every body force and torque can be set independently: it can hover in place at a tilted attitude "
+           "(a controller whose model has rank 6 flies the full-wrench mode)")  # fmt: skip
+    return [
+        "thrust directions d_i (unit vectors, body frame; the script's rotors: 0 0 1):",
+        _table(["rotor", "d_x", "d_y", "d_z", "tilt [deg]"], tilts),
+        "",
+        "M_wrench (6 x N, rotors tilted: eq. 2.4 and 2.8 with thrust f_i d_i at (x_i, y_i) and drag torque "
+        "c_i f_i d_i), columns = rotors, positions relative to the CoG:",
+        _matrix(rep.wrench_matrix, actuators.WRENCH, _rotor_names(v.n_rotors)),
+        "",
+        f"rank: {rep.wrench_rank} of 6" + (f": {six}" if rep.fully_actuated else " -- cannot actuate independently:"),
+        *[f"  - {m}" for m in rep.wrench_missing],
+        f"condition number: {_fmt(rep.wrench_condition_number)} "
+        + conditions.format(_fmt(rep.wrench_scaled_condition_number)),
+        f"M_layout (rows f_z, tau_x, tau_y, tau_z of M_wrench: the cascade's actuators): rank {rep.rank} of 4"
+        + ("" if rep.full_rank else ": " + "; ".join(rep.missing)),
+    ]
 
 
 def _figure_2_8_text(letters: dict) -> list[str]:
@@ -194,8 +238,10 @@ def cmd_trim(args):
     t = trim(v)
     payload = {"thrusts": t.thrusts.tolist(), "margin": t.margin, "commands": t.commands.tolist(),
                "limiting_rotors": [i + 1 for i in t.limiting]}  # fmt: skip
+    eq = ("eq. 4.1 with the six rows of M_wrench: [0, 0, m g, 0, 0, 0], no sideways force; the thrusts add up to "
+          f"{t.thrusts.sum():.6g} N, their part along z^(B) to m g" if v.tilted else "eq. 4.1")  # fmt: skip
     text = [
-        f"equilibrium thrusts (eq. 4.1), m g = {v.weight:.6g} N:",
+        f"equilibrium thrusts ({eq}), m g = {v.weight:.6g} N:",
         _table(
             ["rotor", "thrust [N]", "command [N]", "min [N]", "max [N]", "efficiency"],
             [
@@ -213,8 +259,10 @@ _MODELS = {
     "actuators": lambda v, yaw: linearisation.actuator_model(v, yaw),
     "outer": lambda v, yaw: linearisation.outer_model(v, yaw),
     "inner": lambda v, yaw: linearisation.inner_model(v),
+    "wrench": lambda v, yaw: linearisation.wrench_model(v, yaw),
 }
-_MODEL_EQ = {"thrusts": "eq. 4.8 / A.25", "actuators": "eq. A.26", "outer": "eq. 4.10", "inner": "eq. 4.11"}
+_MODEL_EQ = {"thrusts": "eq. 4.8 / A.25", "actuators": "eq. A.26", "outer": "eq. 4.10", "inner": "eq. 4.11",
+             "wrench": "eq. A.26 with the six body-frame force and torque components as inputs"}  # fmt: skip
 
 
 def cmd_linearize(args):
@@ -278,9 +326,23 @@ def cmd_eom(args):
     _emit(args, {"state_dot": d.tolist(), "resolution": resolution.tolist()}, text)
 
 
+def _euler_replay(p, args):
+    """The flight recorded at every step and its Euler-angle replay (``--euler-replay``, 2.6.3 f)."""
+    sim = p.simulation if p.simulation.record_every == 1 else dataclasses.replace(p.simulation, record_every=1)
+    result = simulate(p, args.duration, simulation=sim)
+    end = float(result.t[-1]) if len(result.t) else 0.0
+    kicks = [(e.t, e.value["force"], e.value["torque"], e.value["duration"]) for e in p.scenario
+             if e.kind == "kick" and e.t <= end]  # fmt: skip
+    return result, dynamics.euler_angle_replay(p.vehicle, result, kicks=kicks)
+
+
 def cmd_simulate(args):
     p = _load(args)
-    result = simulate(p, args.duration)
+    replay = None
+    if args.euler_replay:
+        result, replay = _euler_replay(p, args)
+    else:
+        result = simulate(p, args.duration)
     if args.out:
         try:
             result.to_csv(args.out)
@@ -299,6 +361,10 @@ def cmd_simulate(args):
             "estimators": {"attitude": p.estimation.attitude.estimator, "position": p.estimation.position.estimator},
         },
     }
+    if len(result.t):
+        end = result.states[-1]
+        payload["final"] = {"time": float(result.t[-1]), "position": end[0:3].tolist(),
+                            "speed": float(np.linalg.norm(end[3:6])), "attitude_deg": np.degrees(end[6:9]).tolist()}  # fmt: skip
     rows = []
     for ch, m in payload["metrics"].items():
         rows.append([ch, m.get("rise_time"), m.get("overshoot_percent"), m.get("settling_time"),
@@ -309,6 +375,12 @@ def cmd_simulate(args):
         + (f" -- CRASH {crash_text}" if crash else ""),
         _table(["channel", "rise [s]", "overshoot [%]", "settling 2% [s]", "steady err", "rms err"], rows),
     ]
+    if "final" in payload:
+        f = payload["final"]
+        pos = ", ".join(f"{round(v, 4) + 0.0:.4f}" for v in f["position"])
+        roll, pitch, yaw = (round(a, 2) + 0.0 for a in f["attitude_deg"])
+        text.append(f"at the end (t = {f['time']:.3f} s): position ({pos}) m, speed {round(f['speed'], 4) + 0.0:.4f} m/s, "
+                    f"roll {roll:.2f} deg, pitch {pitch:.2f} deg, yaw {yaw:.2f} deg")  # fmt: skip
     for ch, m in payload["metrics"].items():
         if m.get("wrapped"):
             what = (
@@ -323,6 +395,21 @@ def cmd_simulate(args):
                     f"position), RMS error: position {e['position']:.3g} m, velocity {e['velocity']:.3g} m/s, "
                     f"attitude {e['attitude']:.3g} rad, Euler rates {e['euler_rates']:.3g} rad/s")  # fmt: skip
     text += [f"t = {t:.3f} s: {escape_text(what)}" for t, what in result.events]
+    if replay is not None:
+        k = replay.parted_index
+        payload["euler_replay"] = {
+            "parted_at": replay.parted_at,
+            "flight_pitch_at_parting_deg": None if k is None else math.degrees(result.states[k, 7]),
+            "replay_pitch_at_parting_deg": None if k is None else math.degrees(replay.states[k, 7]),
+            "attitude_error_at_parting_deg": None if k is None else math.degrees(replay.attitude_error[k]),
+            "stopped_at": replay.stopped_at,
+            "reason": replay.reason,
+            "max_euler_rate": replay.max_euler_rate,
+            "summary": replay.summary(result.states),
+        }
+        text.append("Euler-angle replay (eq. 2.15 integrated with RK4 on [p, p_dot, psi, psi_dot], fed this "
+                    "quaternion flight's produced thrusts and kicks, discussion 2.6.3 f): "
+                    + replay.summary(result.states))  # fmt: skip
     if args.out:
         text.append(f"wrote {escape_text(args.out)}")
     _emit(args, payload, text)
@@ -430,13 +517,18 @@ def cmd_allocate(args):
     r = explore_allocation(v, args.wrench)
     payload = {"preset": p.name, **r.to_dict()}
     hover = args.wrench is None
-    wrench = ", ".join(f"{a} {x:.4g}" for a, x in zip(actuators.ACTUATORS, r.wrench, strict=True))
+    names = r.actuators
+    six = len(names) == 6
+    mname = "M_wrench" if six else "M_layout"
+    wrench = ", ".join(f"{a} {x:.4g}" for a, x in zip(names, r.wrench, strict=True))
     solutions = (f"the solutions form a {r.null_dimension}-dimensional set: any one plus a combination of the "
-                 f"null space of M_layout (basis below)" if r.null_dimension else "at most one solution (no null space)")  # fmt: skip
+                 f"null space of {mname} (basis below)" if r.null_dimension else "at most one solution (no null space)")  # fmt: skip
     text = [
-        f"{escape_text(p.name)}: thrusts f with M_layout f = w (eq. 2.17), w = [{wrench}] [N, N m]"
+        f"{escape_text(p.name)}: thrusts f with " + (
+            "M_wrench f = w (tilted rotors: eq. 2.4 and 2.8 with each thrust along its rotor's direction)"
+            if six else "M_layout f = w (eq. 2.17)") + f", w = [{wrench}] [N, N m]"
         + (" (hover, eq. 4.1)" if hover else ""),
-        f"rank {r.rank} of 4, {r.n_rotors} rotors: {solutions}",
+        f"rank {r.rank} of {len(names)}, {r.n_rotors} rotors: {solutions}",
         f"within the thrust limits: {'yes' if r.feasible else 'NO SOLUTION'}"
         + (f" (max margin {r.margin:.4g} N, rotors at it: {', '.join(map(str, r.limiting_rotors))})"
            if r.feasible else ""),
@@ -466,10 +558,10 @@ def cmd_allocate(args):
             "nearest attainable actuation (least squares within the limits, torques over the arm length "
             f"{r.arm_length:.4g} m):",
             _table(["actuator", "wanted", "attainable", "short by"],
-                   [[a, r.wrench[k], r.attainable[k], r.shortfall[k]] for k, a in enumerate(actuators.ACTUATORS)]),
+                   [[a, r.wrench[k], r.attainable[k], r.shortfall[k]] for k, a in enumerate(names)]),
         ]  # fmt: skip
     if r.null_dimension:
-        text += ["null space of M_layout (orthonormal columns: thrust changes that change no actuator):",
+        text += [f"null space of {mname} (orthonormal columns: thrust changes that change no actuator):",
                  _matrix(r.null_basis, _rotor_names(r.n_rotors), [f"n{k + 1}" for k in range(r.null_dimension)])]  # fmt: skip
     if r.closed_form_inverse is not None:
         text += [
@@ -606,6 +698,16 @@ EPILOG = (
 )
 
 
+class _WrenchAction(argparse.Action):
+    """``--wrench``: four numbers, or six (tilted rotors); any other count is a usage error."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if len(values) not in (4, 6):
+            parser.error(f"argument --wrench: expected 4 numbers (f_total tau_x tau_y tau_z) or, for tilted rotors, "
+                         f"6 (f_x f_y f_z tau_x tau_y tau_z), got {len(values)}")  # fmt: skip
+        setattr(namespace, self.dest, values)
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with a one-line, escaped usage error (exit status 2)."""
 
@@ -633,7 +735,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("linearize", cmd_linearize, "A and B of the linearisation about hover")
     p.add_argument("--yaw", type=float, default=0.0, metavar="RAD", help="yaw of the hover point [rad]")
     p.add_argument("--model", choices=sorted(_MODELS), default="thrusts",
-                   help="inputs: rotor thrusts (eq. 4.8, default), actuators (A.26), or the outer/inner loop")  # fmt: skip
+                   help="inputs: rotor thrusts (eq. 4.8, default), actuators (A.26), the six body force and "
+                   "torque components (wrench: tilted rotors), or the outer/inner loop")  # fmt: skip
     p = add("eom", cmd_eom, "state derivative of eq. 2.15 at a state and thrusts; values zero to rounding print as 0")
     p.add_argument("--state", type=float, nargs=12, required=True, metavar="S",
                    help="px py pz vx vy vz roll pitch yaw roll_rate pitch_rate yaw_rate")  # fmt: skip
@@ -642,6 +745,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("simulate", cmd_simulate, "fly the preset's reference in closed loop; step metrics per channel")
     p.add_argument("--duration", type=float, default=None, metavar="T", help="seconds (default: the preset's)")
     p.add_argument("--out", metavar="CSV", help="write the run: t, 12-state, references, produced thrusts")
+    p.add_argument("--euler-replay", action="store_true",
+                   help="also integrate the Euler-angle equations of motion (eq. 2.15) with this flight's thrusts "
+                   "and say where they part from the (quaternion) flight, e.g. near pitch 90 deg (discussion "
+                   "2.6.3 f)")  # fmt: skip
     add("analyse", cmd_analyse, "eigenvalues, stability, margins (gain in dB, phase in deg) and inner/outer "
                                 "separation of the closed loop, each channel with its inner loop and the motors")  # fmt: skip
     p = add("rotation", cmd_rotation, "the rotations of sec. 2.3 for a roll, pitch and yaw: the three matrices of "
@@ -653,8 +760,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("allocate", cmd_allocate, "the rotor thrusts that give an actuation (discussion 2.6.5): the set of "
             "solutions, the pseudo-inverse beside the max-margin choice (sec. 4.3.1), the nearest attainable "
             "actuation when none is within the limits, a symmetric quad's closed form")  # fmt: skip
-    p.add_argument("--wrench", type=float, nargs=4, default=None, metavar=("F", "TX", "TY", "TZ"),
-                   help="f_total [N], tau_x, tau_y, tau_z [N m] (default: hover, m g and no torque)")  # fmt: skip
+    p.add_argument("--wrench", type=float, nargs="+", default=None, metavar="W", action=_WrenchAction,
+                   help="f_total [N], tau_x, tau_y, tau_z [N m] (default: hover, m g and no torque); for tilted "
+                   "rotors also six: f_x, f_y, f_z [N], tau_x, tau_y, tau_z [N m]")  # fmt: skip
     ex = sub.add_parser("exercise", help="the course's exercises: write a template, check a solution",
                         description="the course's exercises (equations of motion, controller): 'new' writes a "
                         "template to fill in, 'check' checks a filled-in file")  # fmt: skip

@@ -225,9 +225,10 @@ def _infeasible_reason(vehicle, M, lo, hi) -> str:
 
 
 def _sideways_reason(vehicle, lo, hi) -> str:
-    """Why tilted rotors cannot hover flat, if it is the sideways force: the smallest sideways
-    force any thrusts within the limits leave while giving ``m g`` along ``z^(B)`` and no torque,
-    and the tilt a hover would need to carry it. Empty when that force can be zero."""
+    """Why tilted rotors cannot hover flat, if it is the sideways force: the sideways force with
+    the least ``|f_x| + |f_y|`` that thrusts within the limits leave while giving ``m g`` along
+    ``z^(B)`` and no torque (a linear programme), and the tilt a hover would need to carry that
+    one. Empty when it can be zero."""
     W = wrench_matrix(vehicle, healthy_only=True)
     n = vehicle.n_rotors
     # minimise |f_x| + |f_y| (as u_x + u_y with -u <= F_side <= u) subject to the other four rows
@@ -243,14 +244,16 @@ def _sideways_reason(vehicle, lo, hi) -> str:
                   bounds=list(zip(lo, hi)) + [(0.0, None)] * 2, method="highs")  # fmt: skip
     if res.status != 0:
         return ""
-    fx, fy = float(W[0] @ res.x[:n]), float(W[1] @ res.x[:n])
+    f = res.x[:n]
+    fx, fy = float(W[0] @ f), float(W[1] @ f)
     side = math.hypot(fx, fy)
     if side <= 1e-9 * vehicle.weight:
         return ""
     tilt = math.degrees(math.atan2(side, vehicle.weight))
-    return (f"the rotors' tilts leave at least {side:.4g} N of sideways force (f_x {fx:+.4g} N, f_y {fy:+.4g} N) "
-            f"that no thrusts within the limits cancel: the vehicle would hover tilted by about {tilt:.3g} deg, "
-            "which the flat hover of sec. 4.1 (and this lab's trim) does not model")  # fmt: skip
+    return (f"the rotors' tilts leave a sideways force that no thrusts within the limits cancel (with the least "
+            f"|f_x| + |f_y|: f_x {fx:+.4g} N, f_y {fy:+.4g} N): the vehicle could hover only tilted (about "
+            f"{tilt:.3g} deg for that force), which the flat hover of sec. 4.1 (and this lab's trim) does not "
+            "model")  # fmt: skip
 
 
 def torque_ranges(vehicle: Vehicle) -> dict[str, tuple[float | None, float | None]]:

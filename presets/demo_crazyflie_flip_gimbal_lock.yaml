@@ -2,21 +2,28 @@
 # singularity ("gimbal lock", script sec. 2.3.2, discussion 2.6.3 e-f, 2.6.4 b).
 #
 # What the students should see: hovering at 10 m, at t = 2 s a torque kick about the body y
-# axis gives a pitch rate of 60 rad/s. The vehicle pitches nose-up through vertical
-# (pitch = +90 deg) within 0.03 s:
+# axis (spread over its 10 ms) gives a pitch impulse of 60 rad/s, of which the rate loop,
+# braking already, leaves a peak body pitch rate of 55 rad/s. The vehicle pitches nose-up
+# to within 1 deg of vertical (89.1 deg) 0.037 s after the kick starts:
 #  - the (z, y', x'') Euler angles are not unique there (sec. 2.3.2): as the body passes
 #    vertical, pitch turns back below 90 deg and roll and yaw JUMP by 180 deg, although the
-#    vehicle turned smoothly: its rotation matrix (eq. 2.3.1) and its body rates stay
-#    continuous, and the Euler pitch rate flips from +42 to -42 rad/s while the body pitch
-#    rate stays +42 rad/s. The Euler-rate map T(psi)^-1 of eq. 2.13 is singular there; the
+#    vehicle turned smoothly: its rotation matrix (eq. 2.3) and its body rates stay
+#    continuous, and the Euler pitch rate flips from +38 to -38 rad/s while the body pitch
+#    rate stays +38 rad/s. The Euler-rate map T(psi)^-1 of eq. 2.13 is singular there; the
 #    simulation integrates a quaternion, so the motion stays physical.
 #  - What next: the controller works on Euler-angle errors (Fig. 4.3). Just past vertical
 #    it reads roll = yaw = 180 deg (errors of half a turn) instead of "pitched 1 deg too
-#    far", and answers with a full roll and yaw manoeuvre (both swing by over 90 deg, though
-#    the push had no roll or yaw in it): the heading really turns, by up to about 110 deg.
-#    It does recover: it loses about 3.7 m of height and is back within 5 cm and 2 deg of
-#    its hover point about 4.7 s after the kick.
-#    Measured and checked in tests/test_shipped_scenarios.py.
+#    far", and answers with a roll and yaw manoeuvre the push had no part of: within 2 s its
+#    yaw angle swings out to 150 deg, the heading really turns. It does recover: it loses
+#    3.85 m of height and is back within 5 cm and 2 deg of its hover point 3.8 s after the
+#    kick (t = 5.8 s), for good.
+#    Measured with `nrotor simulate` and checked in tests/test_shipped_scenarios.py.
+#  - `nrotor simulate presets/demo_crazyflie_flip_gimbal_lock.yaml --euler-replay` also
+#    integrates the Euler-angle form itself (eq. 2.15) with this flight's thrusts: for this
+#    pure pitch flip (body rates about x and z zero at the lock) it follows the flight
+#    through vertical, its pitch going on past 90 deg (the same attitude written the other
+#    way: pitch 180 - beta, roll and yaw + 180 deg). Add a little yaw to the push
+#    (presets/discussion/crazyflie_flip_with_yaw.yaml) and it falls apart at the lock.
 # The ground is kept (z = 0 carries the vehicle); 10 m of height leaves room for the loss.
 # kick: torque 0.0996 N m for 0.01 s -> delta omega_y = 0.0996 x 0.01 / 1.66e-5 = 60 rad/s.
 #

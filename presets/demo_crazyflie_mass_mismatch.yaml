@@ -6,7 +6,8 @@
 # the controller is told the bare 27 g of the datasheet [B] (the 5 g of markers forgotten):
 # its feed-forward m_model g (eq. 4.9) is now 0.049 N short of the true weight and the
 # vehicle settles LOWER by a constant offset. At t = 8 s the z integrator is switched on
-# (ki = 24, as in crazyflie2.yaml) and the offset disappears.
+# (ki = 24, as in crazyflie2.yaml) and the offset dies away: 2.84 cm at t = 8 s, 1.4 cm at
+# 10 s, 2.7 mm at the end (14 s), measured with `nrotor simulate`.
 #
 # The offset, from the outer loop of nrotor_core/kernels/control.py (PID, gains in
 # acceleration units): a_z = kp_z e_z - kd_z v_z (+ I), f_total = m_model (g + a_z) / (cos roll

@@ -3,14 +3,18 @@
 #
 # What the students should see: every 3-4 s the motion-capture / outer-loop rate falls,
 # 100 -> 50 -> 20 -> 10 -> 5 -> 3 Hz, and 1 s after each drop a small push (kick) disturbs the
-# hover. Down to 10 Hz the push is rejected as before. At 5 Hz the push still dies out at
-# first, but then an oscillation grows out of it (x: 1 mm at 16 s, 1.8 cm at 17.5-18 s, pitch
-# swinging by 12 deg); at 3 Hz it grows faster and the vehicle hits the ground at t = 19.6 s.
+# hover. Down to 10 Hz the push is rejected as before. At 5 Hz (from 13 s) the push in x still
+# dies out (x within 1 cm), but the height starts to oscillate and the swing grows: z moves by
+# 4 cm in the second after 15.5 s and by 15 cm in the second after 16.5 s, where the thrust
+# limits hold it. At 3 Hz (from 18 s) it grows faster and spreads to x: z swings by a metre,
+# pitch by up to 110 deg, and the vehicle hits the ground at t = 22.9 s (3.6 m/s).
+# Measured with `nrotor simulate presets/demo_crazyflie_rate_drop.yaml`.
 #
 # Why (sec. 4.3.2, zero-order hold of a discrete controller): the PID gains are a continuous
 # design; a loop updated every T s holds its output, which adds about T/2 of delay. `nrotor
 # analyse` on this preset at each rate (it linearises the loop exactly as it is simulated:
-# same rates and holds) says stable at 100, 50, 20 and 10 Hz and unstable at 5 and 3 Hz; the
+# same rates and holds) says stable at 100, 50, 20 and 10 Hz and unstable at 5 Hz (the z
+# channel) and 3 Hz (z, x and y); the
 # simulation shows the crash only once such a rate is in force
 # (tests/test_shipped_scenarios.py checks both). Switch `type` to lqr: redesigned by dlqr on
 # the ZOH model at each rate, the LQR stays stable down to 1 Hz (tests/test_closed_loop.py).

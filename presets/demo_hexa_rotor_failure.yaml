@@ -1,8 +1,8 @@
 # DEMONSTRATION: a hexa-rotor loses a propeller in hover and flies on with five.
 #
 # What the students should see: at t = 3 s rotor 1 (front right) stops producing thrust.
-# The vehicle dips and tilts by a few centimetres / degrees, then holds its hover point, and
-# at t = 6 s it still flies a 1 m step in x on five rotors.
+# The vehicle dips and tilts (by 2.5 cm and 1.7 deg at most, PID), then holds its hover
+# point, and at t = 6 s it still flies a 1 m step in x on five rotors.
 #
 # Why it survives (script sec. 2.5, eq. 2.17, discussion 2.6.2 b iii, sec. 4.1):
 #  - Hover on the remaining rotors needs thrusts f >= 0 with M_layout f = [m g, 0, 0, 0]

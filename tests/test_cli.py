@@ -140,17 +140,23 @@ def test_validate_text_output_names_the_preset(capsys):
 # ---------------------------------------------------------------------- trim
 @pytest.mark.parametrize("path", SHIPPED, ids=SHIPPED_IDS)
 def test_trim_thrusts_hold_hover(capsys, path):
-    """Eq. 4.1: the thrusts add up to m g and produce no torque (eq. 2.8), within the limits."""
+    """Eq. 4.1: the thrusts add up to m g and produce no torque (eq. 2.8), within the limits.
+
+    With tilted rotors (thrust f_i along d_i at r_i, drag torque c_i f_i d_i) the same with the
+    body force: sum f_i d_i = [0, 0, m g] and sum f_i (r_i x d_i + c_i d_i) = 0."""
     data = run_json(capsys, "trim", path)
     v = nc.load_preset(path).vehicle
     f = np.array(data["thrusts"])
     assert f.shape == (v.n_rotors,)
-    assert f.sum() == pytest.approx(v.mass * v.gravity, rel=1e-9)
+    d = np.array([r.direction for r in v.rotors])  # (0, 0, 1) for every rotor of the script
+    assert d[:, 2] @ f == pytest.approx(v.mass * v.gravity, rel=1e-9)
+    assert abs(d[:, 0] @ f) <= 1e-9 * v.mass * v.gravity and abs(d[:, 1] @ f) <= 1e-9 * v.mass * v.gravity
     x = np.array([r.x for r in v.rotors]) - v.cog_offset[0]
     y = np.array([r.y for r in v.rotors]) - v.cog_offset[1]
     c = np.array([r.c for r in v.rotors])
     scale = v.mass * v.gravity * max(np.abs(x).max(), np.abs(y).max(), np.abs(c).max())
-    for torque in (y @ f, x @ f, c @ f):
+    arm = np.column_stack([x, y, np.zeros_like(x)])
+    for torque in (np.cross(arm, d) + c[:, None] * d).T @ f:
         assert abs(torque) <= 1e-9 * scale
     lo = np.array([r.thrust_min for r in v.rotors])
     hi = np.array([r.thrust_max for r in v.rotors])
@@ -209,7 +215,8 @@ def test_trim_text_output(capsys, path):
     rows = table_rows(out, "rotor")
     assert [int(r[0]) for r in rows] == list(range(1, v.n_rotors + 1))  # the course numbers rotors from 1
     f, lo, hi = (np.array([float(r[k]) for r in rows]) for k in (1, 3, 4))
-    assert f.sum() == pytest.approx(v.mass * v.gravity, rel=1e-5)
+    up = np.array([r.direction[2] for r in v.rotors])  # 1 for every rotor of the script (tilted: d_z)
+    assert up @ f == pytest.approx(v.mass * v.gravity, rel=1e-5)
     assert np.all(f >= lo - 1e-6 * hi) and np.all(f <= hi * (1 + 1e-6))
     margin = re.search(rf"margin to the nearest thrust limit: ({NUMBER}) N \(rotors ([\d, ]+)\)", out)
     assert margin, out
@@ -451,7 +458,8 @@ def test_layout_shipped_presets(capsys, path):
     assert data["rank"] == 4
     assert [c["rotor"] for c in data["single_failure"]] == list(range(1, v.n_rotors + 1))
     assert all(isinstance(c["can_hover"], bool) for c in data["single_failure"])
-    assert sum(data["trim"]["thrusts"]) == pytest.approx(v.mass * v.gravity, rel=1e-9)
+    up = np.array([r.direction[2] for r in v.rotors])  # 1 for every rotor of the script (tilted: d_z)
+    assert up @ np.array(data["trim"]["thrusts"]) == pytest.approx(v.mass * v.gravity, rel=1e-9)
 
 
 def test_layout_text_output(capsys):

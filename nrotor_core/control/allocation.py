@@ -101,7 +101,8 @@ def side_force_authority(vehicle_c: Vehicle, table: np.ndarray | None = None) ->
         for sign in (-1.0, 1.0):
             side = [0.0, 0.0]
             side[axis] = sign * big
-            kc.allocate_wrench(side[0], side[1], vehicle_c.weight, 0.0, 0.0, 0.0, table, scratch, cmd)
+            kc.allocate_wrench(side[0], side[1], vehicle_c.weight, 0.0, 0.0, vehicle_c.weight, 0.0, 0.0, 0.0, table,
+                               scratch, cmd)  # fmt: skip
             reach.append(max(0.0, sign * float(W[axis] @ (cmd * eff))))
     return float(min(reach))
 
@@ -112,7 +113,9 @@ def allocate(vehicle_c: Vehicle, f_total: float, tau, side=None) -> np.ndarray:
     Within the limits the thrusts produced (command x efficiency) satisfy
     ``M_layout f = [f_total, tau_x, tau_y, tau_z]`` exactly. ``side`` (tilted rotors): a
     body-frame sideways force ``(f_x, f_y)`` [N] as well (:func:`tilted_directions`); without
-    it, tilted rotors give the least sideways force the layout allows.
+    it, tilted rotors give the least sideways force the layout allows. Beyond the rotors' bounds
+    the force is cut back along the line from the level hover's ``[0, 0, m g]`` to the request
+    (:func:`nrotor_core.kernels.control.allocate_wrench`).
     """
     table = allocation_arrays(vehicle_c)
     cmd = np.zeros(vehicle_c.n_rotors)
@@ -121,8 +124,8 @@ def allocate(vehicle_c: Vehicle, f_total: float, tau, side=None) -> np.ndarray:
         kc.allocate(float(f_total), float(tau[0]), float(tau[1]), float(tau[2]), table, np.empty_like(cmd), cmd)
     else:
         fx, fy = (float(v) for v in side)
-        kc.allocate_wrench(fx, fy, float(f_total), float(tau[0]), float(tau[1]), float(tau[2]), table,
-                           np.empty_like(cmd), cmd)  # fmt: skip
+        kc.allocate_wrench(fx, fy, float(f_total), 0.0, 0.0, vehicle_c.weight, float(tau[0]), float(tau[1]),
+                           float(tau[2]), table, np.empty_like(cmd), cmd)  # fmt: skip
     return cmd
 
 

@@ -22,6 +22,11 @@ part of it within the rotors' limits ``lo_i <= f_i <= hi_i`` (the thrusts *produ
 
 :func:`figure_2_8_letters` reads the positions a preset chose for the open letters a-d of
 Figure 2.8 (the "smiley face" octo-rotor).
+
+Tilted rotors (discussion 2.6.4 d): the actuation is the six-dimensional wrench
+``[f_x, f_y, f_z, tau_x, tau_y, tau_z]`` and the matrix ``M_wrench`` (6 x N,
+:func:`~nrotor_core.actuators.wrench_matrix`); hover is ``[0, 0, m g, 0, 0, 0]``. Four numbers
+given for a tilted vehicle mean ``[f_z, tau_x, tau_y, tau_z]`` with no sideways force.
 """
 
 from __future__ import annotations
@@ -32,7 +37,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linprog, lsq_linear, minimize
 
-from ..actuators import ACTUATORS, actuation_report, arm_length, layout_matrix, scaled_layout_matrix
+from ..actuators import (
+    ACTUATORS, WRENCH, actuation_report, arm_length, layout_matrix, scaled_layout_matrix, wrench_matrix,
+)  # fmt: skip
 from ..config.vehicle import Vehicle
 from ..errors import PresetError, TrimError
 from ..trim import trim
@@ -44,7 +51,9 @@ ORTHOGONAL = 1e-9
 
 
 def hover_wrench(vehicle: Vehicle) -> np.ndarray:
-    """``[m g, 0, 0, 0]``: the actuation of hover, eq. 4.1."""
+    """``[m g, 0, 0, 0]``: the actuation of hover, eq. 4.1 (tilted rotors: ``[0, 0, m g, 0, 0, 0]``)."""
+    if vehicle.tilted:
+        return np.array([0.0, 0.0, vehicle.weight, 0.0, 0.0, 0.0])
     return np.array([vehicle.weight, 0.0, 0.0, 0.0])
 
 
@@ -76,10 +85,11 @@ class AllocationReport:
 
     Attributes
     ----------
-    wrench : (4,) ndarray
-        The desired ``[f_total, tau_x, tau_y, tau_z]`` [N, N m].
-    matrix : (4, N) ndarray
-        ``M_layout`` (eq. 2.17).
+    wrench : (4,) or (6,) ndarray
+        The desired ``[f_total, tau_x, tau_y, tau_z]`` [N, N m] (tilted rotors: ``[f_x, f_y, f_z,
+        tau_x, tau_y, tau_z]``).
+    matrix : (4, N) or (6, N) ndarray
+        ``M_layout`` (eq. 2.17), or ``M_wrench`` for tilted rotors.
     lower, upper : (N,) ndarray
         The produced thrust limits [N].
     rank : int
@@ -150,11 +160,16 @@ class AllocationReport:
     def n_rotors(self) -> int:
         return int(self.matrix.shape[1])
 
+    @property
+    def actuators(self) -> tuple:
+        """Names of :attr:`wrench`'s components (and of :attr:`matrix`'s rows)."""
+        return WRENCH if self.matrix.shape[0] == 6 else ACTUATORS
+
     def to_dict(self) -> dict:
         """Plain JSON data (arrays as lists, None where absent)."""
         m = lambda a: None if a is None else np.asarray(a, dtype=float).tolist()  # noqa: E731
         return {
-            "wrench": dict(zip(ACTUATORS, map(float, self.wrench), strict=True)),
+            "wrench": dict(zip(self.actuators, map(float, self.wrench), strict=True)),
             "M_layout": m(self.matrix),
             "lower": m(self.lower),
             "upper": m(self.upper),
@@ -233,24 +248,32 @@ def _max_margin(M, w, lo, hi):
         A_ub[2 * row, i], A_ub[2 * row, -1] = -1.0, 1.0
         A_ub[2 * row + 1, i], A_ub[2 * row + 1, -1] = 1.0, 1.0
     b_ub = np.ravel(np.column_stack([-lo[idx], hi[idx]]))
-    res = linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=np.hstack([M, np.zeros((4, 1))]), b_eq=w,
+    res = linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=np.hstack([M, np.zeros((M.shape[0], 1))]), b_eq=w,
                   bounds=[(lo[i], hi[i]) for i in range(n)] + [(0.0, None)], method="highs")  # fmt: skip
     if res.status != 0:
         return None
     margin = float(res.x[-1])
     f0 = res.x[:n]
     mid, half = 0.5 * (lo[idx] + hi[idx]), 0.5 * (hi[idx] - lo[idx])
-    Mh, rest = M[:, idx], w - M[:, ~healthy] @ f0[~healthy]
+    Mh, rest = _independent(M[:, idx], w - M[:, ~healthy] @ f0[~healthy])
     shrink = 1.0 - 1e-9  # strictly inside the margin for the solver
     out = minimize(lambda g: np.sum(((g - mid) / half) ** 2), f0[idx], jac=lambda g: 2.0 * (g - mid) / half**2,
                    method="SLSQP", bounds=[(lo[i] + margin * shrink, hi[i] - margin * shrink) for i in idx],
                    constraints=[{"type": "eq", "fun": lambda g: Mh @ g - rest, "jac": lambda g: Mh}],
                    options={"ftol": 1e-15, "maxiter": 500})  # fmt: skip
     f = f0.copy()
-    if out.success:
+    if out.success and np.max(np.abs(Mh @ out.x - rest)) <= 1e-9 * max(1.0, float(np.max(np.abs(w)))):
         f[idx] = out.x
     f[idx] += np.linalg.lstsq(Mh, w - M @ f, rcond=None)[0]  # onto M f = w exactly, to rounding
     return f, float(np.min(np.minimum(f[idx] - lo[idx], hi[idx] - f[idx])))
+
+
+def _independent(M, w):
+    """The same equations with independent rows (a solver's equality constraints must not be
+    dependent; ``M_wrench`` below rank 6 has dependent rows)."""
+    U, s, _ = np.linalg.svd(M, full_matrices=False)
+    r = int(np.sum(s > max(M.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)))
+    return U[:, :r].T @ M, U[:, :r].T @ w
 
 
 def _nearest(M, w, lo, hi, arm):
@@ -294,13 +317,19 @@ def explore_allocation(vehicle: Vehicle, wrench=None) -> AllocationReport:
     PresetError
         ``wrench`` is not four finite numbers (field ``--wrench``).
     """
+    tilted = vehicle.tilted
     w = hover_wrench(vehicle) if wrench is None else np.asarray(wrench, dtype=float).ravel()
-    if w.shape != (4,) or not np.all(np.isfinite(w)):
-        raise PresetError("must be four finite numbers: f_total [N], tau_x, tau_y, tau_z [N m]", "--wrench")
-    M = layout_matrix(vehicle)
+    if tilted and w.shape == (4,):  # [f_z, tau]: no sideways force
+        w = np.concatenate([[0.0, 0.0], w])
+    if w.shape != ((6,) if tilted else (4,)) or not np.all(np.isfinite(w)):
+        raise PresetError("must be four finite numbers: f_total [N], tau_x, tau_y, tau_z [N m]" + (
+            "; or, the rotors being tilted, six: f_x, f_y, f_z [N], tau_x, tau_y, tau_z [N m]" if tilted else ""),
+            "--wrench")  # fmt: skip
+    M = wrench_matrix(vehicle) if tilted else layout_matrix(vehicle)
     lo, hi = _bounds(vehicle)
     n = vehicle.n_rotors
     rep = actuation_report(vehicle)
+    rank, missing = (rep.wrench_rank, rep.wrench_missing) if tilted else (rep.rank, rep.missing)
     tol = VIOLATION_TOLERANCE * max(vehicle.weight, float(np.max(np.abs(w))), 1e-300)
     pinv = np.linalg.pinv(M) @ w
     # in the range of M_layout: no residual, torques weighed per arm length (N and N m alike)
@@ -331,22 +360,22 @@ def explore_allocation(vehicle: Vehicle, wrench=None) -> AllocationReport:
         attainable = M @ nearest
         shortfall = w - attainable
         if not exact:
-            reason = (f"M_layout has rank {rep.rank}: no thrusts at all give this actuation"
-                      + (f" ({'; '.join(rep.missing)})" if rep.missing else ""))  # fmt: skip
+            reason = (f"{'M_wrench' if tilted else 'M_layout'} has rank {rank}: no thrusts at all give this actuation"
+                      + (f" ({'; '.join(missing)})" if missing else ""))  # fmt: skip
         else:
-            short = ", ".join(f"{a} {s:+.3g}" for a, s in zip(ACTUATORS, shortfall, strict=True)
+            short = ", ".join(f"{a} {s:+.3g}" for a, s in zip(WRENCH if tilted else ACTUATORS, shortfall, strict=True)
                               if abs(s) > 1e-9 * max(1.0, abs(w).max()))  # fmt: skip
             reason = ("thrusts that give this actuation exist, but none within the rotors' limits; the nearest within "
                       f"them falls short by {short or 'a rounding error'}")  # fmt: skip
-    symmetric, inverse = _closed_form(M)
+    symmetric, inverse = _closed_form(M) if not tilted else (False, None)
     return AllocationReport(
-        wrench=w, matrix=M, lower=lo, upper=hi, rank=rep.rank, null_dimension=n - rep.rank,
-        null_basis=_null_basis(M, rep.rank), exact=exact, feasible=feasible, pseudo_inverse=pinv,
+        wrench=w, matrix=M, lower=lo, upper=hi, rank=rank, null_dimension=n - rank,
+        null_basis=_null_basis(M, rank), exact=exact, feasible=feasible, pseudo_inverse=pinv,
         pseudo_inverse_violations=_violations(pinv, lo, hi, tol), max_margin=best, margin=margin,
         limiting_rotors=limiting, thrust_range=ranges, nearest=nearest, attainable=attainable,
         shortfall=shortfall, symmetric_quad=symmetric, closed_form_inverse=inverse,
         closed_form=None if inverse is None else inverse @ w, arm_length=arm_length(vehicle), reason=reason,
-        missing=rep.missing,
+        missing=missing,
     )  # fmt: skip
 
 

@@ -246,8 +246,9 @@ def closed_loop(
             updated = True
         if k % n_inner == 0:
             kc.inner_update(meas, cs, pid, lqr, Jc, mem, h_inner)
-            kc.allocate_wrench(mem[kc.M_F_LAT], mem[kc.M_F_LAT + 1], mem[kc.M_F_TOTAL], mem[kc.M_TAU],
-                               mem[kc.M_TAU + 1], mem[kc.M_TAU + 2], alloc, scratch, cmd)  # fmt: skip
+            kc.allocate_wrench(mem[kc.M_F_LAT], mem[kc.M_F_LAT + 1], mem[kc.M_F_TOTAL], mem[kc.M_F_WEIGHT],
+                               mem[kc.M_F_WEIGHT + 1], mem[kc.M_F_WEIGHT + 2], mem[kc.M_TAU], mem[kc.M_TAU + 1],
+                               mem[kc.M_TAU + 2], alloc, scratch, cmd)  # fmt: skip
             updated = True
         if updated and not _outputs_finite(mem, cmd):
             status[0], status[1], status[2] = CRASH_NONFINITE, t, NONFINITE_OUTPUT

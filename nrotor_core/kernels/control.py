@@ -88,7 +88,8 @@ M_TAU = 25  # held inner output (3)
 M_F_LAT = 28  # held outer output: body-frame sideways force f_x, f_y (MODE_WRENCH; else 0)
 M_HOLD = 30  # attitude held in MODE_WRENCH: roll, pitch [rad]
 M_HOLD_SET = 32  # 1 once M_HOLD is set (at the first outer update in MODE_WRENCH)
-N_MEM = 33
+M_F_WEIGHT = 33  # MODE_WRENCH: the weight's share of the force request, m g along z^(I) in body axes (3)
+N_MEM = 36
 N_MEAS = 15
 
 BIG = 1.0e300
@@ -222,7 +223,8 @@ def _outer_wrench(meas, cs, pid, lqr, mem, h, ebx, eby, ez, vbx, vby, vz, eyaw, 
     The position channels give the force in the yaw frame ``(F_x, F_y, F_z)``; it is
     turned into the body frame by ``(B)R(A1) = (B)R(A2) (A2)R(A1)`` (Figure 2.6: pitch, then
     roll) of the measured angles and stored as ``f_total`` (``z^(B)``) and the sideways
-    request ``mem[M_F_LAT:M_F_LAT+2]``. Roll and pitch follow the held attitude
+    request ``mem[M_F_LAT:M_F_LAT+2]``; the weight ``m g`` turned the same way goes to
+    ``mem[M_F_WEIGHT:M_F_WEIGHT+3]`` (the allocation's anchor, :func:`allocate_wrench`). Roll and pitch follow the held attitude
     ``mem[M_HOLD:M_HOLD+2]`` (set at the first update: ``cs[C_HOLD_*]``, or the attitude
     measured then where those are NaN), yaw its reference. Sideways accelerations are
     limited to ``min(g tan(max_tilt), cs[C_F_LAT] / m)``.
@@ -279,6 +281,10 @@ def _outer_wrench(meas, cs, pid, lqr, mem, h, ebx, eby, ez, vbx, vby, vz, eyaw, 
     mem[M_F_LAT] = f2x
     mem[M_F_LAT + 1] = cg * fy + sg * f2z
     mem[M_F_TOTAL] = clamp(-sg * fy + cg * f2z, cs[C_FMIN], cs[C_FMAX])
+    w = m * g  # the weight, m g along z^(I), in body axes: what the allocation keeps first
+    mem[M_F_WEIGHT] = -sb * w
+    mem[M_F_WEIGHT + 1] = sg * cb * w
+    mem[M_F_WEIGHT + 2] = cg * cb * w
     mem[M_OMEGA_REF + 0] = wx
     mem[M_OMEGA_REF + 1] = wy
     mem[M_OMEGA_REF + 2] = wz
@@ -354,6 +360,29 @@ def _collective_range(s, alloc, f_total):
     return lo_f <= hi_f, lo_f, hi_f
 
 
+@njit(**INLINE)
+def _force_share(s, d_rp, f, a, alloc):
+    """``(ok, k)``: the largest ``k`` in [0, 1] for which the body force ``a + k (f - a)`` (``f`` the
+    request ``[f_x, f_y, f_total]``, ``a`` the anchor) and the roll and pitch torque ``s d_rp`` fit
+    every healthy rotor's bounds; ``ok`` False where not even the anchor (``k = 0``) fits."""
+    k = 1.0
+    for i in range(alloc.shape[0]):
+        if alloc[i, A_EFF] <= 0.0:
+            continue
+        base = s * d_rp[i] + a[0] * alloc[i, A_FX] + a[1] * alloc[i, A_FY] + a[2] * alloc[i, A_DT]
+        step = (f[0] - a[0]) * alloc[i, A_FX] + (f[1] - a[1]) * alloc[i, A_FY] + (f[2] - a[2]) * alloc[i, A_DT]
+        lo = alloc[i, A_LO]
+        hi = alloc[i, A_HI]
+        tol = 1e-12 * (abs(lo) + abs(hi) + 1.0)
+        if base < lo - tol or base > hi + tol:
+            return False, 0.0
+        if step > 0.0 and base + step > hi:
+            k = min(k, max(0.0, (hi - base) / step))
+        elif step < 0.0 and base + step < lo:
+            k = min(k, max(0.0, (lo - base) / step))
+    return True, k
+
+
 @njit(**JIT)
 def allocate(f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
     """Rotor commands for ``[f_total, tau]`` within the thrust bounds, with priorities.
@@ -366,16 +395,21 @@ def allocate(f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
     Commands are the produced thrusts divided by the believed efficiency;
     rotors believed failed get 0. ``d_rp`` is (N,) scratch.
     """
-    allocate_wrench(0.0, 0.0, f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd)
+    allocate_wrench(0.0, 0.0, f_total, 0.0, 0.0, 0.0, tau_x, tau_y, tau_z, alloc, d_rp, cmd)
 
 
 @njit(**JIT)
-def allocate_wrench(f_x, f_y, f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
+def allocate_wrench(f_x, f_y, f_total, a_x, a_y, a_z, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
     """:func:`allocate` of the six-dimensional wrench ``[f_x, f_y, f_total, tau]`` (body frame).
 
-    The sideways force comes after the collective and before yaw: its share in [0, 1]
-    is the largest that keeps every rotor within bounds. With ``f_x = f_y = 0`` (every
-    vehicle in :data:`MODE_CASCADE`) this is :func:`allocate` operation for operation.
+    With a sideways force, after roll and pitch torque the body force is kept on the line from
+    the anchor ``a = [a_x, a_y, a_z]`` (the weight in body axes, :func:`outer_update` in
+    :data:`MODE_WRENCH`) to the request, as far along it as every rotor's bounds allow: the
+    weight is carried first and what the position loop adds keeps its direction (a vehicle
+    holding a tilt does not trade its sideways force for thrust and drift). Where not even
+    the anchor fits, the collective comes first (as in :func:`allocate`) and then the largest
+    sideways share in [0, 1]. Yaw torque comes last. With ``f_x = f_y = 0`` (every vehicle in
+    :data:`MODE_CASCADE`) this is :func:`allocate` operation for operation.
     """
     n = alloc.shape[0]
     for i in range(n):
@@ -396,7 +430,19 @@ def allocate_wrench(f_x, f_y, f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
     f = clamp(f_total, f_lo, f_hi) if ok else f_total
     side = f_x != 0.0 or f_y != 0.0
     s_l = 0.0
-    if side:  # largest sideways share s_l in [0, 1] that keeps every healthy rotor within bounds
+    kept = False
+    lat_x = f_x
+    lat_y = f_y
+    if side:  # the body force on the line from the anchor to the request, as far as it fits
+        req = (f_x, f_y, f_total)
+        anchor = (a_x, a_y, a_z)
+        kept, k = _force_share(s, d_rp, req, anchor, alloc)
+        if kept:
+            f = a_z + k * (f_total - a_z)
+            lat_x = a_x + k * (f_x - a_x)
+            lat_y = a_y + k * (f_y - a_y)
+            s_l = 1.0
+    if side and not kept:  # else the collective as above and the largest sideways share s_l in [0, 1]
         s_l = 1.0
         for i in range(n):
             if alloc[i, A_EFF] <= 0.0:
@@ -414,7 +460,7 @@ def allocate_wrench(f_x, f_y, f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
             continue
         base = f * alloc[i, A_DT] + s * d_rp[i]
         if side:
-            base += s_l * (alloc[i, A_FX] * f_x + alloc[i, A_FY] * f_y)
+            base += s_l * (alloc[i, A_FX] * lat_x + alloc[i, A_FY] * lat_y)
         dz = alloc[i, A_PZ] * tau_z
         if dz > 0.0 and base + dz > alloc[i, A_HI]:
             s_z = min(s_z, max(0.0, (alloc[i, A_HI] - base) / dz))
@@ -425,7 +471,7 @@ def allocate_wrench(f_x, f_y, f_total, tau_x, tau_y, tau_z, alloc, d_rp, cmd):
         if eff <= 0.0:
             cmd[i] = 0.0
         elif side:
-            lat = s_l * (alloc[i, A_FX] * f_x + alloc[i, A_FY] * f_y)
+            lat = s_l * (alloc[i, A_FX] * lat_x + alloc[i, A_FY] * lat_y)
             cmd[i] = (f * alloc[i, A_DT] + s * d_rp[i] + lat + s_z * alloc[i, A_PZ] * tau_z) / eff
         else:
             cmd[i] = (f * alloc[i, A_DT] + s * d_rp[i] + s_z * alloc[i, A_PZ] * tau_z) / eff
