@@ -20,6 +20,8 @@ from nrotor_core.config.controller import controller_vehicle
 from nrotor_core.prediction import STEP_AT, standard_step
 from nrotor_core.sweeps import FAIL_ROTOR, METRICS, SweepError, Uniform, chunks, flight_metrics, plan_sweep, sweep
 
+pytestmark = pytest.mark.engine  # ~10 s of CPU (a hundred flights, child processes): the slower tier
+
 PRESETS = Path(__file__).resolve().parent.parent / "presets"
 #: short flights: the step at 0.1 s, held 1.4 s
 DURATION = 1.5

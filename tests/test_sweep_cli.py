@@ -19,6 +19,8 @@ import pytest
 from nrotor_core import sweep_cli
 from nrotor_core.sweeps import Uniform, chunks
 
+pytestmark = pytest.mark.engine  # flights and a CLI subprocess stopped by Ctrl-C: the slower tier
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
