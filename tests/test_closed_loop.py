@@ -422,6 +422,7 @@ def test_batch_of_different_rotor_counts_and_steps_is_simulate_on_each(preset):
     assert batch[1].thrusts.shape[1] == 6 and batch[2].t[1] == pytest.approx(0.0005)
 
 
+@pytest.mark.engine  # starts the set-up processes (child interpreters): the slower tier
 def test_batch_set_up_in_child_processes_is_simulate_bit_for_bit(preset):
     """The set-ups run in child interpreters (issue 15): the flights are still simulate()'s."""
     pool = setup_processes(wait=True)
@@ -438,6 +439,7 @@ def test_batch_set_up_in_child_processes_is_simulate_bit_for_bit(preset):
             np.testing.assert_array_equal(getattr(b, name), getattr(single, name), err_msg=name)
 
 
+@pytest.mark.engine  # starts the set-up processes (child interpreters): the slower tier
 def test_a_batch_raises_the_genuine_error_of_a_refused_preset(preset):
     bad = preset.replace(name="bad event", scenario=(Event(0.5, "fail_rotor", 7),))
     for processes in (True, False):
