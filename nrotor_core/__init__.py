@@ -46,6 +46,7 @@ _EXPORTS = {
     "explore": ("explore_allocation", "explore_rotation"),
     "prediction": ("predict_step", "standard_step"),
     "tuning": ("suggest_gains",),
+    "sweeps": ("SweepInterrupted", "SweepTable", "Uniform", "sweep"),
     "config.vehicle": ("Rotor", "Vehicle"),
 }  # fmt: skip
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}

@@ -8,6 +8,7 @@ filters run inside the kernel (:mod:`nrotor_core.kernels.estimation`, which docu
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -67,11 +68,17 @@ def noise_free(est: np.ndarray) -> np.ndarray:
 def converged_covariance(est: np.ndarray) -> tuple[float, float, float]:
     """``(P_pp, P_pv, P_vv)`` of one Kalman axis just before a step ``k = 0 mod lcm(n_acc, n_mocap)``,
     iterated over about 3 s of the filter's periodic predict/correct sequence (its steady state)."""
-    n_a, n_m = int(est[ke.E_N_ACC]), int(est[ke.E_N_MOCAP])
+    return _converged_covariance(int(est[ke.E_N_ACC]), int(est[ke.E_N_MOCAP]), float(est[ke.E_H_ACC]),
+                                 float(est[ke.E_Q]), float(est[ke.E_R]))  # fmt: skip
+
+
+@functools.lru_cache(maxsize=256)
+def _converged_covariance(n_a: int, n_m: int, h: float, q: float, r: float) -> tuple[float, float, float]:
+    """:func:`converged_covariance` of its inputs (a few ms of Python each; a sweep or a batch
+    sets up many flights with the same filter)."""
     period = n_a * n_m // math.gcd(n_a, n_m)
-    h = est[ke.E_H_ACC]
     steps = max(1, round(3.0 / (h / n_a) / period)) * period
-    q2, r2 = est[ke.E_Q] ** 2, est[ke.E_R] ** 2
+    q2, r2 = q**2, r**2
     ppp, ppv, pvv = r2, 0.0, q2 * h
     for k in range(0, steps, math.gcd(n_a, n_m)):
         if k % n_a == 0:
