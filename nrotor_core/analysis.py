@@ -28,6 +28,11 @@ return ratio is that of the loop lifted over one outer period (exact when the
 inner period divides the outer one, as at 500 / 100 Hz; otherwise the first
 outer period of the hyper-period stands for the others).
 
+In the full-wrench mode of tilted rotors (:data:`nrotor_core.kernels.control.MODE_WRENCH`)
+x and y fly on the sideways force, not through pitch and roll, so the cascade's x and y
+channels do not exist: they are left out (:attr:`Analysis.note` says so); the full sampled
+loop, which linearises the kernels themselves, is exact in every mode.
+
 Eigenvalues are reported as continuous-time equivalents ``log(mu) / T`` [1/s].
 The separation ratio of sec. 4.3.2 compares what the outer loop was designed
 to take as infinitely fast with the outer loop designed that way: the slowest
@@ -180,6 +185,8 @@ class Analysis:
         The outer channel it belongs to.
     motor_time_constant : float
         The true vehicle's motor lag the channels include [s].
+    note : str
+        What the channels leave out (the full-wrench mode's x and y); empty otherwise.
     """
 
     stable: bool
@@ -195,6 +202,7 @@ class Analysis:
     separation_outer: float = 0.0
     separation_outer_from: str = ""
     motor_time_constant: float = 0.0
+    note: str = ""
 
     def to_dict(self) -> dict:
         return {
@@ -212,6 +220,7 @@ class Analysis:
                 "outer_from": self.separation_outer_from,
             },
             "motor_time_constant": float(self.motor_time_constant),
+            **({"note": self.note} if self.note else {}),
         }
 
 
@@ -357,6 +366,7 @@ class _Replica:
     n_inner: int
     n_outer: int
     dt: float
+    mode: float = kc.MODE_CASCADE
 
     def coords(self, name: str) -> list[int]:
         """The channel's coordinates in ``z`` (its own block at hover, sec. 4.3.3)."""
@@ -459,7 +469,7 @@ def _replica(setup, vehicle, hover_ref) -> _Replica:
     A[_O_U : _O_U + 4, _O_MEM + kc.M_TAU : _O_MEM + kc.M_TAU + 3] = G[:, 1:]
     tau = float(setup.plant[0][kp.B_MOTOR_TAU])
     return _Replica(_plant_step(vehicle, tau, setup.dt), _plant_step(vehicle, 0.0, setup.dt), update(jo),
-                    update(ji), A, jo, c.n_inner, c.n_outer, setup.dt)  # fmt: skip
+                    update(ji), A, jo, c.n_inner, c.n_outer, setup.dt, float(c.cs[kc.C_MODE]))  # fmt: skip
 
 
 def _lift(rep: _Replica, idx, n_steps: int, outer_on: bool, *, ideal: bool = False, brk: int | None = None):
@@ -515,7 +525,10 @@ def _channels(rep: _Replica, vehicle) -> dict:
     out = {}
     L = _hyper_period(rep)
     design = _design_eigenvalues(rep, vehicle)
+    wrench = rep.mode == kc.MODE_WRENCH
     for name in (*OUTER_CHANNELS, *INNER_AXES):
+        if wrench and name in ("x", "y"):  # they fly on the sideways force: no cascade channel (module notes)
+            continue
         idx = rep.coords(name)
         outer_on = name in OUTER_CHANNELS
         n_steps, period = (L, L * rep.dt) if outer_on else (rep.n_inner, rep.n_inner * rep.dt)
@@ -669,4 +682,7 @@ def analyse(preset, **overrides) -> Analysis:
         separation_outer=outer_fast,
         separation_outer_from=outer_from,
         motor_time_constant=tau,
+        note=("full-wrench mode (tilted rotors, rank 6): x and y fly on the sideways force, not through pitch and "
+              "roll, so they have no cascade channel here; the full sampled loop is exact"
+              if c.cs[kc.C_MODE] == kc.MODE_WRENCH else ""),
     )

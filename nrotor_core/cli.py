@@ -453,6 +453,7 @@ def cmd_analyse(args):
         "goes unstable; above 0 dB an increase, below 0 dB a reduction (cond. = conditionally stable); "
         "'-': the phase never crosses -180 deg, no gain limit found",
         *notes,
+        *([a.note] if a.note else []),
     ]
     _emit(args, payload, text)
 

@@ -65,6 +65,8 @@ def tilted_directions(vehicle_c: Vehicle) -> tuple[np.ndarray, np.ndarray]:
     exactly (the torque alone, no thrust along ``z^(B)``) with the least sideways force
     ``L P`` that any such columns have (none when ``M_wrench`` has rank 6); ``S = Z (L Z)^+``
     gives a sideways force and nothing of ``M4``'s (exactly, when ``M_wrench`` has rank 6).
+    ``(L Z)^+`` leaves out the directions in which a sideways force costs more than 1 /
+    :data:`SIDE_EFFICIENCY` newtons of thrust moved per newton (:func:`_side_inverse`).
     """
     W = wrench_matrix(vehicle_c, healthy_only=True)
     M4, L = W[2:6], W[0:2]
@@ -72,15 +74,42 @@ def tilted_directions(vehicle_c: Vehicle) -> tuple[np.ndarray, np.ndarray]:
     _, s, Vt = np.linalg.svd(M4, full_matrices=True)
     tol = max(M4.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)
     Z = Vt[int(np.sum(s > tol)) :].T
-    G = np.linalg.pinv(L @ Z) if Z.shape[1] else np.zeros((0, 2))
+    G = _side_inverse(L @ Z) if Z.shape[1] else np.zeros((0, 2))
     P = P4 - Z @ (G @ (L @ P4))
     return P[:, 1:4], Z @ G
 
 
+#: a sideways force direction that gives less than this many newtons per newton of thrust moved
+#: between the rotors (singular values of ``L Z``) is not used: cancelling or making a sideways force
+#: there would shuffle large thrusts (e.g. a slight inward tilt: 0.001 N per N), so it is left alone
+SIDE_EFFICIENCY = 0.05
+
+
+def _side_inverse(LZ: np.ndarray) -> np.ndarray:
+    """``(L Z)^+`` over the singular directions with at least :data:`SIDE_EFFICIENCY` N of sideways
+    force per N of thrust (a truncated pseudo-inverse)."""
+    U, s, Vt = np.linalg.svd(LZ, full_matrices=False)
+    keep = s >= SIDE_EFFICIENCY
+    return (Vt[keep].T / s[keep]) @ U[:, keep].T
+
+
+#: the least sideways force at hover, as a fraction of the weight, for the full-wrench mode: below it
+#: (a rank-6 layout whose tilts barely push sideways, e.g. a slight inward tilt) the cascade, which
+#: tilts the whole thrust, moves the vehicle better; 0.1 m g is a sideways acceleration of about 1 m/s^2
+MIN_SIDE_FORCE = 0.1
+
+
 def fully_actuated(vehicle_c: Vehicle) -> bool:
-    """Whether the controller model's ``M_wrench`` of its healthy rotors has rank 6: the full-wrench
-    mode (:data:`nrotor_core.kernels.control.MODE_WRENCH`) can fly it."""
+    """Whether the controller model's ``M_wrench`` of its healthy rotors has rank 6: it can set every body
+    force and torque (the full-wrench mode needs this and :func:`wrench_mode`'s sideways force)."""
     return vehicle_c.tilted and actuation_report(vehicle_c, healthy_only=True).fully_actuated
+
+
+def wrench_mode(vehicle_c: Vehicle, table: np.ndarray | None = None) -> bool:
+    """Whether the controller flies the full-wrench mode (:data:`nrotor_core.kernels.control.MODE_WRENCH`):
+    :func:`fully_actuated`, and the sideways force the allocation delivers at hover
+    (:func:`side_force_authority`) is at least :data:`MIN_SIDE_FORCE` of the weight."""
+    return fully_actuated(vehicle_c) and side_force_authority(vehicle_c, table) >= MIN_SIDE_FORCE * vehicle_c.weight
 
 
 def side_force_authority(vehicle_c: Vehicle, table: np.ndarray | None = None) -> float:

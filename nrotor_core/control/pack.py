@@ -2,8 +2,9 @@
 
 The controller's **mode** (``cs[C_MODE]``, :mod:`nrotor_core.kernels.control`) follows from
 the controller's model: the cascade of sec. 4.3 for every layout, except one whose tilted
-rotors can set all six of body force and torque (``M_wrench`` of rank 6,
-:func:`~nrotor_core.control.allocation.fully_actuated`), which flies in the full-wrench mode:
+rotors can set all six of body force and torque (``M_wrench`` of rank 6) with a useful
+sideways force (at least a tenth of the weight, :func:`~nrotor_core.control.allocation.wrench_mode`),
+which flies in the full-wrench mode:
 the position loops ask for a force, the attitude loop holds the attitude the vehicle starts
 in (``cs[C_HOLD_*]`` NaN: the one measured at the first outer update).
 """
@@ -16,7 +17,7 @@ import numpy as np
 
 from ..kernels import control as kc
 from ..config.vehicle import Vehicle
-from .allocation import allocation_arrays, fully_actuated, side_force_authority, torque_authority
+from .allocation import allocation_arrays, side_force_authority, torque_authority, wrench_mode
 from ..config.controller import CONTINUOUS, PID_GROUPS, ControllerConfig, decimation
 from .lqr import design_gains
 
@@ -77,7 +78,7 @@ def controller_arrays(config: ControllerConfig, vehicle_c: Vehicle, dt: float) -
     authority = torque_authority(vehicle_c, alloc)  # the rate loops' torque limits (anti-windup)
     cs[kc.C_TAU_LO : kc.C_TAU_LO + 3] = authority[:, 0]
     cs[kc.C_TAU_HI : kc.C_TAU_HI + 3] = authority[:, 1]
-    wrench = fully_actuated(vehicle_c)
+    wrench = wrench_mode(vehicle_c, alloc)
     cs[kc.C_MODE] = kc.MODE_WRENCH if wrench else kc.MODE_CASCADE
     cs[kc.C_HOLD_ROLL] = cs[kc.C_HOLD_PITCH] = np.nan if wrench else 0.0
     cs[kc.C_F_LAT] = side_force_authority(vehicle_c, alloc) if wrench else 0.0
