@@ -70,12 +70,18 @@ class View:
         return self.preset.vehicle_for_controller
 
     def at(self, path: tuple, default=None):
-        """The value at ``path`` in :attr:`data` (keys of mappings, positions of lists)."""
+        """The value at ``path`` in :attr:`data` (keys of mappings, positions of lists), else ``default``.
+
+        A list position past the end is :data:`KEEP` whatever the default: the control of a
+        rotor the new layout no longer has keeps its value until its row is rebuilt (writing
+        to it then would update a control the browser is removing)."""
         node = self.data
         for key in path:
             try:
                 node = node[key]
-            except (KeyError, IndexError, TypeError):
+            except IndexError:
+                return KEEP
+            except (KeyError, TypeError):
                 return default
         return node
 
@@ -140,12 +146,17 @@ class Bindings:
         Where edits go.
     gui
         Where :meth:`slider`, :meth:`number`... add their controls (``server.gui``).
+    rebuild_lock
+        Held by whoever removes and rebuilds controls (:attr:`app.context.Context.rebuild_lock`);
+        a refresh holds it too, so it never writes to a control being removed (the browser
+        would log an update of a component it no longer has).
     """
 
-    def __init__(self, engine, submitter, gui):
+    def __init__(self, engine, submitter, gui, rebuild_lock=None):
         self.engine = engine
         self.submitter = submitter
         self._gui = gui
+        self._rebuild_lock = rebuild_lock if rebuild_lock is not None else threading.RLock()
         self._lock = threading.RLock()
         self._items: list[Binding] = []
         self._after: list[Callable[[View], None]] = []
@@ -260,6 +271,10 @@ class Bindings:
         """Show ``view`` (default: the engine's configuration now) in every control that is not
         being edited; True if every control shows it (False: some keep an edit in flight).
         ``held_only``: only the controls that kept an edit at the last refresh (a retry)."""
+        with self._rebuild_lock:
+            return self._refresh(view, recentre, held_only)
+
+    def _refresh(self, view, recentre: bool, held_only: bool) -> bool:
         view = view or View.of(self.engine.configuration)
         with self._lock:
             self.view = view

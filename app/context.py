@@ -66,7 +66,7 @@ class Context:
         """The bound controls (:class:`app.bindings.Bindings`), made on first use."""
         from .bindings import Bindings
 
-        return Bindings(self.engine, self.submitter, self.gui)
+        return Bindings(self.engine, self.submitter, self.gui, self.rebuild_lock)
 
     def notify(self, title: str, body: str, *, error: bool = False, client=None) -> None:
         """A notification in one browser tab (``client``) or in all of them."""

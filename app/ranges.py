@@ -87,10 +87,12 @@ def span(limit: Limit, nominal: float, *, fallback: float = 1.0, factor: float =
         basis = abs(nominal) * factor if nominal != 0 else fallback
         hi = min(limit.high, nice_ceil(basis))
     lo = limit.low if limit.low >= 0 or full else max(limit.low, -hi)
+    if hi <= lo:  # a nominal below the Limit's lower end: a range from that end up
+        hi = min(limit.high, nice_ceil(factor * lo))
     step = _nice_step(hi - lo)
     if limit.low_open and lo <= limit.low:
         lo = limit.low + step
-    hi = max(hi, lo + step)
+    hi = min(max(hi, lo + step), limit.high)
     return float(lo), float(hi), float(step)
 
 

@@ -7,6 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import nrotor_core as nc
+from nrotor_core.dynamics import euler_angle_replay
 
 
 # ----------------------------------------------------------------- helpers
@@ -502,7 +503,7 @@ def test_euler_replay_follows_a_flight_away_from_the_lock(name):
     rotors included): fed the same produced thrusts, they stay together."""
     p, r = _flight(name, 4.0)
     assert np.abs(r.states[:, 7]).max() < np.radians(45)
-    rep = nc.dynamics.euler_angle_replay(p.vehicle, r)
+    rep = euler_angle_replay(p.vehicle, r)
     assert rep.parted_at is None and rep.stopped_at is None
     assert np.nanmax(rep.attitude_error) < 1e-6 and np.nanmax(rep.position_error) < 1e-6
 
@@ -512,18 +513,18 @@ def test_euler_replay_with_motor_lag_follows_the_lagged_thrusts():
     p = nc.load_preset(__import__("pathlib").Path(__file__).resolve().parent.parent / "presets" / "crazyflie2.yaml")
     v = p.vehicle.replace(motor_time_constant=0.03)
     r = nc.simulate(p, 3.0, vehicle=v)
-    rep = nc.dynamics.euler_angle_replay(v, r)
+    rep = euler_angle_replay(v, r)
     assert rep.parted_at is None and np.nanmax(rep.attitude_error) < 1e-6
     # feeding the replay the end-of-step thrusts instead (as if there were no lag) is visibly worse
-    worse = nc.dynamics.euler_angle_replay(v.replace(motor_time_constant=0.0), r)
+    worse = euler_angle_replay(v.replace(motor_time_constant=0.0), r)
     assert np.nanmax(worse.position_error) > 100 * np.nanmax(rep.position_error)
 
 
 def test_euler_replay_needs_the_flight_s_kicks():
     p, r = _flight("demo_crazyflie_flip_gimbal_lock.yaml", 2.5)
-    without = nc.dynamics.euler_angle_replay(p.vehicle, r)
+    without = euler_angle_replay(p.vehicle, r)
     assert 2.0 <= without.parted_at <= 2.011  # during the kick it was not told of (2 s, 10 ms)
-    rep = nc.dynamics.euler_angle_replay(p.vehicle, r, kicks=_kicks(p))
+    rep = euler_angle_replay(p.vehicle, r, kicks=_kicks(p))
     assert rep.parted_at is None
 
 
@@ -533,7 +534,7 @@ def test_pure_pitch_flip_is_followed_through_the_lock_where_no_roll_or_yaw_rate_
     p, r = _flight("demo_crazyflie_flip_gimbal_lock.yaml", 4.0)
     i = int(np.argmax(np.abs(r.states[:, 7])))
     assert abs(r.states[i, 7]) > np.radians(88.0) and np.abs(r.body_rates[i, [0, 2]]).max() < 1e-9
-    rep = nc.dynamics.euler_angle_replay(p.vehicle, r, kicks=_kicks(p))
+    rep = euler_angle_replay(p.vehicle, r, kicks=_kicks(p))
     assert rep.parted_at is None
     assert np.nanmax(rep.states[:, 7]) > np.pi / 2  # the same attitude as pitch 180 - beta, roll, yaw + 180
 
@@ -541,7 +542,7 @@ def test_pure_pitch_flip_is_followed_through_the_lock_where_no_roll_or_yaw_rate_
 def test_flip_with_yaw_breaks_the_euler_angle_equations_not_the_flight():
     p, r = _flight("discussion/crazyflie_flip_with_yaw.yaml")
     assert r.crash is None
-    rep = nc.dynamics.euler_angle_replay(p.vehicle, r, kicks=_kicks(p))
+    rep = euler_angle_replay(p.vehicle, r, kicks=_kicks(p))
     k = rep.parted_index
     assert k is not None and abs(r.states[k, 7]) > np.radians(80.0)  # where they part: at the lock
     # the flight's body rates stay those of a vehicle pitching at ~40 rad/s with a little yaw ...
@@ -560,7 +561,7 @@ def test_euler_replay_says_singularity_error_where_the_state_is_at_the_lock():
     s = np.zeros((3, 12))
     s[:, 7] = np.pi / 2
     flight = SimpleNamespace(t=np.array([0.0, 1e-3, 2e-3]), states=s, thrusts=np.full((3, 4), v.weight / 4))
-    rep = nc.dynamics.euler_angle_replay(v, flight)
+    rep = euler_angle_replay(v, flight)
     assert rep.stopped_at == 0.0 and "not invertible" in rep.reason and np.isnan(rep.states[1:]).all()
 
 
@@ -571,5 +572,5 @@ def test_euler_replay_refuses_a_flight_not_recorded_at_every_step():
                        "crazyflie2.yaml").vehicle  # fmt: skip
     flight = SimpleNamespace(t=np.array([0.0, 1e-3, 3e-3]), states=np.zeros((3, 12)), thrusts=np.zeros((3, 4)))
     with pytest.raises(nc.PresetError) as info:
-        nc.dynamics.euler_angle_replay(v, flight)
+        euler_angle_replay(v, flight)
     assert info.value.path == "simulation.record_every"

@@ -20,8 +20,10 @@ from nrotor_core.config.scenario import scenario_from_dict
 from nrotor_core.config.vehicle import tilt_direction
 from nrotor_core.control import allocation as al
 from nrotor_core.control.pack import controller_arrays
+from nrotor_core.dynamics import body_force
 from nrotor_core.kernels import control as kc
 from nrotor_core.kernels import plant as kp
+from nrotor_core.linearisation import wrench_model
 from nrotor_core.rotation import rotation_matrix
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets"
@@ -185,7 +187,7 @@ def test_state_derivative_is_newton_and_euler_with_the_tilted_wrench(random_tilt
     # no body rates: omega_dot = J^-1 tau and psi_ddot = T^-1 omega_dot (eq. 2.14 with psi_dot = 0)
     omega_dot = np.linalg.solve(v.inertia, w[3:])
     np.testing.assert_allclose(d[9:12], nc.euler_rate_matrix_inv(s[6:9]) @ omega_dot, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(nc.dynamics.body_force(v, f), w[:3], rtol=1e-13)
+    np.testing.assert_allclose(body_force(v, f), w[:3], rtol=1e-13)
     np.testing.assert_allclose(nc.body_torques(v, f), w[3:], rtol=1e-13, atol=1e-15)
 
 
@@ -291,7 +293,7 @@ def test_tilted_linearisation_is_the_finite_difference_of_eq_2_15(tilted, yaw):
 @pytest.mark.parametrize("name", ["hexa_tilted", "hexa_x"])
 def test_wrench_model_times_m_wrench_is_b_hover(name):
     v = load(name).vehicle
-    lm = nc.linearisation.wrench_model(v, 0.4)
+    lm = wrench_model(v, 0.4)
     _, B = nc.hover_linearisation(v, 0.4)
     np.testing.assert_allclose(lm.B @ actuators.wrench_matrix(v), B, atol=1e-12)
 

@@ -60,13 +60,17 @@ class RotorsPanel:
 
                 def efficiency(view, path=path):  # a failed rotor's slider keeps its last value, greyed out
                     e = view.at(path)
-                    return KEEP if e is None or e <= 0.0 else float(e)
+                    return KEEP if e is KEEP or e is None or e <= 0.0 else float(e)
 
                 e = b.slider(path, f"rotor {i + 1} efficiency", LIMITS["rotor.efficiency"], full=True,
                              hint="produced thrust and drag torque per unit command", read=efficiency,
                              write=lambda v, _view, i=i: Call(("efficiency", i),
                                                               lambda v=float(v): eng.set_rotor_efficiency(i, v)))  # fmt: skip
-                f = b.checkbox(path, f"rotor {i + 1} failed", read=lambda view, path=path: (view.at(path) or 0.0) <= 0.0,
+                def failed(view, path=path):
+                    e = view.at(path)
+                    return e if e is KEEP else (e or 0.0) <= 0.0
+
+                f = b.checkbox(path, f"rotor {i + 1} failed", read=failed,
                                write=lambda on, _view, i=i: self._failed_request(i, bool(on)))  # fmt: skip
                 if f.value:
                     e.value = 1.0
