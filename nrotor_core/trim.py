@@ -21,6 +21,7 @@ tilted, which this trim does not model, and :class:`TrimError` says by how much.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,15 +81,20 @@ def trim(vehicle: Vehicle) -> TrimResult:
 
 _TRIM_CACHE: dict = {}
 _TRIM_CACHE_SIZE = 256
+#: Guards the eviction and insertion (a sweep's threads and the dashboard share the cache: two
+#: threads evicting the same oldest key raised KeyError, iterating while another inserted raised
+#: RuntimeError). The solve itself runs outside it, so threads still trim in parallel.
+_TRIM_LOCK = threading.Lock()
 
 
 def _trim_cached(key, vehicle):
     hit = _TRIM_CACHE.get(key)
     if hit is None:
         hit = _solve_trim(vehicle)  # raises TrimError, which is not cached
-        if len(_TRIM_CACHE) >= _TRIM_CACHE_SIZE:
-            _TRIM_CACHE.pop(next(iter(_TRIM_CACHE)))
-        _TRIM_CACHE[key] = hit
+        with _TRIM_LOCK:
+            while len(_TRIM_CACHE) >= _TRIM_CACHE_SIZE:
+                _TRIM_CACHE.pop(next(iter(_TRIM_CACHE)), None)
+            _TRIM_CACHE[key] = hit
     return hit
 
 
