@@ -41,6 +41,7 @@ from typing import Any
 
 from .ranges import add_number, add_slider, configure_slider, label, show_digits
 from .state import on_user_change, set_quietly
+from .typed_entry import install as install_typed_entry
 
 log = logging.getLogger("nrotor-lab")
 
@@ -163,6 +164,8 @@ class Bindings:
         self._held_last: list[Binding] = []  # kept an edit at the last refresh
         self.view: View = View.of(engine.configuration)
         self.refreshes = 0  # refreshes done (tests, benchmark)
+        install_typed_entry(gui)  # typed numbers apply on Enter or leaving the box (app/typed_entry.py)
+        self._previews: list[Callable[[Any, Any], None]] = []  # see add_preview
 
     # ------------------------------------------------------------ declaring
     def bind(self, handle, read: Callable[[View], Any], write: Callable[[Any, View], Any] | None = None, *,
@@ -175,6 +178,7 @@ class Bindings:
         b = Binding(handle, read, write, show or _show_default)
         if write is not None:
             on_user_change(handle, lambda value, b=b: self._edited(b, value))
+            on_user_change(handle, lambda value, b=b: self._preview(b, value))
         with self._lock:
             self._items.append(b)
         return handle
@@ -265,6 +269,31 @@ class Bindings:
             return True
         b.seq = None
         return False
+
+    # ------------------------------------------------------------ previews (issue 13: the ghost response)
+    def add_preview(self, fn: Callable[[Any, Any], None]) -> None:
+        """Also call ``fn(change, handle)`` at every browser edit of a bound control, as the edit
+        arrives and whether or not it is applied (a number box: at every key), with the change the
+        edit makes (``write(value, view)``: a dict, or a :class:`Call`). ``fn`` must not block."""
+        with self._lock:
+            self._previews.append(fn)
+
+    def _preview(self, b: Binding, value) -> None:
+        with self._lock:
+            previews = list(self._previews)
+        if not previews:
+            return
+        try:
+            request = b.write(value, self.view)
+        except Exception:  # noqa: BLE001 - _edited logs the same failure
+            return
+        if request is None:
+            return
+        for fn in previews:
+            try:
+                fn(request, b.handle)
+            except Exception:
+                log.exception("previewing an edit failed")
 
     # ------------------------------------------------------------ showing
     def refresh(self, view: View | None = None, *, recentre: bool = False, held_only: bool = False) -> bool:
