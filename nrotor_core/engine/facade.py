@@ -240,11 +240,17 @@ class Engine:
         privileges; a refusal is logged and ignored). None leaves the thread as it is.
     clock : Clock or None
         Time source of the pacing and of the tickets' times (default: ``time.perf_counter``).
+    runner_factory : callable or None
+        ``runner_factory(packed)`` makes the flight's runner in place of
+        :class:`~nrotor_core.runner.LoopRunner` (a subclass: the student-code runner of
+        :mod:`nrotor_core.exercises.student_runner`); its ``advance`` may raise
+        :class:`~.simulator.PauseRequest` to pause the engine with the flight kept.
     """
 
     def __init__(self, preset, history_seconds: float = 30.0, *, record_hz: float = 200.0,
                  chunk_seconds: float = 0.005, max_lag: float = 0.25, switch_interval: float | None = 0.001,
-                 priority: int | None = None, name: str | None = None, clock: Clock | None = None):  # fmt: skip
+                 priority: int | None = None, name: str | None = None, clock: Clock | None = None,
+                 runner_factory=None):  # fmt: skip
         if isinstance(preset, dict):
             preset = preset_from_dict(preset)
         if not isinstance(preset, Preset):
@@ -267,7 +273,8 @@ class Engine:
             record_hz=record_hz, engine=self, now=self._clock.now,
         )  # fmt: skip
         self._sim = Simulation(self._configurator.first, history_seconds=history_seconds, record_hz=record_hz,
-                               chunk_seconds=chunk_seconds, max_lag=max_lag, clock=self._clock, name=self.name)  # fmt: skip
+                               chunk_seconds=chunk_seconds, max_lag=max_lag, clock=self._clock, name=self.name,
+                               **({"runner_factory": runner_factory} if runner_factory else {}))  # fmt: skip
         self._worker = Worker(self._sim, self._clock, self.name)
         with self._worker.run_lock:
             self._sim.log_fired(self._sim.runner.arm(self._configurator.initial_play()))  # events at t = 0

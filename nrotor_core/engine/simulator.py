@@ -31,7 +31,7 @@ from .history import ROWS_PER_CHUNK, HistoryRing
 from .pacing import Clock, Pacer
 from .telemetry import Counters, Event, build_snapshot
 
-__all__ = ["MAX_EVENTS", "Simulation"]
+__all__ = ["MAX_EVENTS", "PauseRequest", "Simulation"]
 
 log = logging.getLogger("nrotor_core.engine")
 
@@ -39,18 +39,24 @@ log = logging.getLogger("nrotor_core.engine")
 MAX_EVENTS = 10000
 
 
+class PauseRequest(Exception):
+    """Raised by a runner's advance (a student's code failed, :mod:`nrotor_core.exercises`): the
+    simulation pauses at the step boundary the runner was restored to, the flight kept, and
+    resumes from there (unlike an error, which waits for a reset)."""
+
+
 class Simulation:
     """The flight, its mode and its telemetry; applies :mod:`.commands` (see the engine's notes)."""
 
     def __init__(self, packed: Packed, *, history_seconds: float, record_hz: float, chunk_seconds: float,
-                 max_lag: float, clock: Clock, name: str):  # fmt: skip
+                 max_lag: float, clock: Clock, name: str, runner_factory=LoopRunner):  # fmt: skip
         self.name = name
         self.clock = clock
         self.history_seconds = history_seconds
         self.record_hz = record_hz
         self.chunk_seconds = chunk_seconds
         self.pacer = Pacer(clock, chunk_seconds, max_lag)
-        self.runner = LoopRunner(packed)
+        self.runner = runner_factory(packed)
         self.mode = "paused"
         self.halt: str | None = None  # "crashed" | "error"
         self.resume_after_halt = False  # it was running when it crashed or failed
@@ -238,7 +244,13 @@ class Simulation:
         )  # fmt: skip
 
     def fail(self, exc: BaseException) -> None:
-        """Report an exception of the simulation and halt at a step boundary."""
+        """Report an exception of the simulation and halt at a step boundary (a
+        :class:`PauseRequest` only pauses)."""
+        if isinstance(exc, PauseRequest):
+            self._pause(None)
+            self.add_event("paused", str(exc))
+            self.publish()
+            return
         try:
             msg = f"{type(exc).__name__}: {exc}"
             tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
