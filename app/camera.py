@@ -10,12 +10,23 @@ again for its new aspect.
 
 Following keeps the camera's offset from the vehicle: the offset is the framing one until
 the user orbits or zooms, then the user's. A tab reports its camera back after every change,
-also after one the server made, and a report made before the tab had applied a framing
-still carries an offset the camera had before. So a report is the user's only if its offset
-is neither the current one nor one of the last :data:`OLD_OFFSETS` this tab had (framings,
-earlier user offsets, the tab's starting camera). Without this, a tab whose report crossed
-the framing went back to the old offset: after a hexa, the Crazyflie came up as a dot. No
-timeout is involved: a browser rendering in software on a loaded machine lags by seconds.
+also after one the server made, but what it reports is not always a camera anyone chose:
+viser's client eases its camera towards where the server puts it and reports the eased
+position with the *final* look-at, and a tab under load reports a framing seconds late (one
+answered 20 s late, rendering in software on a loaded machine). So a reported offset is
+taken as the user's only when all three hold:
+
+* the tab shows the look-at sent last and nothing was sent for :data:`SETTLE_S` (its camera
+  has come to rest where the server put it); a tab at rest looking elsewhere (viser's orbit
+  origin can put back a look-at of before) is sent the look-at again;
+* it is not the current offset (following, or a framing come back);
+* it is none of the last :data:`OLD_OFFSETS` offsets this tab had (framings, earlier user
+  offsets, the tab's starting camera), which late reports still carry.
+
+Without the last rule, a tab whose report crossed a framing went back to the old offset
+(after a hexa, the Crazyflie came up as a dot); without the first, the easing's offsets were
+taken as the user's and a tab could stay looking beside the vehicle. While the vehicle moves
+quickly the camera keeps its offset (an orbit waits for the vehicle to settle).
 """
 
 from __future__ import annotations
@@ -23,6 +34,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
+import time
 
 import numpy as np
 
@@ -38,6 +50,8 @@ DEFAULT_FOV = math.radians(75.0)
 SAME_OFFSET = 0.01
 #: how many of a tab's earlier offsets are recognised in its late reports
 OLD_OFFSETS = 8
+#: a report is the user's only after the server has sent this tab nothing for this long [s]
+SETTLE_S = 0.5
 #: a framed tab whose canvas aspect changes by more than this fraction is framed again
 ASPECT_CHANGE = 0.02
 #: near clipping plane: this fraction of the vehicle's extent
@@ -96,13 +110,16 @@ def _same(a, b) -> bool:
 class TabCamera:
     """One tab's camera: :meth:`frame` it on the vehicle, :meth:`follow` the vehicle.
 
-    ``client`` is the tab's viser ``ClientHandle``. :meth:`listen` registers :meth:`on_report`
-    for the tab's camera reports.
+    ``client`` is the tab's viser ``ClientHandle``; ``clock`` gives seconds (monotonic).
+    :meth:`listen` registers :meth:`on_report` for the tab's camera reports.
     """
 
-    def __init__(self, client):
+    def __init__(self, client, clock=time.monotonic):
         self.client = client
+        self._clock = clock
         self._lock = threading.Lock()
+        self._sent_at = -math.inf  # when the server last moved this tab's camera
+        self._strayed = False  # the tab, at rest, looks elsewhere than it was sent: send it again
         self.offset: np.ndarray | None = None  # camera position minus look-at
         self._old: list = []  # offsets this tab had before the current one, newest last
         self._sent = None  # (target, offset) last sent by follow()
@@ -120,6 +137,7 @@ class TabCamera:
             self.offset = pos - look
             self._framing = (float(extent), fov, aspect)
             self._sent = (np.asarray(look, dtype=float), self.offset.copy())
+            self._sent_at = self._clock()
         with self.client.atomic():
             cam.near = max(1e-3, NEAR_FRACTION * extent)
             cam.look_at = look
@@ -147,7 +165,8 @@ class TabCamera:
     def on_report(self, camera) -> None:
         """The tab reported its camera (``position``, ``look_at``): after the framing came back, a
         user's orbit or zoom sets the offset."""
-        offset = np.asarray(camera.position, dtype=float) - np.asarray(camera.look_at, dtype=float)
+        look = np.asarray(camera.look_at, dtype=float)
+        offset = np.asarray(camera.position, dtype=float) - look
         with self._lock:
             if self._framing is not None and getattr(camera, "image_height", 0):  # still framed: a new canvas shape?
                 extent, fov0, aspect0 = self._framing
@@ -156,10 +175,17 @@ class TabCamera:
                     self._retire(self.offset)
                     self.offset = VIEW_DIRECTION * framing_distance(extent, fov, aspect)
                     self._framing = (extent, fov, aspect)  # follow() sends it
+            at_rest = self._clock() - self._sent_at >= SETTLE_S
+            sent = self._sent
+            if sent is not None and np.linalg.norm(look - sent[0]) > 1e-3 * max(float(np.linalg.norm(offset)), 1e-9):
+                self._strayed = at_rest  # on its way (the easing), or at rest looking elsewhere: sent again
+                return
             if self.offset is not None and _same(offset, self.offset):
                 return  # the current offset: following, or a framing come back
             if any(_same(offset, old) for old in self._old):
                 return  # a report from before the tab had applied a change of ours
+            if not at_rest:
+                return  # the tab is still on its way to what was sent last
             self._retire(self.offset)
             self.offset = offset  # the user orbited or zoomed
             self._framing = None
@@ -174,7 +200,8 @@ class TabCamera:
     def follow(self, target, tolerance: float) -> bool:
         """Keep the offset from the vehicle at ``target``; True if something was sent.
 
-        Nothing is sent while the target moved less than ``tolerance`` [m] and the offset is unchanged.
+        Nothing is sent while the target moved less than ``tolerance`` [m] and the offset is
+        unchanged, unless the tab was found at rest looking elsewhere.
         """
         p = np.asarray(target, dtype=float)
         with self._lock:
@@ -182,9 +209,12 @@ class TabCamera:
             last = self._sent
             if offset is None:
                 return False
-            if last is not None and np.allclose(last[0], p, atol=tolerance) and np.array_equal(last[1], offset):
+            unchanged = last is not None and np.allclose(last[0], p, atol=tolerance) and np.array_equal(last[1], offset)
+            if unchanged and not self._strayed:
                 return False
+            self._strayed = False
             self._sent = (p, offset)
+            self._sent_at = self._clock()
         cam = self.client.camera
         with self.client.atomic():
             cam.look_at = p

@@ -443,63 +443,92 @@ def test_projection_puts_the_look_at_point_in_the_centre_and_up_up():
     assert u_right - 320.0 == pytest.approx(f * 0.1 / depth)
 
 
+class FakeCamera:
+    """A tab's camera handle as TabCamera uses it: it starts where viser's initial camera put it."""
+
+    fov, image_width, image_height = camera.DEFAULT_FOV, 800, 600
+    position, look_at = np.array([3.0, 3.0, 3.0]), np.zeros(3)
+
+    def __init__(self):
+        object.__setattr__(self, "sent", {})
+
+    def __setattr__(self, name, value):
+        self.sent[name] = np.array(value)
+
+
+def tab_camera():
+    """A TabCamera on a fake tab, with a clock the test moves."""
+    now = [0.0]
+    cam = camera.TabCamera(SimpleNamespace(camera=FakeCamera(), atomic=contextlib.nullcontext), clock=lambda: now[0])
+    return cam, now
+
+
+def report(offset, at=(0.0, 0.0, 1.0), width=800, height=600):
+    """A tab's camera report: its position, look-at and canvas."""
+    return SimpleNamespace(position=np.add(at, offset), look_at=np.array(at, dtype=float), fov=camera.DEFAULT_FOV,
+                           image_width=width, image_height=height)  # fmt: skip
+
+
 def test_camera_reports_from_before_a_framing_are_not_the_users():
-    sent = {}
-
-    class Cam:  # a tab's camera handle: it starts where viser's initial camera put it
-        fov, image_width, image_height = camera.DEFAULT_FOV, 800, 600
-        position, look_at = np.array([3.0, 3.0, 3.0]), np.zeros(3)
-
-        def __setattr__(self, name, value):
-            sent[name] = value
-
-    report = lambda offset, at=(0.0, 0.0, 1.0): SimpleNamespace(position=np.add(at, offset), look_at=np.array(at))  # noqa: E731
-    cam = camera.TabCamera(SimpleNamespace(camera=Cam(), atomic=contextlib.nullcontext))
+    cam, now = tab_camera()
     cam.frame([0.0, 0.0, 1.0], 0.07)
     framed = cam.offset.copy()
-    cam.on_report(report([3.0, 3.0, 3.0], at=(0.0, 0.0, 0.0)))  # the starting camera, reported late
-    np.testing.assert_array_equal(cam.offset, framed)  # not the user's: the tab had not applied the framing
+    now[0] = 5.0  # a browser under load answers late
+    cam.on_report(report([3.0, 3.0, 3.0], at=(0.0, 0.0, 0.0)))  # its starting camera (looking elsewhere)
+    cam.on_report(report([3.0, 3.0, 3.0]))  # its starting offset
+    np.testing.assert_array_equal(cam.offset, framed)  # neither is the user's
     cam.on_report(report(framed))  # the framing came back
     cam.on_report(report([0.5, 0.0, 0.2]))  # the user orbits
     np.testing.assert_allclose(cam.offset, [0.5, 0.0, 0.2])
     assert cam.follow([0.1, 0.0, 1.0], tolerance=1e-4)
-    np.testing.assert_allclose(sent["position"], [0.6, 0.0, 1.2])
+    np.testing.assert_allclose(cam.client.camera.sent["position"], [0.6, 0.0, 1.2])
     assert not cam.follow([0.1, 0.0, 1.0], tolerance=1e-4)  # nothing moved: nothing sent
-    cam.on_report(report(framed))  # a late report from before the orbit
+    now[0] = 6.0
+    cam.on_report(report(framed, at=(0.1, 0.0, 1.0)))  # a late report from before the orbit
     np.testing.assert_allclose(cam.offset, [0.5, 0.0, 0.2])
-    cam.frame([0.0, 0.0, 1.0], 0.4)  # a hexa is loaded: framed again, farther
+    cam.frame([0.1, 0.0, 1.0], 0.4)  # a hexa is loaded: framed again, farther
     hexa = cam.offset.copy()
+    now[0] = 9.0
     for late in ([0.5, 0.0, 0.2], framed, [0.5 * (1 + 1e-4), 0.0, 0.2]):  # however late: not the user's
-        cam.on_report(report(late))
+        cam.on_report(report(late, at=(0.1, 0.0, 1.0)))
         np.testing.assert_array_equal(cam.offset, hexa)
-    cam.on_report(report([0.0, -2.0, 1.0]))  # a new orbit is taken
+    cam.on_report(report([0.0, -2.0, 1.0], at=(0.1, 0.0, 1.0)))  # a new orbit is taken
     np.testing.assert_allclose(cam.offset, [0.0, -2.0, 1.0])
 
 
+def test_while_the_camera_eases_its_reports_are_not_the_users():
+    cam, now = tab_camera()
+    cam.frame([0.0, 0.0, 1.0], 0.07)
+    framed = cam.offset.copy()
+    now[0] = 1.0
+    cam.on_report(report(framed))
+    assert cam.follow([0.2, 0.0, 1.0], tolerance=1e-4)  # the vehicle moves; the tab eases after it
+    cam.on_report(report(framed + [-0.15, 0.0, 0.0], at=(0.2, 0.0, 1.0)))  # eased position, final look-at
+    np.testing.assert_array_equal(cam.offset, framed)
+    now[0] = 1.0 + camera.SETTLE_S + 0.1
+    cam.on_report(report(framed + [-0.15, 0.0, 0.0], at=(0.1, 0.0, 1.0)))  # at rest, looking elsewhere
+    np.testing.assert_array_equal(cam.offset, framed)
+    assert cam.follow([0.2, 0.0, 1.0], tolerance=1e-4)  # sent again, though the vehicle has not moved
+    np.testing.assert_allclose(cam.client.camera.sent["look_at"], [0.2, 0.0, 1.0])
+    assert not cam.follow([0.2, 0.0, 1.0], tolerance=1e-4)
+    now[0] += camera.SETTLE_S + 0.1
+    cam.on_report(report([0.0, -0.3, 0.1], at=(0.2, 0.0, 1.0)))  # at rest where it was sent: the user's orbit
+    np.testing.assert_allclose(cam.offset, [0.0, -0.3, 0.1])
+
+
 def test_a_framed_camera_is_framed_again_when_the_canvas_changes_shape():
-    class Cam:
-        fov, image_width, image_height = camera.DEFAULT_FOV, 800, 600
-        position, look_at = np.array([3.0, 3.0, 3.0]), np.zeros(3)
-
-        def __setattr__(self, name, value):
-            pass
-
-    def report(offset, width, height, fov=camera.DEFAULT_FOV):
-        return SimpleNamespace(position=np.add([0.0, 0.0, 1.0], offset), look_at=np.array([0.0, 0.0, 1.0]), fov=fov,
-                               image_width=width, image_height=height)  # fmt: skip
-
-    cam = camera.TabCamera(SimpleNamespace(camera=Cam(), atomic=contextlib.nullcontext))
+    cam, now = tab_camera()
     cam.frame([0.0, 0.0, 1.0], 0.1)
     wide = np.linalg.norm(cam.offset)
-    cam.on_report(report(cam.offset, 400, 600))  # the page laid out: a narrower canvas
+    cam.on_report(report(cam.offset, width=400))  # the page laid out: a narrower canvas
     narrow = np.linalg.norm(cam.offset)
     assert narrow == pytest.approx(camera.framing_distance(0.1, camera.DEFAULT_FOV, 400 / 600)) and narrow > wide
-    cam.on_report(report([0.0, -1.0, 0.5], 400, 600))  # the user zooms: from now on the camera is the user's
-    cam.on_report(report([0.0, -1.0, 0.5], 800, 600))
+    now[0] = 5.0
+    cam.on_report(report([0.0, -1.0, 0.5], width=400))  # the user zooms: from now on the camera is the user's
+    cam.on_report(report([0.0, -1.0, 0.5], width=800))
     np.testing.assert_allclose(cam.offset, [0.0, -1.0, 0.5])
 
 
-# ------------------------------------------------------------------ addresses to open (issue 12)
 def _local_ipv4_oracle():
     """This machine's IPv4 addresses as the kernel's routing table lists them (host LOCAL)."""
     lines = Path("/proc/net/fib_trie").read_text().splitlines()

@@ -217,34 +217,62 @@ VISIBLE_CANVAS = """() => {
 }"""
 
 
-def framed_on_screen(dash, view, page):
-    """``(fraction, rect)``: the vehicle's drawn diameter as a fraction of the tab's narrower
-    canvas side, seen from the camera the tab reports, once that camera is framed on it.
+def the_tab(dash):
+    """The view of the one tab connected now."""
+    assert wait_until(lambda: len(dash._tab_views()) == 1)
+    return dash._tab_views()[0]
 
-    The flight is paused first: the tab reports its camera with a lag, and the vehicle must be
-    where it was when the tab drew it."""
+
+def camera_reports(view) -> dict:
+    """``{"last": message}``: the last camera report of ``view``'s tab, as the browser sent it.
+
+    The report itself, not ``client.camera``: the server writes what it sends into that handle's
+    state too, and its last value may be a report from before the tab applied the framing."""
+    from viser import _messages
+
+    seen: dict = {}
+    view.client._websock_connection.register_handler(_messages.ViewerCameraMessage,
+                                                     lambda _client_id, message: seen.update(last=message))  # fmt: skip
+    return seen
+
+
+def framed_on_screen(dash, page, reports):
+    """``(fraction, rect)``: the vehicle's drawn diameter as a fraction of the tab's narrower
+    canvas side, seen from the camera the tab last reported, once that camera is framed on it.
+
+    The flight is paused first: the tab eases its camera to where the server puts it and
+    reports with a lag, so while the vehicle moves its reports trail it."""
     assert dash.engine.pause()
-    cam = view.client.camera
     extent = vehicle_extent(dash.engine.preset.vehicle)
-    want = framing_distance(extent, cam.fov, cam.image_width / cam.image_height)
+
+    def framed():  # the tab shows a camera near the framing distance (framed when the tab's canvas
+        # may still have had another aspect), looking at the vehicle
+        m = reports.get("last")
+        if m is None:
+            return False
+        want = framing_distance(extent, m.fov, m.image_width / m.image_height)
+        p = dash.engine.snapshot().state[:3]
+        return (0.75 * want < np.linalg.norm(np.subtract(m.position, m.look_at)) < 1.33 * want
+                and np.linalg.norm(np.subtract(m.look_at, p)) < 0.2 * extent)  # fmt: skip
+
+    def why():
+        m = reports.get("last")
+        if m is None:
+            return "no camera report"
+        return (f"look {np.round(m.look_at, 3)} position {np.round(m.position, 3)} distance "
+                f"{np.linalg.norm(np.subtract(m.position, m.look_at)):.3f} framing "
+                f"{framing_distance(extent, m.fov, m.image_width / m.image_height):.3f} vehicle "
+                f"{np.round(dash.engine.snapshot().state[:3], 3)} {dash.engine.preset.name}")  # fmt: skip
 
     # (generous: a browser rendering a rebuilt scene in software on a loaded machine lags by seconds)
-    def framed():  # the tab reports a camera near the framing distance (framed when the tab's canvas
-        # may still have had another aspect), looking at the vehicle (its reports lag a little)
-        p = dash.engine.snapshot().state[:3]
-        return (0.75 * want < np.linalg.norm(cam.position - cam.look_at) < 1.33 * want
-                and np.linalg.norm(cam.look_at - p) < 0.5 * extent)  # fmt: skip
-
-    assert wait_until(framed, timeout=3 * TIMEOUT), (np.linalg.norm(cam.position - cam.look_at), want, cam.look_at,
-                                dash.engine.snapshot().state[:3], dash.engine.preset.name)  # fmt: skip
+    assert wait_until(framed, timeout=3 * TIMEOUT, every=0.5), why()
+    m = reports["last"]
     rect = page.evaluate(VISIBLE_CANVAS)
     p = dash.engine.snapshot().state[:3]
-    u, v, depth = project(p, cam.position, cam.look_at, cam.fov, cam.image_width, cam.image_height)
-    f = 0.5 * cam.image_height / np.tan(0.5 * cam.fov)
-    radius = f * extent / depth
+    u, v, depth = project(p, m.position, m.look_at, m.fov, m.image_width, m.image_height)
+    radius = 0.5 * m.image_height / np.tan(0.5 * m.fov) * extent / depth
     # the vehicle lies on the canvas, where nothing covers it
-    assert radius < u < rect["width"] - radius and radius < v < rect["height"] - radius, (
-        u, v, radius, rect, p, cam.position, cam.look_at, want, dash.engine.preset.name)  # fmt: skip
+    assert radius < u < rect["width"] - radius and radius < v < rect["height"] - radius, (u, v, radius, rect, m)
     hit = page.evaluate("([x, y]) => { const el = document.elementFromPoint(x, y); return el && el.tagName; }",
                         [rect["x"] + u, rect["y"] + v])  # fmt: skip
     assert hit == "CANVAS"  # no panel covers it
@@ -256,7 +284,7 @@ def test_a_laptop_window_shows_each_vehicle_framed_by_its_size(fresh, browser):
     before = set(dash.views)
     page = open_page(browser, dash, width=1280, height=720)
     try:
-        view = new_view(dash, before)
+        reports = camera_reports(new_view(dash, before))
         rect = page.evaluate(VISIBLE_CANVAS)
         assert rect["visible"] >= 0.4 * 1280, rect
         sizes = {}
@@ -265,7 +293,7 @@ def test_a_laptop_window_shows_each_vehicle_framed_by_its_size(fresh, browser):
             load_in_page(page, label)
             assert wait_until(lambda label=label, version=version: dash.engine.config_version != version
                               and str(dash.engine.preset.source).endswith(f"{label}.yaml"))  # fmt: skip
-            sizes[f"{k}: {label}"], _ = framed_on_screen(dash, view, page)
+            sizes[f"{k}: {label}"], _ = framed_on_screen(dash, page, reports)
             dash.engine.resume()
         for fraction in sizes.values():
             assert 0.15 < fraction < 0.6, sizes  # neither a dot nor filling the view
@@ -276,16 +304,19 @@ def test_a_laptop_window_shows_each_vehicle_framed_by_its_size(fresh, browser):
 def test_loading_a_demo_after_a_crash_starts_clean(fresh, page):
     dash = fresh
     eng = dash.engine
-    assert wait_until(lambda: len(dash.views) == 1)
-    (view,) = dash.views.values()
-    cam = view.client.camera
-    # the user zooms out, the flight goes on for a while, then the vehicle hits the ground
-    framed = np.linalg.norm(cam.position - cam.look_at)
+    view = the_tab(dash)
+    reports = camera_reports(view)
+    # the user zooms out, the flight goes on for a while, then the vehicle hits the ground; the zoom
+    # is made at rest, on a camera the tab shows framed (a zoom while the camera eases after a moving
+    # vehicle waits until it rests)
+    framed_on_screen(dash, page, reports)  # (pauses the flight)
+    framed = np.linalg.norm(view.camera.offset)
     canvas = page.evaluate(VISIBLE_CANVAS)
     page.mouse.move(canvas["x"] + canvas["width"] / 2, canvas["y"] + canvas["height"] / 2)
     for _ in range(5):
         page.mouse.wheel(0, 400)
-    assert wait_until(lambda: np.linalg.norm(cam.position - cam.look_at) > 1.5 * framed)
+    assert wait_until(lambda: np.linalg.norm(view.camera.offset) > 1.5 * framed)  # taken as the user's
+    assert eng.resume()
     assert wait_until(lambda: eng.snapshot().t > 11.0, timeout=2 * TIMEOUT)  # the charts' 10 s start after t = 1
     eng.kick(force=(0.0, 0.0, -20.0 * eng.preset.vehicle.weight), torque=(0.0, 0.0, 0.0), duration=0.3)
     assert wait_until(lambda: eng.status == "crashed")
@@ -301,7 +332,7 @@ def test_loading_a_demo_after_a_crash_starts_clean(fresh, page):
     page.wait_for_function(f"""() => {{ const c = ({_CHART})('position');
         return !!c && c.data[0].length > 10 && c.data[0][0] < 0.5; }}""", timeout=PW_TIMEOUT)
     # the camera is framed on the vehicle again
-    fraction, _ = framed_on_screen(dash, view, page)
+    fraction, _ = framed_on_screen(dash, page, reports)
     assert 0.15 < fraction < 0.6
 
 
