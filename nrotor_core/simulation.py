@@ -47,6 +47,12 @@ from .validation import check_number
 
 _allocate_records = allocate_records  # the old private name (benchmarks)
 
+#: the CSV's first columns (:meth:`SimulationResult.to_csv`): the state's Euler-angle rates
+#: named as such (``roll_dot``: d(roll)/dt), not as the body rates they are not
+CSV_COLUMNS = ("t", *STATE_NAMES[:9], "roll_dot", "pitch_dot", "yaw_dot", "ref_x", "ref_y", "ref_z", "ref_yaw")
+#: the CSV's last columns: the body rates omega of eq. 2.8 [rad/s]
+CSV_BODY_RATES = ("omega_x", "omega_y", "omega_z")
+
 
 @dataclass(frozen=True)
 class SimulationResult:
@@ -111,14 +117,19 @@ class SimulationResult:
         return rms_errors(self.states, self.states if self.estimates is None else self.estimates)
 
     def to_csv(self, path) -> None:
-        """Write the run as CSV: t, the 12-state, ref_x..ref_yaw, f1..fN (produced thrusts).
+        """Write the run as CSV: :data:`CSV_COLUMNS` and f1..fN, then omega_x..omega_z.
 
-        After a crash the last row is the state at the crash (after a divergence: the
-        last finite one); every number is finite.
+        Columns: t; the 12-state of eq. 2.15 [p, p_dot, psi, psi_dot] with the Euler-angle
+        rates named ``roll_dot, pitch_dot, yaw_dot`` (d/dt of the angles, not body rates);
+        ref_x..ref_yaw; the produced thrusts f1..fN [N]; and the body rates ``omega_x,
+        omega_y, omega_z`` [rad/s] of eq. 2.8 (omega = T(psi) psi_dot, eq. 2.11). After a
+        crash the last row is the state at the crash (after a divergence: the last finite
+        one); every number is finite.
         """
         n = self.thrusts.shape[1]
-        header = ["t", *STATE_NAMES, "ref_x", "ref_y", "ref_z", "ref_yaw", *[f"f{i + 1}" for i in range(n)]]
-        data = np.column_stack([self.t, self.states, self.references, self.thrusts])
+        header = [*CSV_COLUMNS, *[f"f{i + 1}" for i in range(n)], *CSV_BODY_RATES]
+        omega = self.body_rates if self.body_rates is not None else np.full((len(self.t), 3), np.nan)
+        data = np.column_stack([self.t, self.states, self.references, self.thrusts, omega])
         np.savetxt(path, data, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
 
 
@@ -399,7 +410,7 @@ class SetupProcesses:
     def _wait_ready(self, child: _Child) -> None:
         try:
             ok = child.rx.recv() == "ready"
-        except (EOFError, OSError):
+        except (EOFError, OSError, TypeError):  # TypeError: closed (at exit) while this thread waited
             ok = False
         with self._changed:
             self._starting -= 1

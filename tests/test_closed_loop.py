@@ -301,10 +301,11 @@ def test_csv_has_the_documented_columns_and_ends_in_the_crash_state(preset, tmp_
     header = rows[0]
     assert header == [
         "t", "px", "py", "pz", "vx", "vy", "vz", "roll", "pitch", "yaw",
-        "roll_rate", "pitch_rate", "yaw_rate", "ref_x", "ref_y", "ref_z", "ref_yaw", "f1", "f2", "f3", "f4",
+        "roll_dot", "pitch_dot", "yaw_dot", "ref_x", "ref_y", "ref_z", "ref_yaw", "f1", "f2", "f3", "f4",
+        "omega_x", "omega_y", "omega_z",
     ]  # fmt: skip
     data = np.array(rows[1:], dtype=float)
-    assert data.shape == (len(r.t), 21)
+    assert data.shape == (len(r.t), 24) and np.isfinite(data).all()
     last = data[-1]
     assert last[0] == pytest.approx(r.crash.time, abs=1e-9)
     assert last[3] < 0.0  # pz below the ground
@@ -315,7 +316,10 @@ def test_csv_has_the_documented_columns_and_ends_in_the_crash_state(preset, tmp_
     np.testing.assert_allclose(data[:, 0], r.t, atol=1e-9)
     np.testing.assert_allclose(data[:, 1:13], r.states, rtol=1e-8, atol=1e-9)
     np.testing.assert_allclose(data[:, 13:17], r.references, rtol=1e-8, atol=1e-9)
-    np.testing.assert_allclose(data[:, 17:], r.thrusts, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(data[:, 17:21], r.thrusts, rtol=1e-8, atol=1e-12)
+    # the body rates of eq. 2.8: omega = T(psi) psi_dot (eq. 2.11) wherever the state is away from the lock
+    omega = np.array([nc.euler_rate_matrix(s[6:9]) @ s[9:12] for s in r.states])
+    np.testing.assert_allclose(data[:, 21:], omega, rtol=1e-6, atol=1e-7)
 
 
 def test_references_in_the_result_follow_the_reference_signals(preset):

@@ -147,6 +147,10 @@ def test_2_6_3_d_the_flip_s_euler_angles_jump_while_the_attitude_does_not(tmp_pa
     assert jump[j, 0] == pytest.approx(math.pi, abs=0.1) and jump[j, 2] == pytest.approx(math.pi, abs=0.1)
     R = np.array([nc.rotation_matrix(a) for a in psi[j : j + 2]])
     assert np.abs(R[1] - R[0]).max() < 0.1  # the same attitude, one millisecond on
+    # ... and the body rates of eq. 2.8 (the CSV's omega columns) change smoothly through it
+    omega = np.array([[float(r["omega_x"]), float(r["omega_y"]), float(r["omega_z"])] for r in rows])
+    steps = np.abs(np.diff(omega, axis=0)).max(axis=1)
+    assert steps[j] < 0.05 * np.abs(omega[j]).max() + 1e-3 and steps[j] <= 2.0 * np.median(steps[j - 5 : j + 5]) + 1e-3
 
 
 def test_2_6_3_e_a_pirouette_wraps_the_yaw_and_locks_nothing(tmp_path):
