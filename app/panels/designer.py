@@ -1,0 +1,270 @@
+"""Vehicle designer (issue 14; discussion 2.6.1 b, 2.6.2 d, 2.6.4 d): rotors added, removed,
+moved, spun and tilted, with what the layout can do shown live beside them.
+
+The designer edits a draft rotor list that starts from the flying vehicle. For the selected
+rotor: x, y [m], the spin (the sign of c in tau_i = c_i f_i, eq. 2.7), |c| [m], the thrust
+limit and the thrust direction as two tilt angles (``nrotor_core.config.vehicle.tilt_direction``:
+about body x, then body y; 0, 0 is +z). Every edit redraws the report (computed with the
+core's functions on the draft, never a flight):
+
+* M_layout of eq. 2.17 (4 x N), or M_wrench (6 x N: force x, y, z and torque x, y, z) once a
+  rotor tilts, its rank and the actuation missing (``nrotor_core.actuators.actuation_report``);
+* the hover trim of eq. 4.1 and its margin (``nrotor_core.trim.trim``), or why there is none;
+* the torque each axis can get at hover (``torque_ranges``) and the single-failure table
+  (``single_failure_report``);
+* how many rotors a layout needs (4 for f_total and three torques, 6 for the whole wrench).
+
+With 'fly each edit' on, an edit that keeps the rotor count is sent to the engine at once
+(the true vehicle's rotors replaced, the controller's per-rotor beliefs dropped so it knows
+the new layout) and the 3D vehicle follows; adding or removing a rotor waits for 'fly this
+design' (a new rotor count restarts the flight). A design the validation refuses (rank < 4,
+no trim) is not flown: the report says why and the vehicle flies on as before.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+
+from nrotor_core.actuators import ACTUATORS, WRENCH, actuation_report
+from nrotor_core.changes import Replace
+from nrotor_core.config.vehicle import tilt_direction, vehicle_from_dict
+from nrotor_core.describe import number_text
+from nrotor_core.errors import NRotorError
+from nrotor_core.trim import single_failure_report, torque_ranges, trim
+
+from ..context import plain
+
+#: a new rotor's place: this far beyond the farthest one, at the next free angle [fraction of the arm]
+NEW_ROTOR_ARM = 1.0
+
+
+def tilt_angles(direction) -> tuple[float, float]:
+    """``(about_x, about_y)`` [rad] of a unit thrust direction (the inverse of ``tilt_direction``)."""
+    dx, dy, dz = (float(v) for v in direction)
+    about_x = math.asin(max(-1.0, min(1.0, -dy)))
+    about_y = math.atan2(dx, dz)
+    return about_x, about_y
+
+
+def matrix_table(M: np.ndarray, rows: tuple) -> str:
+    """``M`` as a Markdown table: one row per actuation, one column per rotor (numbered from 1)."""
+    n = M.shape[1]
+    head = "| | " + " | ".join(f"rotor {i + 1}" for i in range(n)) + " |"
+    rule = "|---" * (n + 1) + "|"
+    body = [f"| {name} | " + " | ".join(number_text(float(v)) for v in row) + " |" for name, row in zip(rows, M)]
+    return "\n".join([head, rule, *body])
+
+
+def design_report(rotors: list[dict], vehicle_data: dict) -> tuple[str, object | None]:
+    """``(markdown, vehicle)``: what the layout ``rotors`` can do on the vehicle ``vehicle_data``
+    (its other fields); ``vehicle`` is None when the draft is not a valid vehicle at all (the
+    text says which field)."""
+    data = copy.deepcopy(vehicle_data)
+    data["rotors"] = rotors
+    try:
+        v = vehicle_from_dict(data)
+    except NRotorError as err:
+        return f"**Not a vehicle:** {plain(err)}", None
+    rep = actuation_report(v)
+    n = v.n_rotors
+    lines = []
+    if rep.tilted:
+        lines += ["**M_wrench** (force and torque per newton of thrust, eq. 2.4 and 2.8 with tilted directions):",
+                  "", matrix_table(rep.wrench_matrix, WRENCH), "",
+                  f"rank {rep.wrench_rank} of 6" + (f"; missing: {plain(', '.join(rep.wrench_missing))}"
+                                                     if rep.wrench_missing else " (every force and torque)")]  # fmt: skip
+    lines += ["", "**M_layout** (eq. 2.17):", "", matrix_table(rep.matrix, ACTUATORS), "",
+              f"rank {rep.rank} of 4" + (f"; **missing: {plain(', '.join(rep.missing))}**" if rep.missing
+                                          else " (f_total, tau_x, tau_y, tau_z independent)")]  # fmt: skip
+    need = ("A layout needs at least 4 rotors for f_total and three torques (rank 4) and 6 "
+            "tilted ones for the whole wrench (rank 6)")
+    lines += ["", f"{need}; this one has {n}."]
+    try:
+        t = trim(v)
+        at = ", ".join(str(i + 1) for i in t.limiting)
+        lines += ["", f"**trim** (eq. 4.1): " + ", ".join(number_text(float(f)) for f in t.thrusts)
+                  + f" N; margin {number_text(t.margin)} N (rotors at it: {at})"]  # fmt: skip
+    except NRotorError as err:
+        lines += ["", f"**trim: none**: {plain(err)}"]
+    try:
+        ranges = torque_ranges(v)
+        rows = ["| torque at hover | min (N m) | max (N m) |", "|---|---|---|"]
+        for k, (a, b) in ranges.items():
+            rows.append(f"| {k} | {'-' if a is None else number_text(a)} | {'-' if b is None else number_text(b)} |")
+        lines += ["", *rows]
+    except NRotorError:
+        pass
+    try:
+        rows = ["| rotor failed | can hover | margin (N) | why not |", "|---|---|---|---|"]
+        for c in single_failure_report(v):
+            rows.append(f"| {c.number} | {'yes' if c.can_hover and c.full_actuation else 'no'} | "
+                        f"{'-' if c.margin is None else number_text(c.margin)} | {plain(c.reason) or '-'} |")  # fmt: skip
+        lines += ["", *rows]
+    except NRotorError:
+        pass
+    return "\n".join(lines).strip(), v
+
+
+class DesignerPanel:
+    """The 'vehicle designer' folder (in the Vehicle tab)."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        gui = ctx.gui
+        preset = ctx.bindings.view.preset
+        self.draft: list[dict] = []
+        self._vehicle_data: dict = {}
+        self._quiet = False  # set while the panel itself writes its controls
+        with gui.add_folder("vehicle designer", expand_by_default=False):
+            gui.add_markdown("Add, remove, move, spin and tilt rotors; what the layout can do shows below.")
+            self.rotor = gui.add_dropdown("rotor (-)", options=("1",), initial_value="1")
+            self.x = gui.add_number("x (m)", initial_value=0.0, step=0.001)
+            self.y = gui.add_number("y (m)", initial_value=0.0, step=0.001)
+            self.spin = gui.add_dropdown("spin: sign of c (-)", options=("+", "-"), initial_value="+",
+                                         hint="tau_i = c_i f_i (eq. 2.7): the drag torque's sign")  # fmt: skip
+            self.c = gui.add_number("|c| (m)", initial_value=0.01, min=0.0, step=0.0001)
+            self.fmax = gui.add_number("thrust max (N)", initial_value=1.0, min=0.0, step=0.01)
+            self.tilt_x = gui.add_number("tilt about x (deg)", initial_value=0.0, min=-80.0, max=80.0, step=1.0)
+            self.tilt_y = gui.add_number("tilt about y (deg)", initial_value=0.0, min=-80.0, max=80.0, step=1.0)
+            self.add = gui.add_button("add rotor")
+            self.remove = gui.add_button("remove this rotor")
+            self.live = gui.add_checkbox("fly each edit (-)", initial_value=True,
+                                         hint="edits that keep the rotor count fly at once")  # fmt: skip
+            self.fly = gui.add_button("fly this design")
+            self.restart = gui.add_button("start again from the flying vehicle")
+            self.status = gui.add_markdown("")
+            self.report = gui.add_markdown("")
+        self.rotor.on_update(lambda _e: self._show_selected())
+        for h in (self.x, self.y, self.spin, self.c, self.fmax, self.tilt_x, self.tilt_y):
+            h.on_update(lambda e: self._edited(e))
+        self.add.on_click(lambda _e: self._add())
+        self.remove.on_click(lambda _e: self._remove())
+        self.fly.on_click(lambda _e: self._fly(restart_ok=True))
+        self.restart.on_click(lambda _e: self.start_from(self.ctx.engine.preset))
+        self.start_from(preset)
+
+    # ------------------------------------------------------------ the draft
+    def start_from(self, preset) -> None:
+        data = preset.vehicle.to_dict()
+        self._vehicle_data = {k: v for k, v in data.items() if k != "rotors"}
+        self.draft = copy.deepcopy(data["rotors"])
+        self._set_options(0)
+        self._redraw("")
+
+    def _set_options(self, index: int) -> None:
+        self._quiet = True
+        try:
+            options = tuple(str(i + 1) for i in range(len(self.draft)))
+            self.rotor.options = options
+            self.rotor.value = options[min(index, len(options) - 1)]
+        finally:
+            self._quiet = False
+        self._show_selected()
+
+    @property
+    def selected(self) -> int:
+        return int(self.rotor.value) - 1
+
+    def _show_selected(self) -> None:
+        if self._quiet or not self.draft:
+            return
+        r = self.draft[min(self.selected, len(self.draft) - 1)]
+        ax, ay = tilt_angles(r.get("direction", (0.0, 0.0, 1.0)))
+        self._quiet = True
+        try:
+            self.x.value, self.y.value = float(r["x"]), float(r["y"])
+            self.spin.value = "+" if float(r["c"]) >= 0 else "-"
+            self.c.value, self.fmax.value = abs(float(r["c"])), float(r["thrust_max"])
+            self.tilt_x.value, self.tilt_y.value = round(math.degrees(ax), 6), round(math.degrees(ay), 6)
+        finally:
+            self._quiet = False
+
+    def _edited(self, _event) -> None:
+        if self._quiet or not self.draft:
+            return
+        r = self.draft[self.selected]
+        r["x"], r["y"] = float(self.x.value), float(self.y.value)
+        r["c"] = (1.0 if self.spin.value == "+" else -1.0) * abs(float(self.c.value))
+        r["thrust_max"] = float(self.fmax.value)
+        ax, ay = math.radians(float(self.tilt_x.value)), math.radians(float(self.tilt_y.value))
+        if ax == 0.0 and ay == 0.0:
+            r.pop("direction", None)  # along +z: the untilted model, bit for bit
+        else:
+            r["direction"] = list(tilt_direction(ax, ay))
+        self._redraw("")
+        if self.live.value and len(self.draft) == self.ctx.engine.preset.vehicle.n_rotors:
+            self._fly(restart_ok=False)
+
+    def _add(self) -> None:
+        """A rotor like the selected one (spin reversed), on the arm circle at the next free angle."""
+        base = copy.deepcopy(self.draft[self.selected]) if self.draft else {"x": 0.1, "y": 0.0, "c": 0.01,
+                                                                           "thrust_max": 1.0, "thrust_min": 0.0}  # fmt: skip
+        arm = max((math.hypot(r["x"], r["y"]) for r in self.draft), default=0.1) * NEW_ROTOR_ARM
+        angles = sorted(math.atan2(r["y"], r["x"]) for r in self.draft)
+        gaps = [(b - a, a) for a, b in zip(angles, angles[1:] + [angles[0] + 2 * math.pi])] if angles else [(0, 0)]
+        width, start = max(gaps)
+        phi = start + 0.5 * width
+        base.update(x=round(arm * math.cos(phi), 6), y=round(arm * math.sin(phi), 6), c=-float(base["c"]))
+        self.draft.append(base)
+        self._set_options(len(self.draft) - 1)
+        self._redraw("Added: 'fly this design' restarts the flight with it.")
+
+    def _remove(self) -> None:
+        if len(self.draft) <= 1:
+            self._redraw("A vehicle keeps at least one rotor.")
+            return
+        del self.draft[self.selected]
+        self._set_options(self.selected)
+        self._redraw("Removed: 'fly this design' restarts the flight without it.")
+
+    # ------------------------------------------------------------ showing and flying
+    def _redraw(self, note: str) -> None:
+        text, _v = design_report(self.draft, self._vehicle_data)
+        if self.report.content != text:
+            self.report.content = text
+        self._say(note)
+
+    def _say(self, note: str) -> None:
+        if self.status.content != note:
+            self.status.content = note
+
+    def _fly(self, *, restart_ok: bool) -> None:
+        """Send the draft's rotors to the engine (in flight when the count is the same; a restart
+        when ``restart_ok`` and it is not); a refusal is said, and nothing else changes."""
+        import nrotor_core as nc
+
+        eng = self.ctx.engine
+        rotors = copy.deepcopy(self.draft)
+
+        def run():
+            try:
+                return send()
+            except NRotorError as err:  # refused: said here, and (raised on) in the error line
+                self._say(f"**Not flown** (the vehicle flies on as before): {plain(err)}")
+                raise
+
+        def send():
+            cfg = eng.configuration
+            if len(rotors) == cfg.preset.vehicle.n_rotors:
+                change = eng.submit({"vehicle": {"rotors": Replace(rotors)},
+                                     "controller": {"model": {"rotors": None, "efficiency": None}}})  # fmt: skip
+            elif restart_ok:
+                tree = cfg.preset.to_dict()
+                tree["vehicle"]["rotors"] = rotors
+                tree["controller"]["model"].pop("rotors", None)
+                tree["controller"]["model"].pop("efficiency", None)
+                change = eng.load_preset(nc.preset_from_dict(tree))
+            else:
+                return None
+            ok = change.wait(2.0) if hasattr(change, "wait") else True
+            error = getattr(change, "error", None)
+            if error is not None:
+                self._say(f"**Not flown** (the vehicle flies on as before): {plain(error)}")
+            elif ok:
+                self._say(f"Flying this design ({len(rotors)} rotors).")
+            return change
+
+        self.ctx.submitter.call("designer", run, what="design not flown")
