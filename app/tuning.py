@@ -285,10 +285,15 @@ class ResponseTracker:
 
 
 # ------------------------------------------------------------------ the chart
-def chart_series(labels: dict):
-    """The chart's series (after the time axis) as ``(label, colour, width, dash)``: ``labels``
-    maps a slot name to its legend text (a slot missing keeps its name)."""
-    return tuple((labels.get(name, name), colour, width, dash) for name, colour, width, dash in SLOTS)
+def chart_series(labels: dict, arrays: tuple | None = None):
+    """The chart's series (after the time axis) as ``(label, colour, width, dash, show)``: ``labels``
+    maps a slot name to its legend text (a slot missing keeps its name); ``show``: the slot has
+    data in ``arrays`` (:func:`chart_data`; None: every slot shown). uPlot's auto range takes
+    the min and max of every shown series, and those of a series of NaN only are NaN, which
+    left the chart without a scale: such a series is hidden."""
+    shown = [True] * len(SLOTS) if arrays is None else [bool(np.isfinite(a).any()) for a in arrays[1:]]
+    return tuple((labels.get(name, name), colour, width, dash, show)
+                 for (name, colour, width, dash), show in zip(SLOTS, shown, strict=True))  # fmt: skip
 
 
 def grid(window: float) -> np.ndarray:
@@ -317,8 +322,10 @@ def chart_data(traces: dict, requirement: StepRequirement, window: float) -> tup
 
 # ------------------------------------------------------------------ the table
 METRICS = (("rise_time", "rise (s)", 1.0), ("overshoot_percent", "overshoot (%)", 1.0),
-           ("settling_time", "2 % settling (s)", 1.0), ("steady_state_error", "steady-state error (%)", 100.0),
+           ("settling_time", "2 % settling (s)", 1.0), ("steady_state_error", "ss error (%)", 100.0),
            ("iae", "IAE (s)", 1.0))  # fmt: skip
+#: a cell's change against the row before goes on a line of its own (the plot panel is narrow)
+_BR = "<br>"
 
 
 def verdict(response: StepResponse, requirement: StepRequirement) -> str:
@@ -354,12 +361,17 @@ def table_rows(rows: list, requirement: StepRequirement) -> list:
 
 
 def table_markdown(rows: list, requirement: StepRequirement, plain=str) -> str:
-    """The metrics table as Markdown; ``plain`` escapes text (:func:`app.context.plain`)."""
+    """The metrics table as Markdown, one row per trace (what changed is in the chart's legend);
+    ``plain`` escapes text (:func:`app.context.plain`). "ss error": the steady-state error."""
     if not rows:
         return "No step response yet: excite the channel (Reference tab) and wait one step."
-    head = "| trace | changed | " + " | ".join(h for _k, h, _f in METRICS) + " | req. |"
-    lines = [head, "|" + "---|" * (len(METRICS) + 3)]
-    for name, label, *cells, ok in table_rows(rows, requirement):
-        mark = "✓ pass" if ok == "pass" else "✗ fail"
-        lines.append(f"| {plain(name)} | {plain(label)} | " + " | ".join(plain(c) for c in cells) + f" | {mark} |")
+    head = "| trace | " + " | ".join(h for _k, h, _f in METRICS) + " | req. |"
+    lines = [head, "|" + "---|" * (len(METRICS) + 2)]
+    for name, _label, *cells, ok in table_rows(rows, requirement):
+        mark = ok
+        shown = []
+        for c in cells:
+            value, _sep, delta = c.partition(" (")
+            shown.append(plain(value) + (_BR + plain("(" + delta) if delta else ""))
+        lines.append(f"| {plain(name)} | " + " | ".join(shown) + f" | {mark} |")
     return "\n".join(lines)

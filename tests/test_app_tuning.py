@@ -230,11 +230,11 @@ def test_a_suggestion_is_shown_and_applied_only_when_confirmed(dash, monkeypatch
     before = dash.engine.preset.controller.pid.position["z"]
     panel.channel.value = tuning.CHANNEL_LABELS["z"]
     panel._start_suggestion()
-    assert wait_until(lambda: panel.suggestion is not None, 60)
+    drawn = lambda: np.isfinite(panel.chart.data[tuning.SLOT_INDEX["suggested"]]).sum() > 10  # noqa: E731
+    assert wait_until(lambda: panel.suggestion is not None and drawn() and not panel.apply_button.disabled, 60)
     s = panel.suggestion
-    assert s.channel == "z" and not panel.apply_button.disabled
+    assert s.channel == "z"
     assert dash.engine.preset.controller.pid.position["z"] == before  # shown, not applied
-    assert np.isfinite(panel.chart.data[tuning.SLOT_INDEX["suggested"]]).sum() > 10
     panel._apply_suggestion()
     assert dash.submitter.flush()
     gains = s.change["controller"]["pid"]["position"]["z"]

@@ -62,7 +62,7 @@ FLOWN_SECTIONS = ("controller", "vehicle", "estimation")
 #: seconds the suggestion's search may take (suggest_gains stops after the generation passing it)
 SUGGEST_BUDGET_S = 8.0
 #: longest legend text of a trace [characters]
-LEGEND_CHARS = 44
+LEGEND_CHARS = 64
 
 
 @dataclass(frozen=True)
@@ -83,8 +83,8 @@ def _short(text: str) -> str:
 
 def _series(spec):
     out = [viser.uplot.Series(label="t (s)")]
-    for label, stroke, width, dash in spec:
-        s = viser.uplot.Series(label=label, stroke=stroke, width=width)
+    for label, stroke, width, dash, show in spec:
+        s = viser.uplot.Series(label=label, stroke=stroke, width=width, show=show)
         if dash is not None:
             s["dash"] = dash
         out.append(s)
@@ -116,13 +116,10 @@ class TuningPanel:
                          "repeating test (Reference tab: *excite ...*) with the ones before the last changes. "
                          "Drag a gain in the Controller tab: its predicted response is drawn dashed before it "
                          "flies.")  # fmt: skip
-        self.pin_buttons = {}
-        for slot in PINS:
-            pin = gui.add_button(f"pin as {slot}", hint=f"keep the latest response as {slot} until unpinned")
-            pin.on_click(lambda _e, slot=slot: self._pin(slot))
-            unpin = gui.add_button(f"unpin {slot}")
-            unpin.on_click(lambda _e, slot=slot: self._unpin(slot))
-            self.pin_buttons[slot] = (pin, unpin)
+        self.pins = gui.add_button_group("pins", options=tuple(f"{what} {slot}" for slot in PINS
+                                                               for what in ("pin as", "unpin")),
+                                         hint="keep the latest response until unpinned")  # fmt: skip
+        self.pins.on_click(lambda e: self._pin_clicked(e.target.value))
         b = ctx.bindings
         self.requirements = {}
         with gui.add_folder("requirements", expand_by_default=True):
@@ -149,8 +146,9 @@ class TuningPanel:
             self.channel = gui.add_dropdown("channel (-)", options=tuple(CHANNEL_LABELS.values()),
                                             initial_value=CHANNEL_LABELS["x"])  # fmt: skip
             self.channel.on_update(lambda _e: self.redraw())
-            spec = chart_series({})
-            self.chart = gui.add_uplot(chart_data({}, self._requirements["x"], self.window), _series(spec),
+            empty = chart_data({}, self._requirements["x"], self.window)
+            spec = chart_series({}, empty)
+            self.chart = gui.add_uplot(empty, _series(spec),
                                        title="step responses: x (heading frame), normalised", aspect=1.2,
                                        scales={"x": viser.uplot.Scale(time=False, auto=True),
                                                "y": viser.uplot.Scale(auto=True)})  # fmt: skip
@@ -210,6 +208,10 @@ class TuningPanel:
             self.redraw()
 
     # ------------------------------------------------------------ pins
+    def _pin_clicked(self, option: str) -> None:
+        what, slot = option.rsplit(" ", 1)
+        (self._pin if what == "pin as" else self._unpin)(slot)
+
     def _pin(self, slot: str) -> None:
         with self._lock:
             trace = self.overlays[self.selected].pin(slot)
@@ -339,8 +341,8 @@ class TuningPanel:
             labels["overshoot limit"] = f"overshoot limit {req.overshoot:g} %"
             labels["settled +2 %"] = f"±2 % after {req.settling:g} s"
             labels["settled -2 %"] = "-2 %"
-            spec = chart_series(labels)
             data = chart_data(traces, req, self._window(c))
+            spec = chart_series(labels, data)
             title = f"step responses: {CHANNEL_LABELS[c]}, normalised"
             with self.ctx.server.atomic():
                 if spec != self._shown_series:
