@@ -1,0 +1,221 @@
+"""Explore tab (issue 14): the rotations explorer (discussion 2.6.3 a-c, 2.6.4 a-b) and the
+allocation explorer (2.6.5 a-c) of :mod:`nrotor_core.explore`, the dashboard views of
+``nrotor rotation`` and ``nrotor allocate``.
+
+Rotations: roll, pitch and yaw sliders (the intrinsic z-y'-x'' angles of sec. 2.3.1) and, for
+them, the single-axis matrices of eq. 2.1-2.3 and Figure 2.6, their product in the script's order
+(eq. 2.2) beside the other order with the difference, ``T(psi)`` of eq. 2.11 with ``det T =
+cos(pitch)`` and ``T^-1`` of eq. 2.13 (or why it does not exist), and the gimbal-lock check;
+the 3D view draws the frames I, A1, A2 and B side by side beside the vehicle.
+
+Allocation: a desired ``[f_total, tau_x, tau_y, tau_z]`` for the flying (true) vehicle's layout
+and the thrusts that give it: the solution set (its dimension N - rank, each rotor's range over
+it within the limits), the pseudo-inverse (eq. 4.3.1's least-norm choice) with the limits it
+breaks beside the max-margin solution, 'no solution' with the nearest attainable actuation, the
+closed-form inverse of a symmetric quad (2.6.5 c), and for Figure 2.8's octo the positions the
+preset chose for the letters a-d.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from nrotor_core.actuators import ACTUATORS, WRENCH
+from nrotor_core.describe import number_text
+from nrotor_core.errors import NRotorError
+from nrotor_core.explore.allocation import explore_allocation, figure_2_8_letters, hover_wrench
+from nrotor_core.explore.rotations import explore_rotation
+from nrotor_core.kernels.plant import euler_to_quaternion
+
+from ..context import plain
+
+#: the frames drawn in the 3D view, in the order of Figure 2.6
+FRAMES = ("I", "A1", "A2", "B")
+
+
+def _clean(x: float) -> float:
+    """``x``, or 0 where it is zero to rounding (cos 90 deg is 6e-17 in floating point)."""
+    return 0.0 if abs(x) < 1e-12 else float(x) + 0.0
+
+
+def matrix_md(M, rows=None, cols=None) -> str:
+    """A matrix as a Markdown table (numbers to 4 significant digits, exact zeros as 0)."""
+    M = np.asarray(M, dtype=float)
+    cols = cols or [""] * M.shape[1]
+    rows = rows or [""] * M.shape[0]
+    head = "| | " + " | ".join(cols) + " |"
+    rule = "|---" * (M.shape[1] + 1) + "|"
+    body = ["| " + r + " | " + " | ".join(number_text(_clean(v)) for v in row) + " |"
+            for r, row in zip(rows, M)]  # fmt: skip
+    return "\n".join([head, rule, *body])
+
+
+def rotation_md(roll_deg: float, pitch_deg: float, yaw_deg: float) -> str:
+    """The rotations explorer's text for the angles [deg]."""
+    r = explore_rotation(math.radians(roll_deg), math.radians(pitch_deg), math.radians(yaw_deg))
+    parts = [
+        "**(A1)R(I)**, yaw about z^(I) (eq. 2.1)", matrix_md(r.R_yaw),
+        "**(A2)R(A1)**, pitch about y^(A1)", matrix_md(r.R_pitch),
+        "**(B)R(A2)**, roll about x^(A2)", matrix_md(r.R_roll),
+        "**(B)R(I) = (B)R(A2) (A2)R(A1) (A1)R(I)** (eq. 2.2; (I)R(B) is its transpose, eq. 2.3)", matrix_md(r.B_R_I),
+        "**the other order** (roll, then pitch, then yaw)", matrix_md(r.B_R_I_other),
+        "**difference**: " + ("zero: these angles commute (at most one turns)" if r.commute
+                             else "not zero: rotations do not commute (2.6.3 b)"),
+        matrix_md(r.difference),
+        f"**T(psi)** (eq. 2.11, omega = T psi_dot), det T = cos(pitch) = {number_text(_clean(r.det_T))}", matrix_md(r.T),
+        "**T^-1(psi)** (eq. 2.13)", matrix_md(r.T_inv) if r.T_inv is not None else f"none: {plain(r.T_inv_reason)}",
+        f"**gimbal lock**: {plain(r.gimbal_lock.text)}",
+    ]  # fmt: skip
+    return "\n\n".join(parts)
+
+
+def allocation_md(vehicle, wrench) -> str:
+    """The allocation explorer's text for ``vehicle`` and ``wrench`` (4 numbers)."""
+    try:
+        r = explore_allocation(vehicle, wrench)
+    except NRotorError as err:
+        return f"**Not allocated:** {plain(err)}"
+    names = WRENCH if len(r.wrench) == 6 else ACTUATORS
+    mname = "M_wrench" if len(r.wrench) == 6 else "M_layout"
+    sol = (f"the solutions form a {r.null_dimension}-dimensional set (N - rank = {r.n_rotors} - {r.rank})"
+           if r.null_dimension else "at most one solution (no null space)")  # fmt: skip
+    lines = [f"{mname} f = w, w = [" + ", ".join(f"{a} {number_text(float(x))}" for a, x in zip(names, r.wrench))
+             + "] (N, N m)", "", f"rank {r.rank} of {len(names)}: {sol}", "",
+             "within the thrust limits: " + (f"yes (max margin {number_text(r.margin)} N, rotors at it: "
+                                              f"{', '.join(map(str, r.limiting_rotors))})" if r.feasible
+                                              else "**no solution**")]  # fmt: skip
+    head = ["rotor", "min (N)", "max (N)", "pseudo-inverse (N)"]
+    cols = [r.lower, r.upper, r.pseudo_inverse]
+    if r.feasible:
+        head += ["max margin (N)", "lowest (N)", "highest (N)"]
+        cols += [r.max_margin, r.thrust_range[:, 0], r.thrust_range[:, 1]]
+    else:
+        head.append("nearest (N)")
+        cols.append(r.nearest)
+    if r.closed_form is not None:
+        head.append("closed form (N)")
+        cols.append(r.closed_form)
+    table = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+    table += ["| " + " | ".join([str(i + 1), *(number_text(float(c[i])) for c in cols)]) + " |"
+              for i in range(r.n_rotors)]  # fmt: skip
+    lines += ["", *table, ""]
+    if r.pseudo_inverse_violations:
+        lines.append("**The pseudo-inverse breaks the limits** (sec. 4.3.1): "
+                     + plain("; ".join(v.text() for v in r.pseudo_inverse_violations)))  # fmt: skip
+    else:
+        lines.append("The pseudo-inverse (least norm) is within the limits.")
+    if not r.feasible:
+        lines += ["", f"No solution: {plain(r.reason)}", "",
+                  "| actuator | wanted | attainable | short by |", "|---|---|---|---|"]  # fmt: skip
+        lines += [f"| {a} | {number_text(float(r.wrench[k]))} | {number_text(float(r.attainable[k]))} | "
+                  f"{number_text(float(r.shortfall[k]))} |" for k, a in enumerate(names)]  # fmt: skip
+    if r.closed_form_inverse is not None:
+        lines += ["", "Symmetric quad (2.6.5 c): M_layout^-1 in closed form,",
+                  matrix_md(r.closed_form_inverse, [f"f{i + 1}" for i in range(r.n_rotors)], list(ACTUATORS))]  # fmt: skip
+    letters = figure_2_8_letters(vehicle)
+    if letters is not None:
+        lines += ["", f"Figure 2.8's letters in this preset: a = {number_text(letters['a'])} m, "
+                      f"b = {number_text(letters['b'])} m; rotors 3-8 (c, d): "
+                      + ", ".join(f"({number_text(x + 0.0)}, {number_text(y + 0.0)})" for x, y in zip(letters['c'], letters['d']))]  # fmt: skip
+    return "\n".join(lines)
+
+
+class ExplorePanel:
+    def __init__(self, ctx):
+        self.ctx = ctx
+        gui = ctx.gui
+        with gui.add_folder("rotations (2.6.3, 2.6.4)", expand_by_default=True):
+            self.roll = gui.add_slider("roll (deg)", min=-180.0, max=180.0, step=1.0, initial_value=10.0)
+            self.pitch = gui.add_slider("pitch (deg)", min=-90.0, max=90.0, step=1.0, initial_value=20.0)
+            self.yaw = gui.add_slider("yaw (deg)", min=-180.0, max=180.0, step=1.0, initial_value=30.0)
+            self.frames_on = gui.add_checkbox("show frames I, A1, A2, B in 3D (-)", initial_value=False)
+            self.rotation_md = gui.add_markdown("")
+        with gui.add_folder("allocation (2.6.5)", expand_by_default=False):
+            gui.add_markdown("Thrusts for a wanted actuation on the flying vehicle's layout (hover by default).")
+            self.wrench = [gui.add_number(f"{a} ({u})", initial_value=0.0, step=0.001)
+                           for a, u in zip(ACTUATORS, ("N", "N m", "N m", "N m"))]  # fmt: skip
+            self.hover = gui.add_button("hover (eq. 4.1)")
+            self.allocation_md = gui.add_markdown("")
+        self._frames = None
+        for h in (self.roll, self.pitch, self.yaw):
+            h.on_update(lambda _e: self._rotations())
+        self.frames_on.on_update(lambda _e: self._rotations())
+        for h in self.wrench:
+            h.on_update(lambda _e: self._allocation())
+        self.hover.on_click(lambda _e: self._set_hover(ctx.engine.preset.vehicle))
+        self._vehicle = None
+        ctx.syncers.append(self.sync)
+        self._rotations()
+        self.sync(ctx.bindings.view.preset)
+
+    # ------------------------------------------------------------ rotations
+    def _rotations(self) -> None:
+        text = rotation_md(self.roll.value, self.pitch.value, self.yaw.value)
+        if self.rotation_md.content != text:
+            self.rotation_md.content = text
+        self._draw_frames()
+
+    def _draw_frames(self) -> None:
+        """Figure 2.6's frames side by side (I, A1, A2, B), beside where the vehicle started."""
+        scene = self.ctx.server.scene
+        if not self.frames_on.value:
+            if self._frames is not None:
+                for h in self._frames:
+                    h.visible = False
+            return
+        preset = self.ctx.engine.preset
+        L = max(0.05, float(np.max(np.hypot(*preset.vehicle.positions.T))))
+        base = np.asarray(preset.simulation.position, dtype=float) + np.array([0.0, 4.0 * L, 0.0])
+        if self._frames is None:
+            self._frames = []
+            for k, name in enumerate(FRAMES):
+                f = scene.add_frame(f"/explore/{name}", axes_length=1.5 * L, axes_radius=0.06 * L,
+                                    position=base + np.array([3.0 * L * (k - 1.5), 0.0, 0.0]))  # fmt: skip
+                scene.add_label(f"/explore/{name}/label", name, position=(0.0, 0.0, 1.8 * L))
+                self._frames.append(f)
+        quats = frame_quaternions(math.radians(self.roll.value), math.radians(self.pitch.value),
+                                  math.radians(self.yaw.value))  # fmt: skip
+        for f, name in zip(self._frames, FRAMES):
+            f.wxyz = quats[name]
+            f.visible = True
+
+    # ------------------------------------------------------------ allocation
+    def _set_hover(self, vehicle) -> None:
+        w = hover_wrench(vehicle)
+        w4 = w[2:] if len(w) == 6 else w
+        for h, x in zip(self.wrench, w4):
+            h.value = float(round(x, 12))
+        self._allocation()
+
+    def _allocation(self) -> None:
+        v = self._vehicle or self.ctx.engine.preset.vehicle
+        text = allocation_md(v, [float(h.value) for h in self.wrench])
+        if self.allocation_md.content != text:
+            self.allocation_md.content = text
+
+    def sync(self, preset) -> None:
+        """A new true vehicle: its layout is the one allocated for (hover if it is new)."""
+        v = preset.vehicle
+        if self._vehicle is None or v.rotors != self._vehicle.rotors or v.mass != self._vehicle.mass:
+            fresh = self._vehicle is None or v.weight != self._vehicle.weight
+            self._vehicle = v
+            if fresh:
+                self._set_hover(v)
+            else:
+                self._allocation()
+
+
+def frame_quaternions(roll: float, pitch: float, yaw: float) -> dict:
+    """``{"I", "A1", "A2", "B"}`` -> ``(w, x, y, z)``: each frame of Figure 2.6 turned from I by
+    the angles [rad] applied so far (A1: yaw; A2: yaw, then pitch; B: all three, eq. 2.2)."""
+    angles = {"I": (0.0, 0.0, 0.0), "A1": (0.0, 0.0, yaw), "A2": (0.0, pitch, yaw), "B": (roll, pitch, yaw)}
+    out = {}
+    for name, (r, p, y) in angles.items():
+        q = np.zeros(4)
+        euler_to_quaternion(r, p, y, q)
+        out[name] = tuple(float(v) for v in q)
+    return out
+
+
