@@ -1,6 +1,7 @@
 """``nrotor sweep`` (issue 15, :mod:`nrotor_core.sweep_cli`): value syntax, the table written, bad
 input refused with one line before any flight, a progress bar on stderr, Ctrl-C keeping what
-finished."""
+finished. Every run goes through ``nrotor``'s own entry point (:func:`nrotor_core.cli.main`), the
+command the issue names, not the module's stand-alone ``main``."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from nrotor_core import sweep_cli
+from nrotor_core import cli, sweep_cli
 from nrotor_core.sweeps import Uniform, chunks
 
 pytestmark = pytest.mark.engine  # flights and a CLI subprocess stopped by Ctrl-C: the slower tier
@@ -36,8 +37,21 @@ def test_values_are_ranges_lists_or_continuous_ranges():
     assert sweep_cli.parse_values("0.02:0.04") == Uniform(0.02, 0.04)
 
 
+def test_nrotor_lists_the_sweep_command_and_its_help_names_the_value_forms(capsys):
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["--help"])
+    assert stop.value.code == 0
+    assert "sweep" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["sweep", "--help"])
+    out = capsys.readouterr().out
+    assert stop.value.code == 0
+    for words in ("--vary PATH=VALUES", "--test", "--out FILE", "--dask ADDRESS|local:N", "LOW:HIGH:N"):
+        assert words in out, words
+
+
 def run_cli(capsys, *argv):
-    code = sweep_cli.main(list(argv))
+    code = cli.main(["sweep", *argv])
     out, err = capsys.readouterr()
     return code, out, err
 
@@ -98,7 +112,7 @@ def test_bad_input_is_one_line_before_any_flight(tmp_path, capsys, monkeypatch, 
 
 def test_ctrl_c_writes_the_flights_that_finished_and_says_so(tmp_path):
     out = tmp_path / "partial.csv"
-    proc = subprocess.Popen([sys.executable, "-m", "nrotor_core.sweep_cli", "crazyflie2", "--vary",
+    proc = subprocess.Popen([sys.executable, "-m", "nrotor_core.cli", "sweep", "crazyflie2", "--vary",
                              "vehicle.mass=0.028:0.036:400", "--test", "hover", "--duration", "2", "--chunk", "1",
                              "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)  # fmt: skip
