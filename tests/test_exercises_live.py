@@ -354,3 +354,27 @@ def test_a_wrong_term_shows_in_the_residual_where_the_manoeuvre_excites_it(tmp_p
     assert np.max(np.abs(expected)) > 1.0  # the manoeuvre excites it
     np.testing.assert_allclose(r[:, 11], expected, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(r[:, :9], 0.0, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- Numba
+def test_a_numba_compatible_controller_flies_compiled_and_the_same_as_in_python(tmp_path, cf):
+    path = _write(tmp_path / "c.py", HOVER)
+    python = _session("controller", path, cf)
+    compiled = _session("controller", path, cf, compile=True)
+    assert wait_until(lambda: compiled.status().how == "compiled", timeout=120.0), compiled.status().how_text
+    assert "compiled with Numba" in compiled.status().how_text
+    for s in (python, compiled):
+        s.set_gain("kp_z", 35.0)
+        assert s.engine.step(600) == 600
+    np.testing.assert_allclose(compiled.engine.history()["state"], python.engine.history()["state"], rtol=0,
+                               atol=1e-12)  # fmt: skip
+    assert compiled.runner.flown_how == "compiled" and python.runner.flown_how == "Python"
+    assert compiled.runner.memory["controller"]["n"] == python.runner.memory["controller"]["n"] == 300.0
+
+
+def test_an_eom_with_a_while_loop_flies_as_python_and_says_why(tmp_path, cf):
+    text = EOM_SOLUTION + "\n\ndef unused(n):\n    while n > 0:\n        n -= 1\n    return n\n"
+    session = _session("eom", _write(tmp_path / "eom.py", text), cf, compile=True)
+    assert wait_until(lambda: "while loop" in session.status().how_text, timeout=60.0)
+    assert session.status().how == "Python"
+    assert session.engine.step(50) == 50

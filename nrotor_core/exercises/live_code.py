@@ -56,6 +56,9 @@ KINDS = ("eom", "controller")
 LOAD_LIMIT_S = 2.0
 #: the longest one call of a student's function may run before the watchdog stops it [s]
 CALL_LIMIT_S = 0.5
+#: the same for the first call of a compiled function (Numba may compile it again for the flight's
+#: argument types there, which takes seconds; a compiled function has no while loop) [s]
+FIRST_CALL_LIMIT_S = 60.0
 EOM_SIGNATURE = ("full_state", "thrusts", "params")
 
 
@@ -209,8 +212,9 @@ class CallStats:
 
     WINDOW = 50
 
-    def __init__(self, name: str, period_s: float, what: str):
+    def __init__(self, name: str, period_s: float, what: str, first_limit_s: float = CALL_LIMIT_S):
         self.name, self.period_s, self.what = name, period_s, what
+        self.first_limit_s = first_limit_s  # the watchdog's limit for the first call
         self.times: list = []
         self.last_median = 0.0
         self.calls = 0
@@ -236,14 +240,15 @@ def checked_call(func, name: str, args: tuple, shape: tuple, *, source: str, wha
 
     ``shown()`` returns the inputs named in a message. Raises :class:`ExerciseError`."""
     c0 = time.thread_time()
-    watchdog.enter(name, CALL_LIMIT_S)
+    limit = CALL_LIMIT_S if stats.calls else stats.first_limit_s
+    watchdog.enter(name, limit)
     try:
         out = func(*args)
         fired = watchdog.leave()
     except StudentTimeout as exc:
         watchdog.leave()
         line = _line_of(exc, source)
-        raise ExerciseError(f"{name} ran longer than {CALL_LIMIT_S:g} s (an endless loop?) and was stopped by the "
+        raise ExerciseError(f"{name} ran longer than {limit:g} s (an endless loop?) and was stopped by the "
                             f"watchdog" + (f" at line {line}" if line else ""), source, line) from None  # fmt: skip
     except NotImplementedError as err:
         watchdog.leave()
@@ -256,7 +261,7 @@ def checked_call(func, name: str, args: tuple, shape: tuple, *, source: str, wha
         raise ExerciseError(f"{name} raised {describe_exception(err)}; input: {describe_inputs(shown())}", source,
                             line) from None  # fmt: skip
     if fired:
-        raise ExerciseError(f"{name} ran longer than {CALL_LIMIT_S:g} s and was stopped by the watchdog", source)
+        raise ExerciseError(f"{name} ran longer than {limit:g} s and was stopped by the watchdog", source)
     stats.add(time.thread_time() - c0, source)
     if type(out) is np.ndarray and out.dtype == np.float64 and out.shape == shape:
         arr = out

@@ -38,7 +38,15 @@ from ..kernels import control as kc
 from ..kernels import stepwise as ks
 from ..packing import pack
 from ..runner import LoopRunner, Records
-from .live_code import CallStats, LiveCode, checked_call, compiled_memory, compiled_params
+from .live_code import (
+    CALL_LIMIT_S,
+    FIRST_CALL_LIMIT_S,
+    CallStats,
+    LiveCode,
+    checked_call,
+    compiled_memory,
+    compiled_params,
+)
 from .loader import ExerciseError
 from .params import EomParams, controller_params, gain_values
 
@@ -137,7 +145,7 @@ class StudentRunner(LoopRunner):
             params = controller_params(p.preset.vehicle_for_controller, gain_values(code.gains, gains))
         else:
             body, J, J_inv, rotors = p.setup.plant
-            layout = np.array(rotors[:, :3].T)
+            layout = np.ascontiguousarray(rotors[:, :3].T)  # C order: the type Numba compiled for
             params = EomParams(float(body[0]), float(body[1]), _frozen(J), _frozen(J_inv), _frozen(layout))
         if compiled:
             params = compiled_params(params)
@@ -151,15 +159,16 @@ class StudentRunner(LoopRunner):
             else:
                 self.memory[name] = mem
         dt = p.dt
+        first = FIRST_CALL_LIMIT_S if compiled else CALL_LIMIT_S
         if code.kind == "controller":
             periods = ({"controller": code.rates["RATE_HZ"]} if code.architecture == "single" else
                        {"outer_controller": code.rates["OUTER_RATE_HZ"],
                         "inner_controller": code.rates["INNER_RATE_HZ"]})  # fmt: skip
             every = {n: controller_steps(hz, dt) for n, hz in periods.items()}
-            stats = {n: CallStats(n, every[n] * dt, f"{1.0 / (every[n] * dt):.4g} Hz") for n in every}
+            stats = {n: CallStats(n, every[n] * dt, f"{1.0 / (every[n] * dt):.4g} Hz", first) for n in every}
         else:
             every = {}
-            stats = {n: CallStats(n, dt / 4.0, f"4 calls per {dt * 1e3:g} ms plant step") for n in names}
+            stats = {n: CallStats(n, dt / 4.0, f"4 calls per {dt * 1e3:g} ms plant step", first) for n in names}
         prepared = (code, code.calls(), params, every, stats)
         self._prepared = (key, prepared)
         self.flown_how = "compiled" if compiled else "Python"
@@ -326,7 +335,7 @@ def _frozen(a) -> np.ndarray:
 
 
 class _WarmUpSource:
-    """A stand-in student: hover thrusts, and eq. 2.15 for the motion (warm-up only)."""
+    """A stand-in student: hover thrusts, and a vehicle that keeps its velocity (warm-up only)."""
 
     def __init__(self, kind: str):
         self.kind = kind
@@ -341,18 +350,7 @@ class _WarmUpSource:
         else:
 
             def state_derivative(full_state, thrusts, params):
-                out = np.empty(12)
-                ks.reference_derivative(
-                    full_state,
-                    thrusts,
-                    params.mass,
-                    params.g,
-                    params.inertia,
-                    params.inertia_inv,
-                    np.ascontiguousarray(params.layout),
-                    out,
-                )
-                return out
+                return np.concatenate((full_state[3:6], np.zeros(3), full_state[9:12], np.zeros(3)))
 
             self.code = LiveCode(kind, "<warm-up>", module, {"state_derivative": state_derivative}, "all-in-one")
 
@@ -367,6 +365,7 @@ def warm_up(preset) -> None:
     """Compile (first start) or load (from the cache) the pieces of :mod:`~nrotor_core.kernels.stepwise`:
     a few steps of each kind on ``preset``, outside any engine."""
     packed = pack(preset, record_every=1)
+    ks.crash_state(packed.setup.x0.copy(), packed.setup.est, np.empty(12), np.empty(kc.N_MEAS))  # no crash flown here
     for kind in ("controller", "eom"):
         runner = StudentRunner(packed, _WarmUpSource(kind))
         runner.advance(4, Records(8, packed.n_rotors))
