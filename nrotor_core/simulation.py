@@ -30,7 +30,7 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from .config.simulation import LIMITS, SimulationConfig, simulation_from_dict  # noqa: F401 - re-exported
-from .dynamics import STATE_NAMES
+from .dynamics import STATE_NAMES, euler_angle_replay
 from .estimation import rms_errors
 from .metrics import step_metrics
 from .packing import (  # noqa: F401 - re-exported (the packing boundary used to live here)
@@ -237,6 +237,20 @@ def batch_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+def simulate_euler_replay(preset, duration: float | None = None):
+    """``(result, replay)``: ``preset`` flown recorded at every plant step, and its Euler-angle
+    replay (:func:`nrotor_core.dynamics.euler_angle_replay`: eq. 2.15 integrated with the same
+    produced thrusts and the scenario's kicks, discussion 2.6.3 f)."""
+    from dataclasses import replace as _replace
+
+    sim = preset.simulation if preset.simulation.record_every == 1 else _replace(preset.simulation, record_every=1)
+    result = simulate(preset, duration, simulation=sim)
+    end = float(result.t[-1]) if len(result.t) else 0.0
+    kicks = [(e.t, e.value["force"], e.value["torque"], e.value["duration"]) for e in preset.scenario
+             if e.kind == "kick" and e.t <= end]  # fmt: skip
+    return result, euler_angle_replay(preset.vehicle, result, kicks=kicks)
 
 
 @contextmanager

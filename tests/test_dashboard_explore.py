@@ -93,3 +93,18 @@ def test_allocation_on_the_smiley_octo_shows_the_pseudo_inverse_breaking_limits(
     # more thrust than all rotors together can give: no solution, and the nearest attainable
     type_into(page, "f_total (N)", round(1.5 * sum(rot.thrust_max for rot in v.rotors), 3))
     page.get_by_text("no solution").first.wait_for(timeout=PW_TIMEOUT)
+
+
+def test_the_euler_angle_replay_parts_from_the_flight_at_the_lock(dash, page):
+    """2.6.3 f: the flip with a little yaw; eq. 2.15 cannot follow it through pitch 90 deg."""
+    flip = nc.load_preset(PRESETS / "discussion" / "crazyflie_flip_with_yaw.yaml")
+    dash.engine.load_preset(flip)
+    assert wait_until(lambda: dash.engine.preset.name == flip.name)
+    page.get_by_text("Euler-angle equations (2.6.3 f)", exact=True).first.click()
+    type_into(page, "replay duration (s)", 3)
+    page.get_by_role("button", name="fly and replay").first.click()
+    page.get_by_text(re.compile("parts from the flight at t = ")).first.wait_for(timeout=3 * PW_TIMEOUT)
+    t, pitch, replayed, apart = (np.asarray(a, dtype=float) for a in dash.explore.replay_chart.data)
+    k = int(np.flatnonzero(apart > 1.0)[0])  # where the two attitudes part
+    assert abs(pitch[k]) > 80.0  # at the lock ...
+    assert np.isfinite(pitch).all() and not np.isfinite(replayed[-1])  # ... the flight flies on, the replay stops

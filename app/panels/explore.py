@@ -14,13 +14,22 @@ it within the limits), the pseudo-inverse (eq. 4.3.1's least-norm choice) with t
 breaks beside the max-margin solution, 'no solution' with the nearest attainable actuation, the
 closed-form inverse of a symmetric quad (2.6.5 c), and for Figure 2.8's octo the positions the
 preset chose for the letters a-d.
+
+Euler-angle equations (2.6.3 f): the loaded preset flown from its start (quaternion attitude,
+the physical run) and eq. 2.15 integrated beside it with the same produced thrusts and kicks
+(``nrotor_core.simulation.simulate_euler_replay``, as ``nrotor simulate --euler-replay``); a
+chart plots both pitches and the angle between the two attitudes, and the text says where the
+Euler-angle run parts from the flight (the flip demo: at the lock) or why it stopped.
 """
 
 from __future__ import annotations
 
+import logging
 import math
+import threading
 
 import numpy as np
+import viser
 
 from nrotor_core.actuators import ACTUATORS, WRENCH
 from nrotor_core.describe import number_text
@@ -30,6 +39,13 @@ from nrotor_core.explore.rotations import explore_rotation
 from nrotor_core.kernels.plant import euler_to_quaternion
 
 from ..context import plain
+
+log = logging.getLogger("nrotor-lab")
+
+#: the Euler-angle replay flies at most this long [s] (a flight recorded at every plant step)
+REPLAY_MAX_S = 20.0
+#: points per series of the replay chart
+REPLAY_POINTS = 1500
 
 #: the frames drawn in the 3D view, in the order of Figure 2.6
 FRAMES = ("I", "A1", "A2", "B")
@@ -138,6 +154,23 @@ class ExplorePanel:
                            for a, u in zip(ACTUATORS, ("N", "N m", "N m", "N m"))]  # fmt: skip
             self.hover = gui.add_button("hover (eq. 4.1)")
             self.allocation_md = gui.add_markdown("")
+        with gui.add_folder("Euler-angle equations (2.6.3 f)", expand_by_default=False):
+            gui.add_markdown("Fly the loaded preset from its start and integrate eq. 2.15 (Euler angles) beside "
+                             "it with the same thrusts: try the flip demo.")  # fmt: skip
+            self.replay_s = gui.add_number("replay duration (s)", initial_value=5.0, min=0.1, max=REPLAY_MAX_S,
+                                           step=0.1)  # fmt: skip
+            self.replay = gui.add_button("fly and replay")
+            self.replay_md = gui.add_markdown("")
+            self.replay_chart = gui.add_uplot(
+                (np.array([0.0, 1.0]), *(np.full(2, np.nan) for _ in range(3))),
+                (viser.uplot.Series(label="t (s)"),
+                 viser.uplot.Series(label="pitch, flight (deg)", stroke="#1f77b4", width=2.0),
+                 viser.uplot.Series(label="pitch, eq. 2.15 (deg)", stroke="#d62728", width=1.5, dash=(6.0, 4.0)),
+                 viser.uplot.Series(label="attitude apart (deg)", stroke="#7f7f7f", width=1.0)),
+                title="quaternion flight vs Euler-angle replay", aspect=1.6,
+                scales={"x": viser.uplot.Scale(time=False, auto=True)})  # fmt: skip
+        self.replay.on_click(lambda _e: self._start_replay())
+        self._replaying = threading.Lock()
         self._frames = None
         for h in (self.roll, self.pitch, self.yaw):
             h.on_update(lambda _e: self._rotations())
@@ -195,6 +228,35 @@ class ExplorePanel:
         if self.allocation_md.content != text:
             self.allocation_md.content = text
 
+    # ------------------------------------------------------------ Euler-angle replay
+    def _start_replay(self) -> None:
+        if not self._replaying.acquire(blocking=False):
+            return  # one at a time
+        preset = self.ctx.engine.preset
+        seconds = min(max(float(self.replay_s.value), 0.1), REPLAY_MAX_S)
+        self.replay_md.content = f"flying {plain(preset.name)} for {seconds:g} s and replaying it ..."
+        threading.Thread(target=self._replay, args=(preset, seconds), name="nrotor-lab-replay", daemon=True).start()
+
+    def _replay(self, preset, seconds: float) -> None:
+        from nrotor_core.simulation import simulate_euler_replay
+
+        try:
+            result, rep = simulate_euler_replay(preset, seconds)
+            self.replay_md.content = plain(replay_words(result, rep))
+            t = np.asarray(result.t, dtype=float)
+            k = np.unique(np.linspace(0, len(t) - 1, min(len(t), REPLAY_POINTS)).astype(int))
+            pitch = np.degrees(result.states[k, 7])
+            other = np.degrees(rep.states[k, 7])
+            apart = np.degrees(rep.attitude_error[k])
+            self.replay_chart.data = (t[k], pitch, np.where(np.isfinite(other), other, np.nan), apart)
+        except NRotorError as err:
+            self.replay_md.content = f"**Not replayed:** {plain(err)}"
+        except Exception as err:  # a bug must not kill the thread silently
+            log.exception("Euler-angle replay failed")
+            self.replay_md.content = f"**Not replayed:** {plain(type(err).__name__)}: {plain(err)}"
+        finally:
+            self._replaying.release()
+
     def sync(self, preset) -> None:
         """A new true vehicle: its layout is the one allocated for (hover if it is new)."""
         v = preset.vehicle
@@ -205,6 +267,14 @@ class ExplorePanel:
                 self._set_hover(v)
             else:
                 self._allocation()
+
+
+def replay_words(result, rep) -> str:
+    """What the replay shows, in words: where it parts from the flight, or that it follows."""
+    words = rep.summary(result.states)
+    if result.crash is not None:
+        words += f"; the flight crashed at t = {result.crash.time:.3f} s"
+    return words[0].upper() + words[1:] + "."
 
 
 def frame_quaternions(roll: float, pitch: float, yaw: float) -> dict:
