@@ -208,7 +208,12 @@ def compiled_memory(memory: dict):
 
 # ----------------------------------------------------------------------------- calling
 class CallStats:
-    """CPU seconds per call of one function, judged against its loop period every :data:`WINDOW` calls."""
+    """Seconds per call of one function, judged against its loop period every :data:`WINDOW` calls.
+
+    Wall time (``perf_counter``, a fraction of a microsecond; the thread's CPU clock is a system
+    call of several microseconds here, more than the rest of the step loop): the median of a
+    window is a call that the scheduler did not interrupt, so a loaded machine does not fault
+    a student's code that would keep up on its own."""
 
     WINDOW = 50
 
@@ -229,7 +234,7 @@ class CallStats:
             times.clear()
             self.last_median = median
             if median > self.period_s:
-                raise ExerciseError(f"{self.name} takes {median * 1e3:.3g} ms of CPU per call (median of "
+                raise ExerciseError(f"{self.name} takes {median * 1e3:.3g} ms per call (median of "
                                     f"{self.WINDOW}), longer than its loop period of {self.period_s * 1e3:.3g} ms "
                                     f"({self.what}): the flight cannot keep up; make it faster or lower the rate",
                                     source)  # fmt: skip
@@ -239,7 +244,7 @@ def checked_call(func, name: str, args: tuple, shape: tuple, *, source: str, wha
     """``func(*args)`` under the watchdog, as a float array of ``shape`` with finite numbers.
 
     ``shown()`` returns the inputs named in a message. Raises :class:`ExerciseError`."""
-    c0 = time.thread_time()
+    c0 = time.perf_counter()
     limit = CALL_LIMIT_S if stats.calls else stats.first_limit_s
     watchdog.enter(name, limit)
     try:
@@ -262,7 +267,7 @@ def checked_call(func, name: str, args: tuple, shape: tuple, *, source: str, wha
                             line) from None  # fmt: skip
     if fired:
         raise ExerciseError(f"{name} ran longer than {limit:g} s and was stopped by the watchdog", source)
-    stats.add(time.thread_time() - c0, source)
+    stats.add(time.perf_counter() - c0, source)
     if type(out) is np.ndarray and out.dtype == np.float64 and out.shape == shape:
         arr = out
     else:

@@ -9,11 +9,13 @@ boundary of that thread, so a ``while True:`` loop, a recursion or a slow pure-P
 the student's file ends there with a traceback that points at the line it was running. The
 engine's thread, the server and the other tabs carry on.
 
-Race-free by construction: the watchdog raises only while holding the lock and while the call
-it times is still marked as running; :meth:`leave` clears the mark under the same lock and
-cancels an exception that was raised but not yet delivered (``SetAsyncExc(id, NULL)``), so
-the exception can never land in the lab's own code after the student's call returned. Each
-call is fired at most once.
+Race-free by construction: the watchdog raises only while the call it times is still marked as
+running, and it marks the call as being fired on before it looks; :meth:`leave` clears the
+running mark and, only when the watchdog is at that call, waits for it (the lock) and cancels an
+exception that was raised but not yet delivered (``SetAsyncExc(id, NULL)``), so the exception
+can never land in the lab's own code after the student's call returned. The common path takes
+no lock (a lock per call cost tens of microseconds on a loaded machine). Each call is fired at
+most once.
 
 What it cannot stop: code that never returns to the interpreter, i.e. a call blocked inside C
 (``time.sleep(1e9)``, one enormous NumPy operation) or a Numba-compiled loop. The first is
@@ -48,11 +50,12 @@ class StudentTimeout(BaseException):
 
 
 class _Call:
-    __slots__ = ("deadline", "fired", "name", "number", "running", "started")
+    __slots__ = ("deadline", "fired", "firing", "name", "number", "running", "started")
 
     def __init__(self):
         self.running = False
         self.fired = False
+        self.firing = False
         self.name = ""
         self.started = 0.0
         self.deadline = 0.0
@@ -92,15 +95,21 @@ class Watchdog:
 
     def leave(self) -> bool:
         """The call of this thread ended; True if the watchdog fired on it (the exception is then
-        either being raised already or cancelled here)."""
-        tid = threading.get_ident()
-        with self._lock:
-            call = self._calls.get(tid)
-            if call is None or not call.running:
-                return False
-            call.running = False
+        either being raised already or cancelled here).
+
+        Lock-free unless the watchdog is at this call: it marks ``firing`` before it looks at
+        ``running`` (both under the GIL), so either it sees the call ended and leaves it, or this
+        thread sees ``firing``/``fired`` and waits on the lock until the watchdog is done, then
+        cancels what it raised."""
+        call = self._calls.get(threading.get_ident())
+        if call is None or not call.running:
+            return False
+        call.running = False
+        if not (call.firing or call.fired):
+            return False
+        with self._lock:  # the watchdog has finished with this call
             if call.fired:
-                _set_async_exc(tid, None)  # cancel it if it has not been delivered yet
+                _set_async_exc(threading.get_ident(), None)  # cancel it if it has not been delivered yet
                 return True
         return False
 
@@ -122,9 +131,12 @@ class Watchdog:
             with self._lock:
                 for tid, call in list(self._calls.items()):
                     if call.running and not call.fired and now > call.deadline:
-                        call.fired = True
-                        self.fired += 1
-                        _set_async_exc(tid, StudentTimeout)
+                        call.firing = True
+                        if call.running:  # looked at again after marking: see leave()
+                            call.fired = True
+                            self.fired += 1
+                            _set_async_exc(tid, StudentTimeout)
+                        call.firing = False
 
 
 #: the process's watchdog (one thread for every engine and loader)
