@@ -1,37 +1,46 @@
-"""The slow part of the Analysis and Rotors tabs, run in a separate process.
+"""The slow numbers of the Analysis and Rotors tabs, computed in the dashboard's process.
 
-``nc.analyse`` linearises the closed loop by finite differences in Python: seconds of work
-that, in the dashboard's process, would compete for the GIL with the GUI, the render loop
-and the simulation thread each time a gain changes. :class:`AnalysisProcess` runs
-:func:`compute` in a child process instead (``spawn``: no inherited threads); the results
-are plain text. No viser in here, so the child starts quickly.
+:func:`analyse` runs ``nc.analyse`` (tens of milliseconds: the closed loop linearised on the
+Numba kernels) with BLAS held to one thread, as :mod:`nrotor_core.simulation` does, so that
+its matrix work never spreads over the cores the simulation thread needs; :func:`trim_text`
+formats the true vehicle's trim (eq. 4.1) and single-failure table (milliseconds).
+:mod:`app.background` calls both from its thread.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
+from dataclasses import dataclass
+
+from threadpoolctl import ThreadpoolController
 
 import nrotor_core as nc
 from nrotor_core.describe import number_text
 
 from .context import plain
-from .panels.analysis import format_analysis
+
+_BLAS = ThreadpoolController()
 
 
-def analyse_function():
-    """``nc.analyse`` where the installed nrotor_core has it, else ``(None, reason)``."""
-    fn = getattr(nc, "analyse", None)
-    if fn is None:
-        try:
-            from nrotor_core import analysis as mod
+@dataclass(frozen=True)
+class Outcome:
+    """One analysis: the ``nc.analyse`` ``result`` (None if it failed, then ``error`` says why)
+    and its wall time ``seconds``."""
 
-            fn = getattr(mod, "analyse", None)
-        except ImportError as err:
-            return None, f"nrotor_core has no analysis module yet ({err})"
-    if fn is None:
-        return None, "nrotor_core.analysis has no analyse() yet"
-    return fn, ""
+    result: object | None
+    error: str
+    seconds: float
+
+
+def analyse(preset) -> Outcome:
+    """``nc.analyse(preset)`` on one BLAS thread; an error is returned as text, never raised."""
+    t0 = time.perf_counter()
+    try:
+        with _BLAS.limit(limits=1, user_api="blas"):
+            result = nc.analyse(preset)
+    except Exception as err:  # noqa: BLE001 - shown, not raised
+        return Outcome(None, f"analysis unavailable: {type(err).__name__}: {plain(err)}", time.perf_counter() - t0)
+    return Outcome(result, "", time.perf_counter() - t0)
 
 
 def trim_text(vehicle) -> tuple[str, str]:
@@ -56,64 +65,3 @@ def trim_text(vehicle) -> tuple[str, str]:
     except nc.NRotorError as err:
         failures = f"failure analysis unavailable: {plain(err)}"
     return trim, failures
-
-
-def compute(preset_data: dict, with_trim: bool) -> dict:
-    """Texts for one configuration: ``analysis`` and, if asked, ``trim`` and ``failures``."""
-    preset = nc.preset_from_dict(preset_data)
-    out = {}
-    fn, reason = analyse_function()
-    if fn is None:
-        out["analysis"] = f"analysis unavailable: {reason}"
-    else:
-        t0 = time.perf_counter()
-        try:
-            text = format_analysis(fn(preset))
-            out["analysis"] = text + f"\n\n(computed in {(time.perf_counter() - t0) * 1e3:.0f} ms)"
-        except Exception as err:  # noqa: BLE001 - shown, not raised
-            out["analysis"] = f"analysis unavailable: {type(err).__name__}: {plain(err)}"
-    if with_trim:
-        out["trim"], out["failures"] = trim_text(preset.vehicle)
-    return out
-
-
-def _serve(conn) -> None:  # pragma: no cover - runs in the child process
-    while True:
-        try:
-            job = conn.recv()
-        except (EOFError, OSError):
-            return
-        try:
-            conn.send(compute(*job))
-        except Exception as err:  # noqa: BLE001 - report, keep serving
-            conn.send({"analysis": f"analysis unavailable: {type(err).__name__}: {err}"})
-
-
-class AnalysisProcess:
-    """One child process that computes :func:`compute` jobs, one at a time."""
-
-    def __init__(self):
-        ctx = mp.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(child,), name="nrotor-lab-analysis", daemon=True)
-        self._proc.start()
-        child.close()
-        self.busy = False
-
-    def send(self, preset_data: dict, with_trim: bool) -> None:
-        self._conn.send((preset_data, with_trim))
-        self.busy = True
-
-    def poll(self) -> dict | None:
-        """The result when it is there (non-blocking); raises EOFError if the child died."""
-        if self.busy and self._conn.poll():
-            self.busy = False
-            return self._conn.recv()
-        if self.busy and not self._proc.is_alive():
-            raise EOFError("the analysis process ended")
-        return None
-
-    def close(self) -> None:
-        self._proc.terminate()
-        self._proc.join(2.0)
-        self._conn.close()

@@ -1,12 +1,13 @@
 """Slow numbers for display, off the GUI callbacks, the render loop and the simulation thread.
 
-Closed-loop analysis (``nc.analyse``, seconds) runs in a child process
-(:mod:`app.analysis_job`). The true vehicle's trim margin and failure table
-(``nc.trim``, ``nc.single_failure_report``, milliseconds) are computed in this module's
-thread as soon as the configuration version brings another true vehicle (a scenario's
-rotor failure shows within a poll, never behind a running analysis), and the Rotors tab
-says when the vehicle has crashed. The step metrics of the last step
-(``nrotor_core.metrics.channel_metrics`` on the engine's history) are computed here too.
+One thread polls the engine's configuration version every :attr:`Background.POLL_S`. When
+it changes, first the true vehicle's trim margin and failure table (``nc.trim``,
+``nc.single_failure_report``, milliseconds) if the vehicle is another one (a scenario's
+rotor failure shows within a poll), then the closed-loop analysis (``nc.analyse``, tens of
+milliseconds, :func:`app.analysis_job.analyse`) if anything it depends on changed: the
+latest configuration wins, versions that came and went during an analysis are skipped.
+The Rotors tab says when the vehicle has crashed, and the step metrics of the last step
+(``nrotor_core.metrics.channel_metrics`` on the engine's history) are computed each second.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import time
 
 import numpy as np
 
-from .analysis_job import AnalysisProcess, compute, trim_text
+from .analysis_job import analyse, trim_text
 from .panels.analysis import format_steps
 from .plots import history_view
 
@@ -54,45 +55,41 @@ def last_step_metrics(hist: dict) -> tuple[dict, float]:
     return out, window
 
 
+#: the parts of a preset ``nc.analyse`` reads (a new reference or scenario leaves the analysis as it is)
+ANALYSED = ("vehicle", "controller", "simulation", "estimation")
+
+
+def analysed_part(preset) -> dict:
+    """What of ``preset`` the analysis depends on, as plain data."""
+    data = preset.to_dict()
+    return {key: data.get(key) for key in ANALYSED}
+
+
 class Background:
-    """Slow display numbers: trim at once and analysis (debounced) when the configuration changes,
-    step metrics each second.
+    """Slow display numbers: trim and analysis when the configuration changes, step metrics each second."""
 
-    Analysis runs in :class:`~app.analysis_job.AnalysisProcess` (another process, so it never
-    holds this process's GIL); if it cannot start or dies, it runs in this thread.
-    """
-
-    POLL_S = 0.1
-    DEBOUNCE_S = 0.3
+    POLL_S = 0.02
     STEPS_EVERY_S = 1.0
 
-    def __init__(self, engine, analysis_panel, rotors_panel, *, use_process: bool = True):
+    def __init__(self, engine, analysis_panel, rotors_panel):
         self.engine = engine
         self.analysis_panel = analysis_panel
         self.rotors_panel = rotors_panel
-        self.use_process = use_process
-        self._worker = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="nrotor-lab-background", daemon=True)
         #: configuration version whose true vehicle the Rotors tab's trim shows (tests)
         self.trim_version: int | None = None
+        #: configuration version the Analysis tab shows (tests, benchmark)
+        self.analysis_version: int | None = None
+        #: wall seconds of each analysis (benchmark)
+        self.analysis_seconds: list = []
 
     def start(self):
-        if self.use_process:
-            try:
-                self._worker = AnalysisProcess()
-            except Exception:
-                log.warning("no analysis process; computing the analysis in-process", exc_info=True)
         self._thread.start()
 
     def stop(self):
         self._stop.set()
         self._thread.join(2.0)
-        if self._worker is not None:
-            self._worker.close()
-
-    def _show(self, texts: dict) -> None:
-        self.analysis_panel.show_analysis(texts["analysis"])
 
     def _trim(self, version: int, vehicle, shown: dict | None) -> dict:
         """The trim and failure table of ``vehicle`` (plain data ``shown`` last time)."""
@@ -102,40 +99,34 @@ class Background:
         self.trim_version = version
         return data
 
+    def _analyse(self, version: int, preset) -> None:
+        out = analyse(preset)
+        self.analysis_seconds.append(out.seconds)
+        del self.analysis_seconds[:-1000]
+        if out.result is None:
+            self.analysis_panel.show_analysis(out.error)
+        else:
+            self.analysis_panel.show_result(out.result, preset, version, out.seconds)
+        self.analysis_version = version
+
     def _run(self):
-        shown_cfg = None  # what the analysis shows or is being computed for
-        shown_vehicle, trim_version, data, data_version = None, None, None, None
-        changed_at = None
+        shown_vehicle, seen_version, analysed = None, None, None
         next_steps = 0.0
         while not self._stop.wait(self.POLL_S):
             try:
                 cfg = self.engine.configuration
-                if cfg.version != trim_version:
+                if cfg.version != seen_version:
+                    seen_version = cfg.version
                     shown_vehicle = self._trim(cfg.version, cfg.preset.vehicle, shown_vehicle)
-                    trim_version = cfg.version
+                    part = analysed_part(cfg.preset)
+                    if part != analysed:
+                        analysed = part  # (once, even if showing it fails)
+                        self._analyse(cfg.version, cfg.preset)
+                    else:
+                        self.analysis_version = cfg.version
                 show_crash = getattr(self.rotors_panel, "show_crash", None)
                 if show_crash is not None:
                     show_crash(self.engine.crash)
-                if self._worker is not None:
-                    try:
-                        texts = self._worker.poll()
-                    except (EOFError, OSError):
-                        log.warning("the analysis process ended; computing the analysis in-process")
-                        self._worker, texts = None, None
-                        shown_cfg = None
-                    if texts:
-                        self._show(texts)
-                busy = self._worker is not None and self._worker.busy
-                if cfg.version != data_version:
-                    data, data_version = cfg.preset.to_dict(), cfg.version
-                if data != shown_cfg and not busy:
-                    changed_at = changed_at or time.monotonic()
-                    if shown_cfg is None or time.monotonic() - changed_at >= self.DEBOUNCE_S:
-                        shown_cfg, changed_at = data, None
-                        if self._worker is not None:
-                            self._worker.send(data, False)
-                        else:
-                            self._show(compute(data, False))
                 now = time.monotonic()
                 if now >= next_steps:
                     next_steps = now + self.STEPS_EVERY_S

@@ -6,10 +6,13 @@ panel's tabs, :class:`TabCharts`) because the plot window is that tab's view sta
 (issue 12): :class:`LivePlots` keeps one :class:`TabCharts` per connected tab and feeds them
 all from one history read, computing each distinct window's arrays once.
 
-Every update re-sends all arrays (uPlot in viser has no append, and viser sends them as
-float64), so the history is decimated to at most :data:`MAX_POINTS` per series and updated
-at about 20 Hz: about 0.8 MB/s per tab (measured), the same per tab as when the charts were
-shared, since viser encodes each tab's stream separately anyway.
+Every update re-sends all arrays (uPlot in viser has no append), so the history is
+decimated to at most :data:`MAX_POINTS` per series, sent as float32 (:func:`send_data`:
+viser's ``data`` setter casts to float64, twice the bytes for digits no chart shows) and
+updated at the render loop's plot rate (``PLOT_HZ = 20`` asked of a 30 Hz loop: every second
+frame, 15 Hz); a chart whose history has not moved is not re-sent. Measured with all charts
+live: 0.83 MB/s per tab at 240 float64 points (before issue 13), see benchmarks/README.md
+for after. Each tab's stream is encoded separately anyway.
 
 A chart is never removed while the dashboard runs: a new rotor count (the thrust chart) or
 estimation switched on or off (the position and attitude charts) re-configures the same
@@ -41,10 +44,11 @@ from nrotor_core.rotation import body_rates_from_euler_rates
 
 from .viser_threads import connection_closed
 
-MAX_POINTS = 240
+#: points per series of the live charts (a 300 px wide chart: about 2 px per segment)
+MAX_POINTS = 140
 #: the error charts: every ERROR_EVERY-th update, at most ERROR_POINTS per series
 ERROR_EVERY = 4
-ERROR_POINTS = 160
+ERROR_POINTS = 120
 #: the error charts: (title, state columns of the 12-state, unit, factor from SI, series names)
 ERROR_CHARTS = (
     ("position", slice(0, 3), "mm", 1e3, ("x", "y", "z")),
@@ -221,6 +225,26 @@ def error_spec(name: str, unit: str, axes, ideal: bool):
     return tuple(series), error_title(name, unit, ideal)
 
 
+def send_data(chart, arrays) -> None:
+    """``chart.data = arrays``, sent as float32 (half the bytes of viser's float64; the charts
+    show 3-4 significant digits, and float32 resolves a time of 10^4 s to 1 ms).
+
+    viser 1.1's ``GuiUplotHandle.data`` setter casts every array to float64; its client reads
+    whatever dtype the binary frame says (``BinaryMessageDecode.ts``: ``<f4`` -> Float32Array),
+    and uPlot draws typed arrays alike. So the update is queued as the setter does
+    (``_queue_update``), with float32 arrays. Where the handle lacks that, the setter is used.
+    """
+    data = tuple(np.ascontiguousarray(a, dtype=np.float32) for a in arrays)
+    impl, queue = getattr(chart, "_impl", None), getattr(chart, "_queue_update", None)
+    if impl is None or queue is None or not hasattr(impl, "props"):
+        chart.data = arrays
+        return
+    if getattr(impl, "removed", False):
+        raise RuntimeError("Cannot assign to 'data' on a removed chart.")  # as viser's setter says
+    impl.props.data = data
+    queue("data", data)
+
+
 def placeholder(k: int) -> tuple:
     """Data of ``k`` arrays that draws nothing (a fresh chart, or one whose run was replaced)."""
     return (np.array([0.0, 1.0]),) + tuple(np.full(2, np.nan) for _ in range(k - 1))
@@ -386,7 +410,7 @@ class TabCharts:
             if size > old or size <= old - AXIS_SHRINK_PX:
                 self.axis_size[name] = size
                 chart.axes = _axes(size)
-            chart.data = arrays
+            send_data(chart, arrays)
         self.cleared = False
         self._shown = key
 

@@ -5,6 +5,12 @@ engine's value and an edit sends that field only, e.g.
 ``{"controller": {"pid": {"position": {"x": {"kp": 8.0}}}}}`` or one element of the model's
 efficiency list ``{"controller": {"model": {"efficiency": {1: 0.5}}}}``; the engine validates
 it, designs the LQR gains and swaps the controller in.
+
+Under each channel's gains (PID and LQR) one line says what the analysis of the loop found
+(:meth:`ControllerPanel.show_analysis`, run after each new ``nc.analyse`` result): the poles'
+lowest damping and fastest time constant, the gain margin in dB and the phase margin in
+degrees (:func:`app.analysis_view.summary_line`). The attitude roll and pitch loops are
+part of the y and x channels (sec. 4.3.2: the outer channel as flown, its inner loop inside).
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from nrotor_core.control.config import (
 from nrotor_core.describe import PID_GAIN_UNITS, number_text, unit_text
 from nrotor_core.validation import LIMITS
 
+from .. import analysis_view as av
 from ..bindings import KEEP, change_at
 
 PID_GAINS = ("kp", "ki", "kd", "filter")
@@ -45,6 +52,13 @@ LQR_STATES = {
     "yaw": (("yaw", "1/rad^2"), ("∫yaw", "1/(rad^2 s^2)"), "s^2/rad^2"),
 }
 LQR_RATE_STATES = (("ω", "s^2/rad^2"), ("∫ω", "1/rad^2"), "1/(N m)^2")
+#: the analysed channel each gain folder belongs to: (PID group or "lqr"/"lqr rate", channel) -> channel
+SUMMARY_CHANNEL = {("position", "x"): "x", ("position", "y"): "y", ("position", "z"): "z",
+                   ("attitude", "roll"): "y", ("attitude", "pitch"): "x", ("attitude", "yaw"): "yaw",
+                   ("rate", "roll"): "roll_rate", ("rate", "pitch"): "pitch_rate", ("rate", "yaw"): "yaw_rate",
+                   ("lqr", "x"): "x", ("lqr", "y"): "y", ("lqr", "z"): "z", ("lqr", "yaw"): "yaw",
+                   ("lqr rate", "roll"): "roll_rate", ("lqr rate", "pitch"): "pitch_rate",
+                   ("lqr rate", "yaw"): "yaw_rate"}  # fmt: skip
 
 
 def _span_fallback(gain: str, kp: float) -> float:
@@ -121,6 +135,8 @@ class ControllerPanel:
                 self.rates[key] = (num, cont)
             self.rates_md = gui.add_markdown("")
 
+        self.summaries: dict = {}  # SUMMARY_CHANNEL key -> markdown handle
+        self.summary_text: dict = {}  # channel -> its line (tests)
         self.pid = {}
         with gui.add_folder("PID gains", expand_by_default=True):
             for group, channels in PID_GROUPS.items():
@@ -133,6 +149,7 @@ class ControllerPanel:
                                     ("controller", "pid", group, ch, gain), f"{PID_PREFIX[group]} {ch} {gain}",
                                     FILTER if gain == "filter" else GAIN, unit=PID_GAIN_UNITS[group][gain],
                                     fallback=_span_fallback(gain, g.kp))  # fmt: skip
+                            self._add_summary((group, ch))
 
         self.lqr = {}
         with gui.add_folder("LQR weights", expand_by_default=False):
@@ -142,10 +159,12 @@ class ControllerPanel:
                 *states, r_unit = LQR_STATES[ch]
                 with gui.add_folder(f"LQR {ch}", expand_by_default=False):
                     self._lqr_channel(("controller", "lqr", ch), ch, states, r_unit, n)
+                    self._add_summary(("lqr", ch))
             for axis in LQR_RATE_AXES:
                 *states, r_unit = LQR_RATE_STATES
                 with gui.add_folder(f"LQR rate {axis}", expand_by_default=False):
                     self._lqr_channel(("controller", "lqr", "rate", axis), f"{axis} rate", states, r_unit, 1)
+                    self._add_summary(("lqr rate", axis))
 
         self.limits = {}
         with gui.add_folder("output limits", expand_by_default=False):
@@ -186,6 +205,24 @@ class ControllerPanel:
         self._update_text(p)
 
     # ------------------------------------------------------------ building
+    def _add_summary(self, key) -> None:
+        self.summaries[key] = self.ctx.gui.add_markdown(f"loop {av.channel_label(SUMMARY_CHANNEL[key])}: analysing...")
+
+    def show_analysis(self, result, preset) -> None:
+        """The one-line summary of each channel's loop under its gains (an ``nc.analyse`` ``result``
+        of ``preset``); a folder of a loop inside another channel (attitude roll and pitch) says which."""
+        lines = {}
+        for name in av.CHANNELS:
+            ch = result.channels.get(name)
+            lines[name] = (f"{av.channel_label(name)}: not analysed ({result.note})" if ch is None
+                           else av.summary_line(name, ch, av.discrete(preset, name)))  # fmt: skip
+        self.summary_text = lines
+        for key, md in self.summaries.items():
+            channel = SUMMARY_CHANNEL[key]
+            text = ("Part of loop " if key[0] == "attitude" else "Loop ") + lines[channel]
+            if md.content != text:
+                md.content = text
+
     def _lqr_channel(self, path, name, states, r_unit, n):
         b = self.bindings
         qs = []
