@@ -329,14 +329,17 @@ class TuningPanel:
             notes = []
             if ghost is not None and ghost.response is not None:
                 traces["predicted"] = ghost.response
-                labels["predicted"] = f"predicted {_short(ghost.label)}"
+                # a fixed legend text: a new label re-creates the chart in the page, new data only redraws it
+                labels["predicted"] = "predicted (dashed)"
+                notes.append(f"predicted (dashed): {ghost.label}")
                 rows.append(("predicted", ghost.label, ghost.response, latest))
             elif ghost is not None:
                 notes.append(f"predicted ({ghost.label}): not flown: {ghost.error}")
             s = self.suggestion
             if s is not None and s.channel == c and s.response is not None:
                 traces["suggested"] = s.response
-                labels["suggested"] = f"suggested {_short(describe_change('change', s.change))}"
+                labels["suggested"] = "suggested (dotted)"
+                notes.append(f"suggested (dotted): {describe_change('change', s.change)}")
                 rows.append(("suggested", describe_change("change", s.change), s.response, latest))
             labels["overshoot limit"] = f"overshoot limit {req.overshoot:g} %"
             labels["settled +2 %"] = f"±2 % after {req.settling:g} s"
