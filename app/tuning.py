@@ -197,9 +197,11 @@ class Overlay:
         self.pins[slot] = None
         self.changes += 1
 
-    def clear(self) -> None:
+    def clear(self, *, keep_pins: bool = False) -> None:
+        """Forget the traces (and the pins, unless ``keep_pins``)."""
         self.traces.clear()
-        self.pins = dict.fromkeys(PINS)
+        if not keep_pins:
+            self.pins = dict.fromkeys(PINS)
         self.changes += 1
 
 

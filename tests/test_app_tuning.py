@@ -20,7 +20,7 @@ from nrotor_core.changes import apply_change
 from nrotor_core.config.reference import Reference, excitation
 from nrotor_core.config.requirements import StepRequirement
 from nrotor_core.prediction import predict_step
-from servers import serving, wait_until
+from servers import raw_tab, serving, wait_until
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets"
 TAU = 0.2  # time constant of the synthetic first-order responses [s]
@@ -110,6 +110,8 @@ def test_the_overlay_keeps_the_last_five_configurations_labelled_by_what_changed
     assert "kp 16" in ov.latest.label and "kp 15" not in ov.latest.label  # what changed against the one before
     assert "reference" not in ov.latest.label  # not what flies a step
     assert ov.pins["A"].label == "as flown first"  # pinned before, still there
+    ov.clear(keep_pins=True)  # another preset: its first trace is compared with the pin
+    assert ov.traces == [] and ov.pins["A"].label == "as flown first"
     ov.unpin("A")
     assert ov.pins["A"] is None
     with pytest.raises(ValueError, match="pin slot"):
@@ -240,3 +242,23 @@ def test_a_suggestion_is_shown_and_applied_only_when_confirmed(dash, monkeypatch
     gains = s.change["controller"]["pid"]["position"]["z"]
     assert wait_until(lambda: dash.engine.preset.controller.pid.position["z"].kp == pytest.approx(gains["kp"]))
     assert panel.suggestion is None and panel.apply_button.disabled
+
+
+def test_requirements_edited_in_the_tab_go_to_the_preset_and_impossible_ones_are_said_so(dash, monkeypatch):
+    from app.panels import tuning as panel_module
+
+    monkeypatch.setattr(panel_module, "SUGGEST_BUDGET_S", 1.0)
+    panel = dash.tuning
+    _overshoot, settling = panel.requirements["z"]
+    with raw_tab(dash) as browser_tab:  # an edit as a browser sends it
+        browser_tab.edit(settling, 0.3)
+        assert wait_until(lambda: dash.submitter.events_in > 0 and dash.submitter.flush())
+    assert wait_until(lambda: dash.engine.preset.requirements["z"].settling == pytest.approx(0.3))
+    assert "requirements" in nc.dump_preset(dash.engine.preset)  # saved with the preset
+    assert wait_until(lambda: "0.3 s" in panel.status_md.content.replace("&#46;", ".") or panel.selected != "z")
+    panel.channel.value = tuning.CHANNEL_LABELS["z"]
+    panel._start_suggestion()
+    assert wait_until(lambda: panel.suggestion is not None and not panel.suggester.busy, 60)
+    assert not panel.suggestion.meets
+    text = panel.suggest_md.content.replace("&#46;", ".").replace("&#58;", ":")
+    assert "cannot be met" in text and not panel.apply_button.disabled  # it may still be flown, if asked

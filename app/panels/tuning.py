@@ -180,11 +180,11 @@ class TuningPanel:
         cfg = engine.configuration
         if snap is None or snap.config_version != cfg.version:
             return  # a change is being installed: the next tick sees it flying
-        if cfg.preset.name != self._preset_name:  # another preset: nothing of the old vehicle stays
+        if cfg.preset.name != self._preset_name:  # another preset: only the pins stay (compare vehicles)
             self._preset_name = cfg.preset.name
             with self._lock:
                 for ov in self.overlays.values():
-                    ov.clear()
+                    ov.clear(keep_pins=True)
                 self.ghosts.clear()
                 self.suggestion = None
             self.tracker.reset()
