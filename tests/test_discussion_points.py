@@ -207,3 +207,27 @@ def test_2_6_5_b_c_not_always_reachable_not_unique_closed_form_for_the_quad(tmp_
 def test_2_6_4_b_t_is_singular_at_pitch_90(tmp_path):
     r = run_json("nrotor rotation --pitch 90 --deg", tmp_path)
     assert abs(r["det_T"]) < 1e-12 and r["T_inv"] is None
+
+
+def test_2_6_2_b_the_smiley_table_read_literally_stacks_rotors_3_to_8(tmp_path):
+    """Rotors 3-8 at one point: their M_layout columns share tau_x = y and tau_y = -x (eq. 2.17),
+    the trim exists (eq. 4.1), and moved to the mouth (d = -0.25 m) no thrusts balance roll:
+    the eyes give at most 2 x 1 N x 0.15 m = 0.3 N m against the stack's >= 6.8 N x 0.25 m."""
+    p = nc.load_preset(ROOT / "presets" / "discussion" / "smiley_octo_literal.yaml")
+    v = p.vehicle
+    M = nc.layout_matrix(v)
+    assert np.allclose(M[1:3, 2:], M[1:3, 2:3]) and np.linalg.matrix_rank(M) == 4
+    t = nc.trim(v)
+    np.testing.assert_allclose(M @ t.thrusts, [v.weight, 0.0, 0.0, 0.0], atol=1e-9)
+    assert np.all(t.thrusts <= [r.thrust_max for r in v.rotors]) and t.margin > 0
+    eyes = 2 * 1.0 * 0.15
+    stack = (v.weight - 2 * 1.0) * 0.25
+    assert stack > eyes  # so at the mouth the torques cannot balance
+    tree = p.to_dict()
+    for r in tree["vehicle"]["rotors"][2:]:
+        r["y"] = -0.25
+    with pytest.raises(nc.TrimError):
+        nc.trim(nc.vehicle_from_dict(tree["vehicle"]))
+    rc, out, err = run("nrotor layout presets/discussion/smiley_octo_literal.yaml", tmp_path)
+    assert rc == 0, err
+    assert "arc" not in out  # one point, no mouth

@@ -413,8 +413,8 @@ def figure_2_8_letters(vehicle: Vehicle) -> dict | None:
              for i in range(2, 8)]  # fmt: skip
     radius = [math.hypot(r[i].x, r[i].y) for i in range(2, 7)]
     mouth = None
-    if max(radius) - min(radius) <= 1e-3 * max(radius):
-        angles = [math.degrees(math.atan2(r[i].y, r[i].x)) % 360.0 for i in range(2, 7)]
+    angles = [math.degrees(math.atan2(r[i].y, r[i].x)) % 360.0 for i in range(2, 7)]
+    if max(radius) - min(radius) <= 1e-3 * max(radius) and max(angles) - min(angles) > 1e-6:  # an arc, not a point
         mouth = {"radius": float(np.mean(radius)), "from_deg": min(angles), "to_deg": max(angles)}
     return {"a": a, "b": b, "c": [float(r[i].x) for i in range(2, 8)], "d": [float(r[i].y) for i in range(2, 8)],
             "rotors": rows, "mouth": mouth}  # fmt: skip

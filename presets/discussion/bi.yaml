@@ -1,6 +1,6 @@
 # TWO rotors side by side (discussion 2.6.1 b: what is the minimum number of rotors to
 # sustain stable flight?). It cannot fly in this lab: `nrotor layout
-# presets/not_flyable/bi.yaml` shows why.
+# presets/discussion/bi.yaml` shows why.
 #
 # A 0.5 kg bicopter: two 10-inch propellers on the body y axis at +-0.15 m, spinning in
 # opposite directions (c = -+0.01 m), up to 6 N each (representative values).

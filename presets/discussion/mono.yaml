@@ -1,5 +1,5 @@
 # ONE rotor (discussion 2.6.1 b: what is the minimum number of rotors to sustain stable
-# flight?). It cannot fly in this lab: `nrotor layout presets/not_flyable/mono.yaml` shows why.
+# flight?). It cannot fly in this lab: `nrotor layout presets/discussion/mono.yaml` shows why.
 #
 # A 0.3 kg body under one 10-inch propeller on its centre of gravity, up to 6 N of thrust,
 # torque-to-thrust ratio 0.01 m (representative values, not a real airframe).

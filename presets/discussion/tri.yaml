@@ -1,5 +1,5 @@
 # THREE rotors in a Y (discussion 2.6.1 b: what is the minimum number of rotors to sustain
-# stable flight?). It cannot fly in this lab: `nrotor layout presets/not_flyable/tri.yaml`
+# stable flight?). It cannot fly in this lab: `nrotor layout presets/discussion/tri.yaml`
 # shows why.
 #
 # A 0.8 kg tricopter: two front rotors at +-60 deg from the nose and a tail rotor behind,
