@@ -9,7 +9,9 @@ one after the other in the same run:
 * ``compiled controller``: the same file compiled by Numba (``ExerciseSession(compile=True)``);
 * ``python EOM``: a student's eq. 2.15 (NumPy) as the vehicle, 4 calls per plant step (RK4),
   flown by the built-in controller, with the residual against eq. 2.15 at every history row;
-* ``compiled EOM``: the same file compiled by Numba.
+* ``compiled EOM``: the same file compiled by Numba;
+* ``python both`` / ``compiled both``: the student's controller flying the student's equations
+  of motion (``nrotor-lab --controller FILE --eom FILE``).
 
 For each: the real-time factor and the p50 / p99 chunk lateness at 1x over ``--seconds`` of wall
 time (the engine's counters, reset after a 1 s settling), the engine thread's CPU per wall
@@ -153,11 +155,11 @@ def unpaced(engine) -> float:
     return done / (time.perf_counter() - w0)
 
 
-def _session(kind, path, preset, compiled: bool):
-    s = ExerciseSession(kind, path, preset, compile=compiled, history_seconds=30.0)
+def _session(kind, path, preset, compiled: bool, eom=None):
+    s = ExerciseSession(kind, path, preset, compile=compiled, history_seconds=30.0, eom=eom)
     if compiled:
         end = time.monotonic() + 120.0
-        while s.status().how != "compiled" and time.monotonic() < end:
+        while any(st.how != "compiled" for st in s.statuses()) and time.monotonic() < end:
             time.sleep(0.1)
     return s
 
@@ -179,18 +181,20 @@ def main(argv=None) -> int:
             label = "compiled" if compiled else "python"
             yield f"{label} controller", "", lambda c=compiled: _session("controller", ctrl, preset, c)
             yield f"{label} EOM", "", lambda c=compiled: _session("eom", eom, preset, c)
+            yield f"{label} both", "", lambda c=compiled: _session("controller", ctrl, preset, c, eom=eom)
 
     rows = []
     for name, _how, make in cases():
         print(f"  {name} ...", end=" ", flush=True)
         obj = make()
         engine = obj.engine if isinstance(obj, ExerciseSession) else obj
-        how = obj.status().how_text if isinstance(obj, ExerciseSession) else "the closed-loop kernel"
+        how = ("; ".join(st.how_text for st in obj.statuses()) if isinstance(obj, ExerciseSession) else
+               "the closed-loop kernel")  # fmt: skip
         rate = unpaced(engine)
         engine.reset()
         p = paced(engine, args.seconds)
         if isinstance(obj, ExerciseSession):
-            err = obj.status().error
+            err = obj.error
             obj.stop()
             if err:
                 how += f" (ERROR: {err})"

@@ -122,12 +122,14 @@ def test_the_students_params_are_sliders_and_it_flies(dash, page):
     for label in ("kp_z (1/s^2)", "kd_z (1/s)"):
         row(page, label).locator(".mantine-Slider-thumb").first.wait_for(timeout=PW_TIMEOUT)
     assert flying(dash.engine)
-    assert abs(dash.engine.snapshot().state[2] - 1.0) < 0.05  # it holds the reference's altitude
+    snap = dash.engine.snapshot
+
+    assert wait_until(lambda: abs(snap().state[2] - snap().reference[2]) < 0.05)  # it follows the altitude reference
     thumb = row(page, "kp_z (1/s^2)").locator(".mantine-Slider-thumb").first
     thumb.focus()
     thumb.press("ArrowRight")  # one step up, as a user nudges a slider
-    assert wait_until(lambda: session.flying()[1]["kp_z"] > 20.0)
-    assert session.flying()[1]["kd_z"] == 8.0
+    assert wait_until(lambda: session.values["kp_z"] > 20.0)
+    assert session.values["kd_z"] == 8.0
 
 
 def test_editing_a_gain_in_the_code_reloads_it_and_changes_the_flight(dash, page, student):
@@ -135,7 +137,8 @@ def test_editing_a_gain_in_the_code_reloads_it_and_changes_the_flight(dash, page
     t_before = dash.engine.snapshot().t
     student.write_text(controller_text(offset=0.5))
     visible(page, r"version 2 \(single\)")
-    assert wait_until(lambda: dash.engine.snapshot().state[2] > 1.4)  # it climbs to the new altitude
+    snap = dash.engine.snapshot
+    assert wait_until(lambda: abs(snap().state[2] - snap().reference[2] - 0.5) < 0.05)  # 0.5 m above it now
     assert dash.engine.snapshot().t > t_before  # the same flight, not a restart
 
 

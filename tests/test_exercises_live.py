@@ -208,7 +208,7 @@ def test_gains_move_live_within_their_declared_ranges(tmp_path, cf):
     session.engine.step(10)
     assert session.runner.memory["controller"]["n"] == 10.0 / 2  # 500 Hz on a 1 kHz plant: every other step
     session.set_gain("kp_z", 50.0)
-    assert session.flying()[1] == {"kp_z": 50.0, "kd_z": 8.0}
+    assert session.values == {"kp_z": 50.0, "kd_z": 8.0}
     with pytest.raises(ExerciseError, match=r"gains.kp_z: must be in \[0, 100\]"):
         session.set_gain("kp_z", 500.0)
     with pytest.raises(ExerciseError, match="declares no such parameter"):
@@ -241,7 +241,7 @@ def test_a_reload_keeps_the_flight_and_the_memory(tmp_path, cf):
     t0 = session.engine.snapshot().t
     _write(path, HOVER.replace("(20.0, 0.0, 100.0", "(30.0, 0.0, 100.0"))
     assert session.reload()
-    assert session.version == 2 and session.flying()[1]["kp_z"] == 20.0  # the slider's value stays
+    assert session.version == 2 and session.values["kp_z"] == 20.0  # the slider's value stays
     session.engine.step(100)
     assert session.engine.snapshot().t == pytest.approx(t0 + 0.1)
     assert session.runner.memory["controller"]["n"] == 100.0  # counted on across the reload
@@ -378,3 +378,19 @@ def test_an_eom_with_a_while_loop_flies_as_python_and_says_why(tmp_path, cf):
     assert wait_until(lambda: "while loop" in session.status().how_text, timeout=60.0)
     assert session.status().how == "Python"
     assert session.engine.step(50) == 50
+
+
+def test_a_students_controller_flies_the_students_own_equations_of_motion(tmp_path, cf):
+    """Both files: the student's cascade on the student's eq. 2.15 flies as on the reference plant."""
+    ctl = _write(tmp_path / "pid.py", filled_template())
+    both = _session("controller", ctl, cf, eom=_write(tmp_path / "eom.py", EOM_SOLUTION))
+    alone = _session("controller", ctl, cf)
+    assert both.roles == ("controller", "eom")
+    n = 1500
+    assert both.engine.step(n) == n and alone.engine.step(n) == n
+    np.testing.assert_allclose(both.engine.history()["state"][:, :6], alone.engine.history()["state"][:, :6],
+                               rtol=0, atol=1e-7)  # fmt: skip
+    _t, r = both.residuals()
+    assert len(r) == n and np.max(np.abs(r)) < 1e-9
+    with pytest.raises(ExerciseError, match="goes with a controller file"):
+        ExerciseSession("eom", ctl, cf, eom=ctl)

@@ -38,24 +38,29 @@ RESIDUAL_SERIES = ((3, "x_ddot (m/s^2)", "#d62728"), (4, "y_ddot", "#2ca02c"), (
 TITLES = {"eom": "your equations of motion", "controller": "your controller"}
 
 
-def status_text(st) -> str:
-    """The status lines: the file, its version, how it runs."""
-    what = TITLES[st.kind]
-    lines = [f"**Flying {what}**: `{plain(st.path)}`"]
-    if st.version:
-        arch = f" ({plain(st.architecture)})" if st.architecture else ""
-        lines.append(f"version {st.version}{arch} · runs **{st.how}** · {plain(st.how_text)}")
-    else:
-        lines.append("no version of the file has loaded yet")
-    if st.kind == "eom":
+def status_text(statuses) -> str:
+    """The status lines: each file, its version, how it runs."""
+    lines = []
+    for st in statuses:
+        lines.append(f"**Flying {TITLES[st.kind]}**: `{plain(st.path)}`")
+        if st.version:
+            arch = f" ({plain(st.architecture)})" if st.architecture else ""
+            lines.append(f"version {st.version}{arch} · runs **{st.how}** · {plain(st.how_text)}")
+        else:
+            lines.append("no version of the file has loaded yet")
+    kinds = [st.kind for st in statuses]
+    if kinds == ["eom"]:
         lines.append("The stabilising controller is the lab's black box (sec. 3.1.2): its gains are not shown.")
-    lines.append("Save the file to reload it (within a second, the flight kept).")
+    elif "eom" in kinds:
+        lines.append("Your controller flies your equations of motion.")
+    lines.append("Save a file to reload it (within a second, the flight kept).")
     return "  \n".join(lines)
 
 
-def error_text(st) -> str:
+def error_text(statuses) -> str:
     """The failure that paused the simulation, with its file and line."""
-    if not st.error:
+    st = next((s for s in statuses if s.error), None)
+    if st is None:
         return ""
     at = f" at t = {st.error_t:.4g} s" if st.error_t is not None else ""
     line = f" (line {st.error_line})" if st.error_line else ""
@@ -79,14 +84,14 @@ class ExercisePanel:
         self.ctx = ctx
         self.session = session
         gui = ctx.gui
-        self.status_md = gui.add_markdown(status_text(session.status()))
+        self.status_md = gui.add_markdown(status_text(session.statuses()))
         self.error_md = gui.add_markdown("", visible=False)
         self.gain_folder = None
         self.sliders: dict = {}
         self._gain_key = None
         self._lock = threading.Lock()
         self.residual = None
-        if session.kind == "eom":
+        if "eom" in session.roles:
             series = (viser.uplot.Series(label="t (s)"),) + tuple(
                 viser.uplot.Series(label=label, stroke=colour, width=1.5) for _c, label, colour in RESIDUAL_SERIES
             )
@@ -155,11 +160,12 @@ class ExercisePanel:
 
     def tick(self) -> None:
         with self._lock:
-            st = self.session.status()
-            text = status_text(st)
+            statuses = self.session.statuses()
+            st = statuses[0]
+            text = status_text(statuses)
             if self.status_md.content != text:
                 self.status_md.content = text
-            err = error_text(st)
+            err = error_text(statuses)
             if self.error_md.content != err:
                 self.error_md.content = err
             if self.error_md.visible != bool(err):

@@ -106,13 +106,13 @@ class StudentRunner(LoopRunner):
     ----------
     packed : Packed
     source
-        Has ``kind`` ("eom" or "controller"), ``flying()`` -> ``(LiveCode or None, gains dict,
-        version)`` and ``fault(err, t)``.
+        Has ``flying()`` -> ``{role: (LiveCode or None, gains dict, version)}`` with the roles
+        ``"controller"`` and/or ``"eom"`` it flies (both: the student's controller flies the
+        student's vehicle), and ``fault(err, t)``.
     """
 
     def __init__(self, packed, source):
         self.source = source
-        self.kind = source.kind
         self.residuals = ResidualRing()
         self._prepared = None
         self.flown_how = None  # "compiled" / "Python" of the code flown last
@@ -130,16 +130,26 @@ class StudentRunner(LoopRunner):
         self._prepared = None
 
     # ------------------------------------------------------------------ what flies
-    def _prepare(self):
-        """``(code, calls, params, memory)`` for the code, gains and configuration flying now."""
-        code, gains, version = self.source.flying()
-        if code is None:
-            raise PauseRequest("no valid student code is loaded: fix the file and save it")
+    def _prepare(self) -> dict:
+        """``{role: prepared}`` for the code, gains and configuration flying now (see :meth:`_prepare_role`)."""
+        flying = self.source.flying()
         p = self.packed
-        key = (id(code), version, p.version)
+        key = tuple((role, id(code), version) for role, (code, _g, version) in sorted(flying.items())) + (p.version,)
         prep = self._prepared
         if prep is not None and prep[0] == key:
             return prep[1]
+        roles = {}
+        for role, (code, gains, _version) in flying.items():
+            if code is None:
+                raise PauseRequest("no valid student code is loaded: fix the file and save it")
+            roles[role] = self._prepare_role(code, gains)
+        self._prepared = (key, roles)
+        self.flown_how = "compiled" if all(r[0].is_compiled for r in roles.values()) else "Python"
+        return roles
+
+    def _prepare_role(self, code, gains) -> tuple:
+        """``(code, calls, params, steps between calls, call stats)`` of one student file."""
+        p = self.packed
         compiled = code.is_compiled
         if code.kind == "controller":
             params = controller_params(p.preset.vehicle_for_controller, gain_values(code.gains, gains))
@@ -169,91 +179,79 @@ class StudentRunner(LoopRunner):
         else:
             every = {}
             stats = {n: CallStats(n, dt / 4.0, f"4 calls per {dt * 1e3:g} ms plant step", first) for n in names}
-        prepared = (code, code.calls(), params, every, stats)
-        self._prepared = (key, prepared)
-        self.flown_how = "compiled" if compiled else "Python"
-        return prepared
+        return code, code.calls(), params, every, stats
 
     # ------------------------------------------------------------------ the kernel
     def _kernel(self, x, motor, cmd, mem, emem, k0, m, records, every, status) -> int:
-        code, calls, params, steps, stats = self._prepare()
+        roles = self._prepare()
         try:
-            if self.kind == "controller":
-                return self._fly_controller(code, calls, params, steps, stats, x, motor, cmd, mem, emem, k0, m,
-                                            records, every, status)  # fmt: skip
-            return self._fly_eom(code, calls, params, stats, x, motor, cmd, mem, emem, k0, m, records, every, status)
+            return self._fly(roles.get("controller"), roles.get("eom"), x, motor, cmd, mem, emem, k0, m, records,
+                             every, status)  # fmt: skip
         except ExerciseError as err:
             t = getattr(self, "_t_now", k0 * self.packed.dt)
             self.source.fault(err, t)
             raise PauseRequest(f"t = {t:.4g} s: {err}") from None
 
-    def _fly_controller(self, code, calls, params, steps, stats, x, motor, cmd, mem, emem, k0, m, records, every,
-                        status) -> int:  # fmt: skip
-        p = self.packed
-        dt = p.dt
-        body, J, J_inv, rotors = p.setup.plant
-        ref_s, ref_w = p.setup.ref
-        ground, est = p.setup.ground, p.setup.est
-        n = rotors.shape[0]
-        state, meas, ref, att = np.empty(12), np.empty(kc.N_MEAS), np.empty(4), np.full(3, math.nan)
-        work, target = np.empty((5, 13)), np.empty(n)
-        rec = records.tails()
-        cap = rec[0].shape[0]
+    def _controller_step(self, ctrl, k, t, meas, ref, cmd, mem, rotors, n) -> None:
+        """The student controller's calls due at step ``k`` (``cmd`` and the internals' slots written)."""
+        code, calls, params, steps, stats = ctrl
         src = code.source
-        what = THRUSTS_WHAT.format(n=n)
-        single = code.architecture == "single"
         memory = self.memory
-        if single:
-            f, n_c, st = calls["controller"], steps["controller"], stats["controller"]
-            mem_c = memory["controller"]
-            mem[kc.M_OMEGA_REF : kc.M_OMEGA_REF + 3] = math.nan  # one loop: no body-rate reference
-        else:
-            fo, fi = calls["outer_controller"], calls["inner_controller"]
-            n_o, n_i = steps["outer_controller"], steps["inner_controller"]
-            st_o, st_i = stats["outer_controller"], stats["inner_controller"]
-            mem_o, mem_i = memory["outer_controller"], memory["inner_controller"]
-        rows = 0
-        for j in range(m):
-            k = k0 + j
-            t = k * dt
-            self._t_now = t
-            if not ks.sense(k, dt, x, motor, body, rotors, ref_s, ref_w, est, emem, state, meas, ref):
-                status[0], status[1], status[2] = kcl.CRASH_NONFINITE, t, kcl.NONFINITE_ESTIMATE
-                return rows
-            if single:
-                if k % n_c == 0:
-                    seen = meas[:12].copy()
-                    cmd[:] = checked_call(f, "controller", (t, seen, ref.copy(), params, mem_c), (n,), source=src,
-                                          what=what, stats=st,
-                                          shown=lambda t=t, seen=seen: {"t": t, "full_state": seen, "reference": ref})  # fmt: skip
-                    ks.command_wrench(cmd, rotors, mem)
-            else:
-                if k % n_o == 0 or self.outer_output is None:
-                    seen = meas[:12].copy()
-                    out = checked_call(fo, "outer_controller", (t, seen, ref.copy(), params, mem_o), (4,),
-                                       source=src, what=OUTER_WHAT, stats=st_o,
-                                       shown=lambda t=t, seen=seen: {"t": t, "full_state": seen, "reference": ref})  # fmt: skip
-                    self.outer_output = out.copy()
-                    mem[kc.M_OMEGA_REF : kc.M_OMEGA_REF + 3] = out[1:4]
-                if k % n_i == 0:
-                    seen = meas[:12].copy()
-                    oo = self.outer_output
-                    cmd[:] = checked_call(fi, "inner_controller", (t, seen, oo.copy(), params, mem_i), (n,),
-                                          source=src, what=what, stats=st_i,
-                                          shown=lambda t=t, seen=seen, oo=oo: {"t": t, "full_state": seen, "outer_output": oo})  # fmt: skip
-                    ks.command_wrench(cmd, rotors, mem)
-            if k % every == 0 and rows < cap:
-                ks.record(rows, t, state, meas, ref, cmd, motor, rotors, mem, x, att, *rec)
-                rows += 1
-            if not ks.plant_step(x, motor, cmd, dt, body, J, J_inv, rotors, work, target, ground, status, t + dt):
-                if status[0] != kcl.CRASH_NONFINITE and rows < cap:
-                    ks.crash_state(x, est, state, meas)
-                    ks.record(rows, t + dt, state, meas, ref, cmd, motor, rotors, mem, x, att, *rec)
-                    rows += 1
-                return rows
-        return rows
+        if code.architecture == "single":
+            if k % steps["controller"] == 0:
+                seen = meas[:12].copy()
+                cmd[:] = checked_call(calls["controller"], "controller", (t, seen, ref.copy(), params,
+                                      memory["controller"]), (n,), source=src, what=THRUSTS_WHAT.format(n=n),
+                                      stats=stats["controller"],
+                                      shown=lambda: {"t": t, "full_state": seen, "reference": ref})  # fmt: skip
+                ks.command_wrench(cmd, rotors, mem)
+            return
+        if k % steps["outer_controller"] == 0 or self.outer_output is None:
+            seen = meas[:12].copy()
+            out = checked_call(calls["outer_controller"], "outer_controller", (t, seen, ref.copy(), params,
+                               memory["outer_controller"]), (4,), source=src, what=OUTER_WHAT,
+                               stats=stats["outer_controller"],
+                               shown=lambda: {"t": t, "full_state": seen, "reference": ref})  # fmt: skip
+            self.outer_output = out.copy()
+            mem[kc.M_OMEGA_REF : kc.M_OMEGA_REF + 3] = out[1:4]
+        if k % steps["inner_controller"] == 0:
+            seen = meas[:12].copy()
+            oo = self.outer_output
+            cmd[:] = checked_call(calls["inner_controller"], "inner_controller", (t, seen, oo.copy(), params,
+                                  memory["inner_controller"]), (n,), source=src, what=THRUSTS_WHAT.format(n=n),
+                                  stats=stats["inner_controller"],
+                                  shown=lambda: {"t": t, "full_state": seen, "outer_output": oo})  # fmt: skip
+            ks.command_wrench(cmd, rotors, mem)
 
-    def _fly_eom(self, code, calls, params, stats, x, motor, cmd, mem, emem, k0, m, records, every, status) -> int:
+    @staticmethod
+    def _derivative(eom):
+        """``f(s, thrusts) -> (12,)``: the student's equations of motion, checked."""
+        code, calls, params, _steps, stats = eom
+        src = code.source
+        if code.architecture == "all-in-one":
+            f, st = calls["state_derivative"], stats["state_derivative"]
+
+            def derivative(s, thrusts):
+                return checked_call(f, "state_derivative", (s, thrusts, params), (12,), source=src, what=EOM_WHAT,
+                                    stats=st, shown=lambda: {"full_state": s, "thrusts": thrusts})  # fmt: skip
+
+            return derivative
+        ft, fr = calls["translation"], calls["rotation"]
+        st_t, st_r = stats["translation"], stats["rotation"]
+
+        def blocks(s, thrusts):
+            shown = lambda: {"full_state": s, "thrusts": thrusts}  # noqa: E731
+            a = checked_call(ft, "translation", (s.copy(), thrusts.copy(), params), (3,), source=src,
+                             what="3 numbers p_ddot (eq. 2.5)", stats=st_t, shown=shown)  # fmt: skip
+            b = checked_call(fr, "rotation", (s.copy(), thrusts, params), (3,), source=src,
+                             what="3 numbers psi_ddot (eq. 2.14)", stats=st_r, shown=shown)  # fmt: skip
+            return np.concatenate((s[3:6], a, s[9:12], b))
+
+        return blocks
+
+    def _fly(self, ctrl, eom, x, motor, cmd, mem, emem, k0, m, records, every, status) -> int:
+        """``m`` plant steps from ``k0``: the student's controller (``ctrl``) or the built-in one, the
+        student's equations of motion (``eom``) or the reference plant; as the closed-loop kernel."""
         p = self.packed
         dt = p.dt
         body, J, J_inv, rotors = p.setup.plant
@@ -262,31 +260,17 @@ class StudentRunner(LoopRunner):
         ground, est = p.setup.ground, p.setup.est
         n = rotors.shape[0]
         state, meas, ref = np.empty(12), np.empty(kc.N_MEAS), np.empty(4)
-        hold = mem.shape[0] >= kcl.N_LOOP_MEM
+        hold = ctrl is None and mem.shape[0] >= kcl.N_LOOP_MEM  # the built-in loop's attitude reference
         att = np.array(mem[kcl.M_ATT_REF : kcl.M_ATT_REF + 3]) if hold else np.full(3, math.nan)
-        scratch, target, thr, refd = np.empty(n), np.empty(n), np.empty((3, n)), np.empty(12)
+        if ctrl is not None and ctrl[0].architecture == "single":
+            mem[kc.M_OMEGA_REF : kc.M_OMEGA_REF + 3] = math.nan  # one loop: no body-rate reference
+        scratch, target, work = np.empty(n), np.empty(n), np.empty((5, 13))
+        thr, refd = np.empty((3, n)), np.empty(12)
         rec = records.tails()
         cap = rec[0].shape[0]
-        src = code.source
-        if code.architecture == "all-in-one":
-            f, st = calls["state_derivative"], stats["state_derivative"]
-
-            def derivative(s, thrusts):
-                return checked_call(f, "state_derivative", (s, thrusts, params), (12,), source=src, what=EOM_WHAT,
-                                    stats=st, shown=lambda: {"full_state": s, "thrusts": thrusts})  # fmt: skip
-        else:
-            ft, fr = calls["translation"], calls["rotation"]
-            st_t, st_r = stats["translation"], stats["rotation"]
-
-            def derivative(s, thrusts):
-                shown = lambda: {"full_state": s, "thrusts": thrusts}  # noqa: E731
-                a = checked_call(ft, "translation", (s.copy(), thrusts.copy(), params), (3,), source=src,
-                                 what="3 numbers p_ddot (eq. 2.5)", stats=st_t, shown=shown)  # fmt: skip
-                b = checked_call(fr, "rotation", (s.copy(), thrusts, params), (3,), source=src,
-                                 what="3 numbers psi_ddot (eq. 2.14)", stats=st_r, shown=shown)  # fmt: skip
-                return np.concatenate((s[3:6], a, s[9:12], b))
-
-        mass, g, layout = float(body[0]), float(body[1]), np.ascontiguousarray(rotors[:, :3].T)
+        if eom is not None:
+            derivative = self._derivative(eom)
+            mass, g, layout = float(body[0]), float(body[1]), np.ascontiguousarray(rotors[:, :3].T)
         h2, h6 = 0.5 * dt, dt / 6.0
         rows = 0
         try:
@@ -297,26 +281,32 @@ class StudentRunner(LoopRunner):
                 if not ks.sense(k, dt, x, motor, body, rotors, ref_s, ref_w, est, emem, state, meas, ref):
                     status[0], status[1], status[2] = kcl.CRASH_NONFINITE, t, kcl.NONFINITE_ESTIMATE
                     return rows
-                if not ks.builtin_control(k, meas, ref, c.cs, c.pid, c.lqr, c.Jc, c.alloc, c.n_inner, c.n_outer,
-                                          c.h_inner, c.h_outer, mem, cmd, att, scratch):  # fmt: skip
+                if ctrl is not None:
+                    self._controller_step(ctrl, k, t, meas, ref, cmd, mem, rotors, n)
+                elif not ks.builtin_control(k, meas, ref, c.cs, c.pid, c.lqr, c.Jc, c.alloc, c.n_inner, c.n_outer,
+                                            c.h_inner, c.h_outer, mem, cmd, att, scratch):  # fmt: skip
                     status[0], status[1], status[2] = kcl.CRASH_NONFINITE, t, kcl.NONFINITE_OUTPUT
                     return rows
                 recorded = k % every == 0 and rows < cap
                 if recorded:
                     ks.record(rows, t, state, meas, ref, cmd, motor, rotors, mem, x, att, *rec)
                     rows += 1
-                ks.stage_thrusts(motor, cmd, dt, body, rotors, target, thr)
-                s = state.copy()
-                f0, f1, f2 = thr[0].copy(), thr[1].copy(), thr[2].copy()
-                k1 = derivative(s.copy(), f0)
-                if recorded:
-                    ks.reference_derivative(s, f0, mass, g, J, J_inv, layout, refd)
-                    self.residuals.add(t, k1 - refd)
-                k2 = derivative(s + h2 * k1, f1)
-                k3 = derivative(s + h2 * k2, f1.copy())
-                k4 = derivative(s + dt * k3, f2)
-                new = s + h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-                if not ks.finish_student_step(new, x, motor, target, dt, body, ground, status, t + dt):
+                if eom is None:
+                    ok = ks.plant_step(x, motor, cmd, dt, body, J, J_inv, rotors, work, target, ground, status, t + dt)
+                else:
+                    ks.stage_thrusts(motor, cmd, dt, body, rotors, target, thr)
+                    s = state.copy()
+                    f0, f1, f2 = thr[0].copy(), thr[1].copy(), thr[2].copy()
+                    k1 = derivative(s.copy(), f0)
+                    if recorded:
+                        ks.reference_derivative(s, f0, mass, g, J, J_inv, layout, refd)
+                        self.residuals.add(t, k1 - refd)
+                    k2 = derivative(s + h2 * k1, f1)
+                    k3 = derivative(s + h2 * k2, f1.copy())
+                    k4 = derivative(s + dt * k3, f2)
+                    new = s + h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                    ok = ks.finish_student_step(new, x, motor, target, dt, body, ground, status, t + dt)
+                if not ok:
                     if status[0] != kcl.CRASH_NONFINITE and rows < cap:
                         ks.crash_state(x, est, state, meas)
                         ks.record(rows, t + dt, state, meas, ref, cmd, motor, rotors, mem, x, att, *rec)
@@ -355,7 +345,7 @@ class _WarmUpSource:
             self.code = LiveCode(kind, "<warm-up>", module, {"state_derivative": state_derivative}, "all-in-one")
 
     def flying(self):
-        return self.code, {}, 0
+        return {self.kind: (self.code, {}, 0)}
 
     def fault(self, err, t):
         raise err
