@@ -1,0 +1,356 @@
+"""Student sessions: one private flight and dashboard per student name, kept, paused and freed.
+
+A :class:`StudentSession` is what ``nrotor-lab`` is for one user, made per student: its own
+:class:`~nrotor_core.engine.Engine`, its own viser server (a port of its own, opened only with
+the session's key: :mod:`app.classroom.gate`) and its own unchanged :class:`app.server.Dashboard`.
+Nothing is shared between two sessions but the process, so a change, a crash or an error in
+one reaches no other.
+
+:class:`SessionPool` makes them (the same name always gets the same session while it is kept),
+counts each session's open tabs (none: the flight pauses; a tab again: it resumes, unless the
+student paused it or the instructor froze the class), and frees a session whose last tab has
+been closed for ``keep_minutes``: its configuration is saved first as
+``<class_dir>/<name>/<name>.yaml``, and a later session of that name starts from that file.
+A monitor thread samples the CPU for :class:`~app.classroom.capacity.Capacity`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hmac
+import logging
+import os
+import secrets
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import nrotor_core as nc
+from nrotor_core.userpresets import SHIPPED_DIR, check_name, user_preset_dir
+
+from .capacity import Capacity, Verdict
+from .gate import install_gate
+
+log = logging.getLogger("nrotor-lab")
+
+#: wall seconds between two looks at every session (tabs, expiry, last change, CPU)
+MONITOR_S = 0.5
+
+
+def student_name(raw) -> str:
+    """A student's name as typed (surrounding spaces dropped), or ``PresetError`` saying why not.
+
+    The rule of preset names (:func:`nrotor_core.userpresets.check_name`: letters, digits,
+    space, ``_ . -``, 1-64 characters): the name is also the student's folder on the server.
+    """
+    name = raw.strip() if isinstance(raw, str) else raw
+    try:
+        return check_name(name)
+    except nc.PresetError as err:
+        raise nc.PresetError(str(err).replace("a preset name", "a name")) from None
+
+
+def class_dir() -> Path:
+    """Where students' presets are saved: ``<user preset folder>/classroom``."""
+    return user_preset_dir() / "classroom"
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """``text`` into ``path`` through a temporary file in the same folder (never half a file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+@dataclass
+class Opened:
+    """What :meth:`SessionPool.open` gives: the session, or why none was made."""
+
+    session: StudentSession | None
+    refused: str = ""
+    created: bool = False
+
+
+class StudentSession:
+    """One student's engine, viser server and dashboard (see the module notes)."""
+
+    def __init__(self, name: str, preset, *, host: str, port: int, shipped_dir=SHIPPED_DIR,
+                 history_seconds: float = 30.0, on_tabs=None):  # fmt: skip
+        from nrotor_core.engine import Engine
+
+        from ..server import Dashboard, make_server, stop_server
+
+        self.name = name
+        self.key = secrets.token_urlsafe(18)
+        self.created = time.time()
+        self.last_change = time.time()
+        self.tabs: set = set()
+        self.closed_since = time.monotonic()  # when its last tab closed (now: none has opened yet)
+        self.auto_paused = True  # paused because no tab is open (the first tab starts it)
+        self.running_since = None  # monotonic time the flight last started running
+        self._on_tabs = on_tabs
+        self._seen_version = None
+        self._lock = threading.Lock()
+        self.engine = Engine(preset, history_seconds=history_seconds, name=f"student {name}")
+        self.engine.start(paused=True)
+        self.server = None
+        try:
+            self.server = make_server(host, port)
+            install_gate(self.server, self._allowed)
+            self.dashboard = Dashboard(self.server, self.engine, shipped_dir)
+            self.dashboard.start()
+        except BaseException:
+            self.engine.stop()
+            if self.server is not None:
+                stop_server(self.server)
+            raise
+        self.server.on_client_connect(self._opened)
+        self.server.on_client_disconnect(self._closed)
+        self._seen_version = self.engine.config_version
+
+    # ------------------------------------------------------------ access
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    @property
+    def ws_path(self) -> str:
+        return f"/s/{self.key}"
+
+    def _allowed(self, path: str) -> bool:
+        return hmac.compare_digest(path.rstrip("/").encode(), self.ws_path.encode())
+
+    def url(self, host: str) -> str:
+        """The page for a browser that reached this server as ``host`` (its Host header, port dropped)."""
+        h = f"[{host}]" if ":" in host and not host.startswith("[") else host
+        return f"http://{h}:{self.port}/?websocket=ws://{h}:{self.port}{self.ws_path}"
+
+    # ------------------------------------------------------------ tabs
+    def _opened(self, client) -> None:
+        with self._lock:
+            self.tabs.add(client.client_id)
+        if self._on_tabs is not None:
+            self._on_tabs(self, True)
+
+    def _closed(self, client) -> None:
+        with self._lock:
+            self.tabs.discard(client.client_id)
+            if not self.tabs:
+                self.closed_since = time.monotonic()
+        if self._on_tabs is not None:
+            self._on_tabs(self, False)
+
+    @property
+    def open_tabs(self) -> int:
+        with self._lock:
+            return len(self.tabs)
+
+    def request(self, key, fn, what: str | None = None) -> None:
+        """``fn()`` in this session's request worker, in order with the student's own requests."""
+        self.dashboard.submitter.call(("classroom", key), fn, what)
+
+    def run_if(self, wanted: bool) -> None:
+        """Pause (``False``) or resume (``True``) the flight through the request worker."""
+
+        def apply():
+            eng = self.engine
+            if wanted and eng.status == "paused":
+                eng.resume()
+            elif not wanted and eng.status == "running":
+                eng.pause()
+
+        self.request("run", apply)
+
+    def observe(self) -> None:
+        """The monitor's look: when the configuration last changed, since when the flight runs."""
+        v = self.engine.config_version
+        if v != self._seen_version:
+            self._seen_version = v
+            self.last_change = time.time()
+        running = self.engine.status == "running"
+        if running and self.running_since is None:
+            self.running_since = time.monotonic()
+        elif not running:
+            self.running_since = None
+
+    def preset_text(self) -> str:
+        """The flying configuration as a preset file named after the student."""
+        return nc.dump_preset(self.engine.preset.replace(name=self.name, source=None))
+
+    def close(self) -> None:
+        from ..server import stop_server
+
+        for step in (self.dashboard.stop, self.engine.stop, lambda: stop_server(self.server)):
+            try:
+                step()
+            except Exception:
+                log.exception("closing the session of %s failed", self.name)
+
+
+class SessionPool:
+    """Every student's session by name; admission, pausing, expiry (see the module notes)."""
+
+    def __init__(self, preset, *, host: str = "127.0.0.1", first_port: int = 8081, shipped_dir=SHIPPED_DIR,
+                 keep_minutes: float = 30.0, capacity: Capacity | None = None, folder: Path | None = None,
+                 history_seconds: float = 30.0):  # fmt: skip
+        self.preset = preset
+        self.host = host
+        self.first_port = first_port
+        self.shipped_dir = shipped_dir
+        self.keep_s = 60.0 * float(keep_minutes)
+        self.capacity = capacity or Capacity()
+        self.folder = Path(folder) if folder is not None else class_dir()
+        self.history_seconds = history_seconds
+        self.frozen = False
+        self.sessions: dict[str, StudentSession] = {}
+        self.failed: dict[str, str] = {}  # name -> why its session could not start (the latest)
+        self._lock = threading.RLock()  # the registry; a session is made under it (one at a time)
+        self._stop = threading.Event()
+        self._monitor = threading.Thread(target=self._watch, name="nrotor-lab-classroom", daemon=True)
+
+    def start(self) -> None:
+        self._monitor.start()
+
+    # ------------------------------------------------------------ sessions
+    def saved_path(self, name: str) -> Path:
+        return self.folder / name / f"{name}.yaml"
+
+    def _start_preset(self, name: str):
+        """The student's saved preset if a freed session left one, else the class preset."""
+        path = self.saved_path(name)
+        if path.is_file():
+            try:
+                return nc.load_preset(path)
+            except nc.PresetError as err:
+                log.warning("the saved preset of %s is not used (%s)", name, err)
+        return self.preset
+
+    def open(self, raw_name) -> Opened:
+        """The session of ``raw_name`` (made if there is none and capacity allows).
+
+        Raises ``PresetError`` for a name that is not valid.
+        """
+        name = student_name(raw_name)
+        key = name.casefold()
+        with self._lock:
+            session = self.sessions.get(key)
+            if session is not None:
+                return Opened(session)
+            verdict = self.admit()
+            if not verdict.ok:
+                return Opened(None, verdict.reason)
+            try:
+                session = StudentSession(name, self._start_preset(name), host=self.host, port=self.first_port,
+                                         shipped_dir=self.shipped_dir, history_seconds=self.history_seconds,
+                                         on_tabs=self._tabs_changed)  # fmt: skip
+            except Exception as err:
+                log.exception("the session of %s could not start", name)
+                self.failed[name] = f"{type(err).__name__}: {err}"
+                return Opened(None, f"your session could not start ({type(err).__name__}: {err}); the other "
+                                    "sessions are not affected, tell your instructor")  # fmt: skip
+            self.sessions[key] = session
+            return Opened(session, created=True)
+
+    def admit(self) -> Verdict:
+        with self._lock:
+            live = list(self.sessions.values())
+        flying = [(s.engine, time.monotonic() - s.running_since) for s in live if s.running_since is not None]
+        return self.capacity.admit(len(live), flying)
+
+    def get(self, name: str) -> StudentSession | None:
+        with self._lock:
+            return self.sessions.get(name.casefold())
+
+    def all(self) -> list[StudentSession]:
+        with self._lock:
+            return list(self.sessions.values())
+
+    def _tabs_changed(self, session: StudentSession, opened: bool) -> None:
+        """A tab opened or closed (viser's event loop): resume or pause through the session's worker."""
+        if opened and session.auto_paused and not self.frozen:
+            session.auto_paused = False
+            session.run_if(True)
+        elif not opened and session.open_tabs == 0 and session.engine.status == "running":
+            session.auto_paused = True
+            session.run_if(False)
+
+    # ------------------------------------------------------------ the class
+    def freeze(self, frozen: bool) -> None:
+        """Pause every flight (``True``), or resume those with a tab open (``False``)."""
+        self.frozen = bool(frozen)
+        for s in self.all():
+            if frozen:
+                s.run_if(False)
+            elif s.open_tabs > 0:
+                s.auto_paused = False
+                s.run_if(True)
+            else:
+                s.auto_paused = True
+
+    def save(self, session: StudentSession) -> Path:
+        path = self.saved_path(session.name)
+        write_atomic(path, session.preset_text())
+        return path
+
+    def free(self, session: StudentSession, save: bool = True) -> None:
+        """Save (unless told not to) and close one session; the others go on.
+
+        Saved before it leaves the registry (under the pool's lock), so a student who comes
+        back meanwhile waits and then starts from the saved file.
+        """
+        with self._lock:
+            if save:
+                try:
+                    self.save(session)
+                except Exception:
+                    log.exception("saving the preset of %s failed", session.name)
+            if self.sessions.get(session.name.casefold()) is session:
+                del self.sessions[session.name.casefold()]
+        session.close()
+
+    def collected(self) -> dict[str, str]:
+        """Every student's preset as ``{file name: text}``: live sessions' flying ones, then saved ones."""
+        out = {}
+        for s in self.all():
+            try:
+                out[f"{s.name}.yaml"] = s.preset_text()
+            except Exception:
+                log.exception("the preset of %s could not be written", s.name)
+        if self.folder.is_dir():
+            for path in sorted(self.folder.glob("*/*.yaml")):
+                if path.parent.name == path.stem and f"{path.stem}.yaml" not in out:
+                    with contextlib.suppress(OSError):
+                        out[path.name] = path.read_text(encoding="utf-8")
+        return out
+
+    def _watch(self) -> None:
+        while not self._stop.wait(MONITOR_S):
+            try:
+                live = self.all()
+                for s in live:
+                    s.observe()
+                    if s.open_tabs == 0 and time.monotonic() - s.closed_since > self.keep_s:
+                        log.info("freeing the session of %s (no tab for %.0f min)", s.name, self.keep_s / 60)
+                        self.free(s)
+                self.capacity.sample(sum(1 for s in live if s.engine.status == "running"))
+            except Exception:
+                log.exception("the classroom monitor failed")
+
+    def stop(self) -> None:
+        """Save every session's preset and close them all."""
+        self._stop.set()
+        if self._monitor.is_alive():
+            self._monitor.join(2.0)
+        for s in self.all():
+            self.free(s)
