@@ -1,10 +1,14 @@
 """A watchdog for calls into a student's code: an infinite loop is stopped, a slow call is named.
 
 How it works. A thread that calls student code marks the call (:meth:`Watchdog.enter` /
-:meth:`Watchdog.leave`, or ``with watchdog.guard(name):``). One daemon thread, the watchdog,
-wakes every :data:`POLL_S` seconds; a call that has run longer than its deadline gets a
+:meth:`Watchdog.leave`, or ``with watchdog.guard(name):``: a few attribute stores, nothing
+measured in the calling thread). One daemon thread, the watchdog, wakes every :data:`POLL_S`
+seconds and reads the CPU-time clock of each thread in a call (``pthread_getcpuclockid``); a
+call that has used more CPU than its limit since the watchdog first saw it gets a
 :class:`StudentTimeout` *raised inside it*, in the calling thread, with CPython's
-``PyThreadState_SetAsyncExc``. The interpreter delivers such an exception at the next bytecode
+``PyThreadState_SetAsyncExc``. CPU time, not wall time: on a loaded machine a thread may wait
+hundreds of milliseconds for a core (measured here under a load average of 16 on 2 cores), and a
+call the machine did not run is not an endless loop. The interpreter delivers such an exception at the next bytecode
 boundary of that thread, so a ``while True:`` loop, a recursion or a slow pure-Python loop in
 the student's file ends there with a traceback that points at the line it was running. The
 engine's thread, the server and the other tabs carry on.
@@ -50,16 +54,18 @@ class StudentTimeout(BaseException):
 
 
 class _Call:
-    __slots__ = ("deadline", "fired", "firing", "name", "number", "running", "started")
+    __slots__ = ("clock", "fired", "firing", "limit", "name", "number", "running", "seen", "seen_cpu")
 
-    def __init__(self):
+    def __init__(self, clock: int):
+        self.clock = clock  # the calling thread's CPU-time clock
         self.running = False
         self.fired = False
         self.firing = False
         self.name = ""
-        self.started = 0.0
-        self.deadline = 0.0
+        self.limit = 0.0
         self.number = 0
+        self.seen = -1  # the call number the watchdog has started timing
+        self.seen_cpu = 0.0
 
 
 class Watchdog:
@@ -69,6 +75,7 @@ class Watchdog:
         self.poll_s = poll_s
         self._lock = threading.Lock()
         self._calls: dict[int, _Call] = {}
+        self._local = threading.local()
         self._thread: threading.Thread | None = None
         self.fired = 0  # exceptions raised so far (tests, diagnostics)
 
@@ -78,17 +85,16 @@ class Watchdog:
             self._thread.start()
 
     def enter(self, name: str, limit_s: float) -> None:
-        """Mark a call of ``name`` in this thread, to be stopped after ``limit_s`` seconds."""
-        tid = threading.get_ident()
-        call = self._calls.get(tid)
+        """Mark a call of ``name`` in this thread, to be stopped once it has used ``limit_s`` seconds
+        of CPU (a thread the machine does not run meanwhile is not stopped for it)."""
+        call = getattr(self._local, "call", None)  # per thread object: thread ids are reused, these are not
         if call is None:
+            tid = threading.get_ident()
             with self._lock:
-                call = self._calls[tid] = _Call()
+                call = self._local.call = self._calls[tid] = _Call(time.pthread_getcpuclockid(tid))
                 self._ensure_thread()
-        now = time.perf_counter()
         call.name = name
-        call.started = now
-        call.deadline = now + limit_s
+        call.limit = limit_s
         call.number += 1
         call.fired = False
         call.running = True
@@ -101,7 +107,7 @@ class Watchdog:
         ``running`` (both under the GIL), so either it sees the call ended and leaves it, or this
         thread sees ``firing``/``fired`` and waits on the lock until the watchdog is done, then
         cancels what it raised."""
-        call = self._calls.get(threading.get_ident())
+        call = getattr(self._local, "call", None)
         if call is None or not call.running:
             return False
         call.running = False
@@ -127,12 +133,23 @@ class Watchdog:
     def _watch(self) -> None:
         while True:
             time.sleep(self.poll_s)
-            now = time.perf_counter()
             with self._lock:
                 for tid, call in list(self._calls.items()):
-                    if call.running and not call.fired and now > call.deadline:
+                    if not call.running or call.fired:
+                        continue
+                    try:
+                        cpu = time.clock_gettime(call.clock)
+                    except OSError:  # the thread has ended
+                        if self._calls.get(tid) is call:
+                            del self._calls[tid]
+                        continue
+                    number = call.number
+                    if call.seen != number:  # a call not timed yet: from now on
+                        call.seen, call.seen_cpu = number, cpu
+                        continue
+                    if call.running and cpu - call.seen_cpu > call.limit:
                         call.firing = True
-                        if call.running:  # looked at again after marking: see leave()
+                        if call.running and call.number == number:  # looked at again after marking: see leave()
                             call.fired = True
                             self.fired += 1
                             _set_async_exc(tid, StudentTimeout)
