@@ -17,6 +17,7 @@ import pytest
 
 import nrotor_core as nc
 from nrotor_core.describe import number_text
+from nrotor_core.userpresets import user_preset_dir
 from browser import PRESETS, PW_TIMEOUT, chromium, open_page, serving, tab, wait_until
 
 
@@ -103,3 +104,25 @@ def test_a_layout_of_rank_below_4_says_what_is_missing_and_does_not_fly(dash, pa
     page.get_by_role("button", name="fly this design").first.click()
     page.get_by_text("Not flown").first.wait_for(timeout=PW_TIMEOUT)
     assert eng.preset.vehicle.n_rotors == 4 and eng.status == "running"
+
+
+def test_a_design_is_drawn_from_the_top_and_saved_as_a_preset(dash, page):
+    open_designer(page)
+    page.get_by_role("button", name="start again from the flying vehicle").first.click()
+    page.get_by_role("button", name="add rotor").first.click()
+    d = dash.designer
+    assert wait_until(lambda: len(d.draft) == 5)
+    x, plus, minus, sel = (np.asarray(a, dtype=float) for a in d.top.data)
+    assert len(x) == 5 and np.all(np.diff(x) >= 0)  # uPlot needs x sorted
+    # every rotor drawn once, at its (x, y), coloured by the sign of c
+    ys = np.where(np.isfinite(plus), plus, minus)
+    want = sorted((r["x"], r["y"]) for r in d.draft)
+    np.testing.assert_allclose(np.column_stack([x, ys]), want)
+    assert np.isfinite(sel).sum() == 1  # the new rotor is the selected one
+    name = "my five rotor design"
+    type_text = row(page, "save design as (name)").locator("input").first
+    type_text.fill(name)
+    page.get_by_role("button", name="save design").first.click()
+    page.get_by_text(re.compile("Saved the design")).first.wait_for(timeout=PW_TIMEOUT)
+    found = [p for p in user_preset_dir().glob("*.yaml") if nc.load_preset(p).name == name]
+    assert len(found) == 1 and nc.load_preset(found[0]).vehicle.n_rotors == 5

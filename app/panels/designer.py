@@ -1,9 +1,9 @@
 """Vehicle designer (issue 14; discussion 2.6.1 b, 2.6.2 d, 2.6.4 d): rotors added, removed,
 moved, spun and tilted, with what the layout can do shown live beside them.
 
-The designer edits a draft rotor list that starts from the flying vehicle. For the selected
-rotor: x, y [m], the spin (the sign of c in tau_i = c_i f_i, eq. 2.7), |c| [m], the thrust
-limit and the thrust direction as two tilt angles (``nrotor_core.config.vehicle.tilt_direction``:
+The designer edits a draft rotor list that starts from the flying vehicle, drawn in a top view
+(x, y; colour the spin). For the selected rotor: x, y [m], the spin (the sign of c in
+tau_i = c_i f_i, eq. 2.7), |c| [m], the thrust limits and the thrust direction as two tilt angles (``nrotor_core.config.vehicle.tilt_direction``:
 about body x, then body y; 0, 0 is +z). Every edit redraws the report (computed with the
 core's functions on the draft, never a flight):
 
@@ -18,7 +18,8 @@ With 'fly each edit' on, an edit that keeps the rotor count is sent to the engin
 (the true vehicle's rotors replaced, the controller's per-rotor beliefs dropped so it knows
 the new layout) and the 3D vehicle follows; adding or removing a rotor waits for 'fly this
 design' (a new rotor count restarts the flight). A design the validation refuses (rank < 4,
-no trim) is not flown: the report says why and the vehicle flies on as before.
+no trim) is not flown: the report says why and the vehicle flies on as before. 'save design'
+writes the current configuration with the draft's rotors as a preset (the Presets tab lists it).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import copy
 import math
 
 import numpy as np
+import viser
 
 from nrotor_core.actuators import ACTUATORS, WRENCH, actuation_report
 from nrotor_core.changes import Replace
@@ -34,6 +36,7 @@ from nrotor_core.config.vehicle import tilt_direction, vehicle_from_dict
 from nrotor_core.describe import number_text
 from nrotor_core.errors import NRotorError
 from nrotor_core.trim import single_failure_report, torque_ranges, trim
+from nrotor_core.userpresets import check_name, save_user_preset
 
 from ..context import plain
 
@@ -54,7 +57,7 @@ def matrix_table(M: np.ndarray, rows: tuple) -> str:
     n = M.shape[1]
     head = "| | " + " | ".join(f"rotor {i + 1}" for i in range(n)) + " |"
     rule = "|---" * (n + 1) + "|"
-    body = [f"| {name} | " + " | ".join(number_text(float(v)) for v in row) + " |" for name, row in zip(rows, M)]
+    body = [f"| {name} | " + " | ".join(number_text(float(v)) for v in row) + " |" for name, row in zip(rows, M, strict=True)]
     return "\n".join([head, rule, *body])
 
 
@@ -85,7 +88,7 @@ def design_report(rotors: list[dict], vehicle_data: dict) -> tuple[str, object |
     try:
         t = trim(v)
         at = ", ".join(str(i + 1) for i in t.limiting)
-        lines += ["", f"**trim** (eq. 4.1): " + ", ".join(number_text(float(f)) for f in t.thrusts)
+        lines += ["", "**trim** (eq. 4.1): " + ", ".join(number_text(float(f)) for f in t.thrusts)
                   + f" N; margin {number_text(t.margin)} N (rotors at it: {at})"]  # fmt: skip
     except NRotorError as err:
         lines += ["", f"**trim: none**: {plain(err)}"]
@@ -108,6 +111,18 @@ def design_report(rotors: list[dict], vehicle_data: dict) -> tuple[str, object |
     return "\n".join(lines).strip(), v
 
 
+def top_view(rotors: list[dict], selected: int) -> tuple:
+    """The top view's data: x sorted, y of the + spins, of the - spins, and of the selected rotor."""
+    if not rotors:
+        return (np.zeros(1), np.full(1, np.nan), np.full(1, np.nan), np.full(1, np.nan))
+    order = sorted(range(len(rotors)), key=lambda i: rotors[i]["x"])
+    x = np.array([float(rotors[i]["x"]) for i in order])
+    y = np.array([float(rotors[i]["y"]) for i in order])
+    plus = np.array([float(rotors[i]["c"]) >= 0 for i in order])
+    sel = np.array([i == selected for i in order])
+    return (x, np.where(plus, y, np.nan), np.where(~plus, y, np.nan), np.where(sel, y, np.nan))
+
+
 class DesignerPanel:
     """The 'vehicle designer' folder (in the Vehicle tab)."""
 
@@ -120,12 +135,21 @@ class DesignerPanel:
         self._quiet = False  # set while the panel itself writes its controls
         with gui.add_folder("vehicle designer", expand_by_default=False):
             gui.add_markdown("Add, remove, move, spin and tilt rotors; what the layout can do shows below.")
+            self.top = gui.add_uplot(
+                (np.zeros(1), np.full(1, np.nan), np.full(1, np.nan), np.full(1, np.nan)),
+                (viser.uplot.Series(label="x (m)"),
+                 viser.uplot.Series(label="spin +", stroke="#1f77b4", width=0, points={"show": True, "size": 9}),
+                 viser.uplot.Series(label="spin -", stroke="#d62728", width=0, points={"show": True, "size": 9}),
+                 viser.uplot.Series(label="selected", stroke="#000000", width=0, points={"show": True, "size": 15})),
+                title="top view: y (m) against x (m)", aspect=1.0,
+                scales={"x": viser.uplot.Scale(time=False, auto=True)})  # fmt: skip
             self.rotor = gui.add_dropdown("rotor (-)", options=("1",), initial_value="1")
             self.x = gui.add_number("x (m)", initial_value=0.0, step=0.001)
             self.y = gui.add_number("y (m)", initial_value=0.0, step=0.001)
             self.spin = gui.add_dropdown("spin: sign of c (-)", options=("+", "-"), initial_value="+",
                                          hint="tau_i = c_i f_i (eq. 2.7): the drag torque's sign")  # fmt: skip
             self.c = gui.add_number("|c| (m)", initial_value=0.01, min=0.0, step=0.0001)
+            self.fmin = gui.add_number("thrust min (N)", initial_value=0.0, min=0.0, step=0.01)
             self.fmax = gui.add_number("thrust max (N)", initial_value=1.0, min=0.0, step=0.01)
             self.tilt_x = gui.add_number("tilt about x (deg)", initial_value=0.0, min=-80.0, max=80.0, step=1.0)
             self.tilt_y = gui.add_number("tilt about y (deg)", initial_value=0.0, min=-80.0, max=80.0, step=1.0)
@@ -135,15 +159,19 @@ class DesignerPanel:
                                          hint="edits that keep the rotor count fly at once")  # fmt: skip
             self.fly = gui.add_button("fly this design")
             self.restart = gui.add_button("start again from the flying vehicle")
+            self.save_name = gui.add_text("save design as (name)", initial_value="",
+                                          hint="letters, digits, space, _ . - (1-64)")  # fmt: skip
+            self.save = gui.add_button("save design")
             self.status = gui.add_markdown("")
             self.report = gui.add_markdown("")
         self.rotor.on_update(lambda _e: self._show_selected())
-        for h in (self.x, self.y, self.spin, self.c, self.fmax, self.tilt_x, self.tilt_y):
+        for h in (self.x, self.y, self.spin, self.c, self.fmin, self.fmax, self.tilt_x, self.tilt_y):
             h.on_update(lambda e: self._edited(e))
         self.add.on_click(lambda _e: self._add())
         self.remove.on_click(lambda _e: self._remove())
         self.fly.on_click(lambda _e: self._fly(restart_ok=True))
         self.restart.on_click(lambda _e: self.start_from(self.ctx.engine.preset))
+        self.save.on_click(lambda _e: self._save(self.save_name.value))
         self.start_from(preset)
 
     # ------------------------------------------------------------ the draft
@@ -178,9 +206,11 @@ class DesignerPanel:
             self.x.value, self.y.value = float(r["x"]), float(r["y"])
             self.spin.value = "+" if float(r["c"]) >= 0 else "-"
             self.c.value, self.fmax.value = abs(float(r["c"])), float(r["thrust_max"])
+            self.fmin.value = float(r.get("thrust_min", 0.0))
             self.tilt_x.value, self.tilt_y.value = round(math.degrees(ax), 6), round(math.degrees(ay), 6)
         finally:
             self._quiet = False
+        self.top.data = top_view(self.draft, self.selected)
 
     def _edited(self, _event) -> None:
         if self._quiet or not self.draft:
@@ -189,6 +219,7 @@ class DesignerPanel:
         r["x"], r["y"] = float(self.x.value), float(self.y.value)
         r["c"] = (1.0 if self.spin.value == "+" else -1.0) * abs(float(self.c.value))
         r["thrust_max"] = float(self.fmax.value)
+        r["thrust_min"] = float(self.fmin.value)
         ax, ay = math.radians(float(self.tilt_x.value)), math.radians(float(self.tilt_y.value))
         if ax == 0.0 and ay == 0.0:
             r.pop("direction", None)  # along +z: the untilted model, bit for bit
@@ -204,7 +235,7 @@ class DesignerPanel:
                                                                            "thrust_max": 1.0, "thrust_min": 0.0}  # fmt: skip
         arm = max((math.hypot(r["x"], r["y"]) for r in self.draft), default=0.1) * NEW_ROTOR_ARM
         angles = sorted(math.atan2(r["y"], r["x"]) for r in self.draft)
-        gaps = [(b - a, a) for a, b in zip(angles, angles[1:] + [angles[0] + 2 * math.pi])] if angles else [(0, 0)]
+        gaps = [(b - a, a) for a, b in zip(angles, angles[1:] + [angles[0] + 2 * math.pi], strict=True)] if angles else [(0, 0)]
         width, start = max(gaps)
         phi = start + 0.5 * width
         base.update(x=round(arm * math.cos(phi), 6), y=round(arm * math.sin(phi), 6), c=-float(base["c"]))
@@ -225,7 +256,27 @@ class DesignerPanel:
         text, _v = design_report(self.draft, self._vehicle_data)
         if self.report.content != text:
             self.report.content = text
+        self.top.data = top_view(self.draft, self.selected if self.draft else -1)
         self._say(note)
+
+    def _save(self, name) -> None:
+        """Write the current configuration with the draft's rotors as a preset (the Presets tab lists it)."""
+        import nrotor_core as nc
+
+        name = name.strip() if isinstance(name, str) else name
+        try:
+            check_name(name)
+            tree = self.ctx.engine.preset.to_dict()
+            tree["vehicle"]["rotors"] = copy.deepcopy(self.draft)
+            tree["controller"]["model"].pop("rotors", None)
+            tree["controller"]["model"].pop("efficiency", None)
+            tree["name"] = name
+            preset = nc.preset_from_dict(tree)
+            path = save_user_preset(preset, name, shipped_dir=self.ctx.shipped_dir)
+        except NRotorError as err:
+            self._say(f"**Not saved:** {plain(err)}")
+            return
+        self._say(f"Saved the design as '{plain(name)}' ({plain(path)}); the Presets tab loads it.")
 
     def _say(self, note: str) -> None:
         if self.status.content != note:

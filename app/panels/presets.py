@@ -20,18 +20,10 @@ from nrotor_core.userpresets import (
     user_preset_dir,
 )
 
+from ..context import plain
 from ..state import set_quietly
 
 log = logging.getLogger("nrotor-lab")
-
-
-#: Markdown / HTML syntax; escaped in messages so a file name or a YAML value is shown, not rendered
-_MARKUP = re.compile(r"([\\`*_{}\[\]()<>#+!|~])")
-
-
-def _plain(text: str) -> str:
-    """``text`` as literal Markdown: uploads and names come from any browser tab and show in all of them."""
-    return _MARKUP.sub(r"\\\1", text)
 
 
 def _slug(name: str) -> str:
@@ -74,7 +66,7 @@ class PresetsPanel:
         set_quietly(self.choice, current if current in options else options[0])
 
     def _say(self, text: str, *, error: bool = False, client=None) -> None:
-        self.message.content = ("**Error:** " if error else "") + _plain(text)
+        self.message.content = ("**Error:** " if error else "") + plain(text)
         self.ctx.notify("Presets", text, error=error, client=client)
 
     # ------------------------------------------------------------ actions
