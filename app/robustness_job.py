@@ -2,9 +2,9 @@
 
 A sweep of a hundred flights holds the GIL for its set-ups (validation, trim, designs)
 and keeps both cores busy with its kernels. In the dashboard's process it would delay the
-engine's thread; in :class:`SweepProcess` (``spawn``: a fresh interpreter, no viser, no
-inherited threads) niced to :data:`NICE`, the live engine (priority 0) gets a core whenever
-it asks and the sweep takes what is left. The child flies with
+engine's thread; in :class:`SweepProcess` (a fresh interpreter, no viser, no inherited
+threads, its own session) niced to :data:`NICE`, the live engine gets the CPU whenever it
+asks and the sweep takes what is left. The child flies with
 :func:`nrotor_core.sweep` on its own threads (``processes=False``: no further processes).
 
 Jobs and answers are plain data over one pipe:
@@ -21,9 +21,12 @@ Jobs and answers are plain data over one pipe:
 from __future__ import annotations
 
 import contextlib
-import multiprocessing as mp
 import os
+import socket
+import subprocess
+import sys
 import threading
+from multiprocessing.connection import Connection
 
 #: niceness of the child: the engine's thread (0) wins every core it asks for
 NICE = 19
@@ -61,9 +64,15 @@ def _preview(conn, preset_data, change, channel) -> None:  # pragma: no cover - 
         conn.send(("error", str(err)))
 
 
-def _serve(conn) -> None:  # pragma: no cover - runs in the child process
-    with contextlib.suppress(OSError):
-        os.nice(NICE)
+def _lowest_priority() -> None:  # pragma: no cover - runs in the child process
+    with contextlib.suppress(OSError):  # (the parent has set it already, before the imports)
+        os.setpriority(os.PRIO_PROCESS, 0, NICE)
+
+
+def serve(fd: int) -> None:  # pragma: no cover - runs in the child process
+    """The child's loop on the socket ``fd`` (module notes), until the parent closes it."""
+    _lowest_priority()
+    conn = Connection(fd)
     while True:
         try:
             job = conn.recv()
@@ -75,23 +84,42 @@ def _serve(conn) -> None:  # pragma: no cover - runs in the child process
             elif job[0] == "preview":
                 _preview(conn, *job[1:])
             # ("stop",) after a sweep ended: nothing to stop
+        except (EOFError, OSError):
+            return  # the parent has gone
         except Exception as err:  # noqa: BLE001 - report, keep serving
             conn.send(("error", f"{type(err).__name__}: {err}"))
+
+
+_CHILD_CODE = "import sys; from app.robustness_job import serve; serve(int(sys.argv[1]))"
 
 
 class SweepProcess:
     """The child process of the Robustness tab (module notes): one job at a time.
 
-    :meth:`sweep` and :meth:`preview` block the calling thread (the tab's worker thread)
-    until the answer; :meth:`stop` may be called from any other thread meanwhile.
+    A fresh ``python -c`` interpreter (:data:`sys.executable`, this process's ``sys.path``;
+    never forked, and the parent's main module is not imported again), niced to :data:`NICE`
+    as soon as it exists, in a session of its own: with autogroups (Linux's default on
+    desktops and many servers) the CPU is shared between sessions before nice values count,
+    so in the dashboard's session the child's CPU time would count against that session,
+    engine included, however niced the child is; in its own it is a session like any other,
+    and the dashboard's keeps its share. :meth:`sweep` and :meth:`preview` block
+    the calling thread (the tab's worker thread) until the answer; :meth:`stop` may be called
+    from any other thread meanwhile.
     """
 
     def __init__(self):
-        ctx = mp.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(child,), name="nrotor-lab-robustness", daemon=True)
-        self._proc.start()
-        child.close()
+        mine, theirs = socket.socketpair()
+        path = os.pathsep.join(p for p in sys.path if p)  # this process's app and nrotor_core, installed or not
+        env = dict(os.environ, PYTHONPATH=path, NROTOR_QUIET="1", OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+        try:
+            self._proc = subprocess.Popen([sys.executable, "-c", _CHILD_CODE, str(theirs.fileno())],
+                                          pass_fds=(theirs.fileno(),), env=env, stdin=subprocess.DEVNULL,
+                                          start_new_session=True)  # fmt: skip
+        finally:
+            theirs.close()
+        with contextlib.suppress(OSError):  # at once, before its imports
+            os.setpriority(os.PRIO_PROCESS, self._proc.pid, NICE)
+        self._conn = Connection(mine.detach())
         self._send_lock = threading.Lock()
 
     @property
@@ -104,16 +132,16 @@ class SweepProcess:
 
     @property
     def alive(self) -> bool:
-        return self._proc.is_alive()
+        return self._proc.poll() is None
 
     def _recv(self):
         try:
             while not self._conn.poll(0.5):
-                if not self._proc.is_alive():
+                if not self.alive:
                     raise EOFError
             return self._conn.recv()
         except (EOFError, OSError):
-            raise EOFError(f"the sweep process ended (exit status {self._proc.exitcode})") from None
+            raise EOFError(f"the sweep process ended (exit status {self._proc.poll()})") from None
 
     def sweep(self, preset_data: dict, vary: dict, test: str, progress=None):
         """``(columns, complete)`` of the sweep; ``progress(done, total)`` as it goes.
@@ -139,9 +167,13 @@ class SweepProcess:
 
     def stop(self) -> None:
         """Stop the running sweep after its running flights (nothing if none runs)."""
-        self._send(("stop",))
+        with contextlib.suppress(OSError):
+            self._send(("stop",))
 
     def close(self) -> None:
-        self._proc.terminate()
-        self._proc.join(2.0)
-        self._conn.close()
+        """End the child now (a sweep it was flying is dropped) without waiting for it."""
+        with contextlib.suppress(OSError):
+            self._conn.close()
+        with contextlib.suppress(OSError):
+            self._proc.kill()
+        threading.Thread(target=self._proc.wait, name="nrotor-lab-robustness-reap", daemon=True).start()

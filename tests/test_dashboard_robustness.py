@@ -33,6 +33,8 @@ N = 10
 WINDOW_S = 8.0
 #: the factor the test accepts (a stalled engine, or one running ahead of the clock, fails)
 RTF_SANITY = (0.85, 1.01)
+#: seconds the first sweep may take (its process starts at nice 19; a loaded box starves it)
+SWEEP_TIMEOUT = 240.0
 
 
 @pytest.fixture(scope="module")
@@ -111,6 +113,9 @@ def test_a_10_by_10_map_marks_the_current_gains_and_the_engine_keeps_real_time(d
     assert wait_until(lambda: eng.snapshot().t > 1.0)  # running, past its start
     snap0 = eng.snapshot()
     page.get_by_role("button", name="Run sweep").click()
+    # the first sweep also starts the tab's process at the lowest priority: on a loaded box that
+    # takes a while (the engine keeps the CPU it needs), hence the long wait on the tab's state
+    assert wait_until(lambda: panel.drawn > 0, timeout=SWEEP_TIMEOUT), panel.status.content
     visible(page, rf"{N * N} of {N * N} flights of step-x")
     # the window: the whole sweep, and at least WINDOW_S of simulated time (one realignment of a
     # loaded box is up to max_lag = 0.25 s: over a short window alone it would read as 5-10 %)
