@@ -21,16 +21,27 @@ listens in the capture phase on ``window``, ahead of React's listeners on its ro
 Slider drags, the step arrows and arrow keys change the value through Mantine's own
 handlers, not through ``input`` events: they stay continuous (the server coalesces them,
 :mod:`app.state`).
+
+What is typed still reaches the server as a *candidate*, never applied: the Tuning tab's
+ghost response flies it before Enter (issue 13). Each held key writes
+``{"uuid": <the box's component>, "text": <its text>, "n": <count>}`` into one text input
+of viser's (:data:`CHANNEL_LABEL`, its row hidden by a style the script adds), whose
+update the server hands to ``on_typed(uuid, text)`` (:func:`install`) instead of applying it.
 """
 
 from __future__ import annotations
 
+import json
 import logging
+import math
+from collections.abc import Callable
 
 log = logging.getLogger("nrotor-lab")
 
 #: the boxes whose typing is held back until Enter or leaving them
 SELECTOR = "input.mantine-NumberInput-input"
+#: the text input that carries typed candidates to the server (hidden in the page)
+CHANNEL_LABEL = "typed candidate"
 
 SCRIPT = """
 (() => {
@@ -50,10 +61,30 @@ SCRIPT = """
     }
     window.__nrotorTypedEntry.commits += 1;
   };
+  const CHANNEL = "__CHANNEL__";
+  if (CHANNEL) {
+    const style = document.createElement("style");  // the channel's row: outer box > flex > box > text > label
+    style.textContent = `div:has(> div > div > p > label[for="${CHANNEL}"]) { display: none !important; }`;
+    document.head.appendChild(style);
+  }
+  let sent = 0;
+  const candidate = (el) => {  // tell the server what is typed, through the channel's text input
+    const label = CHANNEL && document.querySelector(`label[for="${CHANNEL}"]`);
+    let row = el.parentElement, owner = null;
+    while (row && !(owner = row.querySelector("label[for]"))) row = row.parentElement;
+    if (!label || !owner) return;
+    const input = label.closest(".mantine-Flex-root")?.querySelector("input");
+    if (!input) return;
+    sent += 1;
+    const text = JSON.stringify({ uuid: owner.getAttribute("for"), text: el.value, n: sent });
+    Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set.call(input, text);
+    input.dispatchEvent(new Event("input", { bubbles: true }));
+  };
   window.addEventListener("input", (e) => {
     if (passing || !box(e.target)) return;
     e.target.__nrotorPending = true;
     e.stopImmediatePropagation();
+    candidate(e.target);
   }, true);
   window.addEventListener("keydown", (e) => {
     if (box(e.target) && e.key === "Enter") commit(e.target);
@@ -61,18 +92,48 @@ SCRIPT = """
   window.addEventListener("change", (e) => { if (box(e.target)) commit(e.target); }, true);
   window.addEventListener("focusout", (e) => { if (box(e.target)) commit(e.target); }, true);
 })();
-""".replace("__SELECTOR__", SELECTOR)
+"""
 
 
-def install(gui) -> bool:
-    """Run :data:`SCRIPT` in every page of ``gui``'s server (or tab, for a ``client.gui``),
-    those connecting later included; False (logged) where this viser cannot."""
+def script(channel_uuid: str = "") -> str:
+    """:data:`SCRIPT` for a server whose candidate channel is the text input ``channel_uuid``."""
+    return SCRIPT.replace("__SELECTOR__", SELECTOR).replace("__CHANNEL__", channel_uuid)
+
+
+def parse_candidate(text: str) -> tuple[str, float] | None:
+    """``(component uuid, number)`` of a channel message, or None (not a number yet: "-", "1e")."""
+    try:
+        msg = json.loads(text)
+        value = float(msg["text"])
+    except (ValueError, TypeError, KeyError):
+        return None
+    return (str(msg.get("uuid", "")), value) if math.isfinite(value) else None
+
+
+def install(gui, on_typed: Callable[[str, float], None] | None = None) -> bool:
+    """Run the script in every page of ``gui``'s server (or tab, for a ``client.gui``), those
+    connecting later included; with ``on_typed``, a candidate channel (a text input added where
+    ``gui`` adds now, hidden in the page) whose messages call ``on_typed(uuid, value)`` with the
+    uuid of the box's component (a slider's or a number's). False (logged) where this viser cannot."""
     if getattr(gui, "_nrotor_typed_entry", False):
         return True
     try:
         from viser._messages import RunJavascriptMessage
 
-        gui._websock_interface.queue_message(RunJavascriptMessage(source=SCRIPT))
+        channel = ""
+        if on_typed is not None:
+            handle = gui.add_text(CHANNEL_LABEL, "", hint="carries typed numbers to the ghost response")
+
+            async def _candidate(event) -> None:  # async: in the order the page sent them
+                if event.client is None:
+                    return
+                got = parse_candidate(handle.value)
+                if got is not None:
+                    on_typed(*got)
+
+            handle.on_update(_candidate)
+            channel = handle._impl.uuid
+        gui._websock_interface.queue_message(RunJavascriptMessage(source=script(channel)))
     except (ImportError, AttributeError):
         log.warning("this viser cannot run a script in the page: number boxes apply at each keystroke")
         return False

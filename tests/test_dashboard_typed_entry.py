@@ -8,7 +8,8 @@ after, and every value the server received from the page for that control is rec
 "Not yet sent" is checked without waiting for time to pass: after the keys, the page clicks
 a button of the test's own (a dispatched click, the focus stays in the box) and the server
 sees the click; the page's messages arrive in order, so any value sent for the box would
-have arrived before it.
+have arrived before it. What is typed before Enter reaches the previews (the Tuning tab's
+ghost response) as candidates, never applied.
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ def box(page, label):
         "input.mantine-NumberInput-input").first  # fmt: skip
 
 
+def change(value):
+    return {"controller": {"pid": {"position": {"x": {"kp": value}}}}}
+
+
 def kp(dash) -> float:
     return dash.engine.configuration.preset.controller.pid.gains("position", "x").kp
 
@@ -67,8 +72,9 @@ class Barrier:
 
 def test_typing_25_applies_25_only_and_only_on_enter(dash, page):
     handle = dash.controller.pid[("position", "x", "kp")]
-    received = []
+    received, candidates = [], []
     handle.on_update(lambda e: received.append(float(handle.value)) if e.client is not None else None)
+    dash.ctx.bindings.add_preview(lambda change, h: candidates.append(change) if h is handle else None)
     tab(page, "Controller")
     barrier = Barrier(dash, page)
     before = kp(dash)
@@ -80,6 +86,9 @@ def test_typing_25_applies_25_only_and_only_on_enter(dash, page):
     assert b.input_value() == "25"  # the page shows what was typed
     barrier.pass_through()
     assert received == [] and kp(dash) == before  # nothing sent, nothing applied
+    # ... but each candidate reached the previews (the Tuning tab's ghost), the last one 25
+    assert candidates == [change(2.0), change(25.0)]
+    assert page.locator("label", has_text="typed candidate").first.is_hidden()  # the channel is not shown
     b.press("Enter")
     assert wait_until(lambda: kp(dash) == 25.0), kp(dash)
     assert received == [25.0]
