@@ -39,8 +39,8 @@ CHANNELS = (*OUTER_CHANNELS, *INNER_AXES)
 SEPARATION_RULE = (SEPARATION_WARNING, 10.0)
 #: rows of the unit circle in the z-plane chart (upper and lower half share them)
 CIRCLE_POINTS = 121
-#: the Bode plot starts 10^2 below the lowest crossover frequency (the margins' region, not the integrators')
-BODE_DECADES_BELOW = 100.0
+#: the Bode plot starts a decade below the lowest crossover frequency (the margins' region, not the integrators')
+BODE_DECADES_BELOW = 10.0
 #: an imaginary part below this fraction of the magnitude is a real pole
 _REAL = 1e-9
 
@@ -165,19 +165,36 @@ def padded_range(arrays, pad: float = 0.08, *, log: bool = False) -> tuple[float
     if vals.size == 0:
         return (1.0, 10.0) if log else (-1.0, 1.0)
     lo, hi = float(vals.min()), float(vals.max())
-    if log:
-        a, b = math.log10(lo), math.log10(hi)
-        span = (b - a) or 1.0
-        return 10.0 ** (a - pad * span), 10.0 ** (b + pad * span)
+    if log:  # whole decades
+        return 10.0 ** math.floor(math.log10(lo)), 10.0 ** math.ceil(math.log10(hi))
     span = (hi - lo) or max(abs(hi), 1.0)
-    return lo - pad * span, hi + pad * span
+    return rounded_out(lo - pad * span, hi + pad * span)
+
+
+def nice_step(span: float, ticks: int = 4) -> float:
+    """1, 2 or 5 x 10^k, about ``span / ticks``."""
+    raw = span / ticks if span > 0 else 1.0
+    k = math.floor(math.log10(raw))
+    for m in (1.0, 2.0, 5.0, 10.0):
+        if m * 10.0**k >= raw * (1 - 1e-12):
+            return m * 10.0**k
+    return 10.0 ** (k + 1)
+
+
+def rounded_out(lo: float, hi: float) -> tuple[float, float]:
+    """``[lo, hi]`` widened to multiples of a :func:`nice_step`: a chart's scales then change only
+    when its data cross a step (each change of a uPlot chart's scales rebuilds it in the page)."""
+    step = nice_step(hi - lo, 8)
+    return math.floor(lo / step) * step, math.ceil(hi / step) * step
 
 
 def square_ranges(data: tuple) -> tuple[tuple[float, float], tuple[float, float]]:
     """x and y ranges of a pole map with the same span (its chart is square: circles stay round)."""
     (x0, x1), (y0, y1) = padded_range([data[0]]), padded_range(data[1:])
     half = max(x1 - x0, y1 - y0) / 2.0
-    cx, cy = (x0 + x1) / 2.0, (y0 + y1) / 2.0
+    step = nice_step(half, 8)
+    half = math.ceil((half + step / 2.0) / step) * step  # (the centre moves by up to half a step)
+    cx, cy = (round((x0 + x1) / 2.0 / step) * step, round((y0 + y1) / 2.0 / step) * step)
     return (cx - half, cx + half), (cy - half, cy + half)
 
 
@@ -233,8 +250,8 @@ def bode(ch, m: Margins | None = None) -> tuple[tuple, tuple]:
     m = m or margins(ch)
     omega, mag_db, phase = response(ch)
     crossings = [w for w in (m.w_phase, m.w_gain) if w is not None]
-    if crossings and omega.size:  # two decades below the lowest crossover up to Nyquist
-        keep = omega >= min(crossings) / BODE_DECADES_BELOW
+    if crossings and omega.size:  # from a whole decade one or two below the lowest crossover up to Nyquist
+        keep = omega >= 10.0 ** math.floor(math.log10(min(crossings) / BODE_DECADES_BELOW))
         omega, mag_db, phase = omega[keep], mag_db[keep], phase[keep]
     if omega.size == 0:
         empty = (np.array([1.0, 10.0]),) + tuple(np.full(2, np.nan) for _ in range(3))
@@ -278,12 +295,14 @@ def time_text(seconds: float | None) -> str:
 
 
 def summary_line(name: str, ch, in_z: bool) -> str:
-    """One line: stable or not, the poles' lowest damping and fastest time constant, the margins."""
+    """One line: stable or not, the poles' lowest damping and fastest time constant, the margins
+    (``nc.analyse``'s own, from python-control's ``stability_margins`` on the same response as
+    :func:`margins`, which is needed for the crossover frequencies only)."""
     s = pole_summary(ch, in_z)
-    m = margins(ch)
     verdict = "stable" if ch.stable else "**UNSTABLE**"
     return (f"{channel_label(name)}: {verdict} · poles ζ ≥ {number(s.damping, '.2f')}, fastest τ "
-            f"{time_text(s.fastest_s)} · GM {number(m.gain_db, '.3g', ' dB')} · PM {number(m.phase_deg, '.3g', '°')}")  # fmt: skip
+            f"{time_text(s.fastest_s)} · GM {number(ch.gain_margin_db, '.3g', ' dB')} · "
+            f"PM {number(ch.phase_margin_deg, '.3g', '°')}")  # fmt: skip
 
 
 def _pole_text(z: complex) -> str:

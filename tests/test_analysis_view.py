@@ -158,3 +158,14 @@ def test_chart_data_goes_out_as_float32():
     chart._impl.removed = True
     with pytest.raises(RuntimeError, match="removed"):
         send_data(chart, (np.arange(3.0),))
+
+
+def test_the_summary_line_has_the_margins_python_control_reads_off_the_loop_response():
+    cf = nc.load_preset(PRESETS / "crazyflie2.yaml")
+    result = nc.analyse(cf)
+    for name, ch in result.channels.items():
+        m = av.margins(ch)
+        line = av.summary_line(name, ch, av.discrete(cf, name))
+        assert line.startswith(av.channel_label(name) + ": stable")
+        assert f"PM {m.phase_deg:.3g}°" in line
+        assert (f"GM {m.gain_db:.3g} dB" in line) if m.gain_db is not None else ("GM –" in line)

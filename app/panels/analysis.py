@@ -182,12 +182,13 @@ class AnalysisPanel:
             if self.result is not None:
                 self.previous = self.result
             self.result, self.preset, self.version = result, preset, version
-            took = f" Computed in {elapsed_s * 1e3:.0f} ms" if elapsed_s is not None else ""
-            of = f" for configuration {version}." if version is not None else "."
-            self._set(self.analysis_md, format_analysis(result) + (f"\n\n{took.strip()}{of}" if took else ""))
+            self._draw()
             text, broken = av.separation(result)
             self._set(self.separation_md, text)
-            self._draw()
+            took = f" Computed in {elapsed_s * 1e3:.0f} ms" if elapsed_s is not None else ""
+            of = f" for configuration {version}." if version is not None else "."
+            # last: the text that names the configuration is there once everything of it is
+            self._set(self.analysis_md, format_analysis(result) + (f"\n\n{took.strip()}{of}" if took else ""))
             self.shown += 1
             self.separation_broken = broken
         for fn in list(self.listeners):
@@ -238,7 +239,7 @@ class AnalysisPanel:
             gm = "no phase crossover" if m.w_phase is None else (
                 f"gain margin {m.gain_db:.3g} dB at {m.w_phase:.3g} rad/s")  # fmt: skip
             pm = "no gain crossover" if m.w_gain is None else f"phase margin {m.phase_deg:.3g}° at {m.w_gain:.3g} rad/s"
-            w_range = (float(mag[0][0]), float(mag[0][-1]))
+            w_range = (10.0 ** math.floor(math.log10(float(mag[0][0])) + 1e-9), float(mag[0][-1]))
             with self._atomic():
                 self.magnitude.title = f"{label}: loop |L| (dB); {gm}"
                 _show(self.magnitude, mag, fixed_scales(w_range, av.padded_range(mag[1:]), log_x=True),
