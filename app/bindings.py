@@ -164,8 +164,9 @@ class Bindings:
         self._held_last: list[Binding] = []  # kept an edit at the last refresh
         self.view: View = View.of(engine.configuration)
         self.refreshes = 0  # refreshes done (tests, benchmark)
-        install_typed_entry(gui)  # typed numbers apply on Enter or leaving the box (app/typed_entry.py)
         self._previews: list[Callable[[Any, Any], None]] = []  # see add_preview
+        # typed numbers apply on Enter or leaving the box; what is typed before goes to the previews
+        install_typed_entry(gui, self._typed)  # (app/typed_entry.py)
 
     # ------------------------------------------------------------ declaring
     def bind(self, handle, read: Callable[[View], Any], write: Callable[[Any, View], Any] | None = None, *,
@@ -277,6 +278,13 @@ class Bindings:
         edit makes (``write(value, view)``: a dict, or a :class:`Call`). ``fn`` must not block."""
         with self._lock:
             self._previews.append(fn)
+
+    def _typed(self, uuid: str, value: float) -> None:
+        """A number typed in the page and not applied yet (app/typed_entry.py): a preview only."""
+        with self._lock:
+            b = next((b for b in self._items if getattr(getattr(b.handle, "_impl", None), "uuid", None) == uuid), None)
+        if b is not None and b.write is not None:
+            self._preview(b, value)
 
     def _preview(self, b: Binding, value) -> None:
         with self._lock:
