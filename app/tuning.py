@@ -6,8 +6,8 @@ cuts out every new step response (:func:`nrotor_core.responses.history_step_resp
 at the step, normalised 0 -> 1, x and y in the heading frame) and says which configuration
 flew it: the one in force over the whole response (a response during which the
 configuration changed belongs to neither and is dropped). :class:`Overlay` keeps, per channel,
-the latest response of each of the last :data:`KEEP` configurations, the latest first in
-importance, and up to two pinned ones; each configuration's label says what changed
+the latest response of each of the last :data:`KEEP` configurations (oldest first)
+and up to two pinned ones (the latest drawn bold); each configuration's label says what changed
 against the one before (:func:`nrotor_core.describe.describe_change` of the difference).
 
 :func:`chart_series` / :func:`chart_data` lay it all out on one time grid for the uPlot

@@ -7,12 +7,13 @@ Chromium tab showing the plot panel's **Step responses** chart:
 * **GUI event -> dashed trace in the browser** (p50, p95, max) over ``--events`` edits each:
   PID: the 'pos x kp' slider moved by one step with the keyboard (ArrowRight / ArrowLeft in
   turn, so the value alternates and every prediction differs); LQR: a value typed into 'x Q
-  p_x' and Enter (typed numbers apply on Enter, app/typed_entry.py, so that is the event). Both
+  p_x': the last key (app/typed_entry.py sends what is typed as a candidate, flown ahead and
+  not applied; where it does not, the event is Enter, which applies it). Both
   times are taken in the page on its own clock: the key's ``keydown`` and the first animation
   frame at which the chart's predicted series holds new numbers (viser's E2E test points give
   the uPlot instance). Target 150 ms at p95.
 * **suggestion time per channel** (x, y, z, yaw; PID and LQR): 'Suggest gains' until the
-  suggestion is shown (suggest_gains' budget is 8 s; target 10 s), and whether it meets the
+  suggestion is shown (the search's budget is 7 s; target 10 s), and whether it meets the
   requirements.
 * the engine's **real-time factor and p99 lateness** of its chunk deadlines, first with no
   browser connected, then while the edits run, then while the suggestions run, all in the same
@@ -235,14 +236,27 @@ def main(argv=None) -> int:
                     box = row(page, "x Q p_x (1/m²)").locator("input:not([type='hidden'])").first
                     box.wait_for(timeout=20000)
 
-                    def typed(i):
-                        box.fill(f"{1.0 + 0.5 * (i % 2) + 0.001 * i:.3f}")
-                        box.press("Enter")
-
-                    lqr = ghost_events(page, args.events, typed)
+                    lqr, before_enter = [], 0
+                    for i in range(args.events):  # a new value each time, never the one the box holds
+                        # a last digit 1-9: the text before it is another number, flown as its own candidate
+                        text = f"{1.2 + 0.5 * (i % 2) + 0.01 * (i // 2 % 10):.2f}{1 + i % 9}"
+                        box.fill(text[:-1])
+                        time.sleep(0.3)  # (the candidate of the text so far is flown meanwhile)
+                        box.press(text[-1])  # the last key: its candidate is flown ahead, not applied
+                        lat = wait_latency(page, 1.5)
+                        box.press("Enter")  # applied now
+                        if lat is None:  # no candidate before Enter: the ghost comes with applying
+                            lat = wait_latency(page)
+                        else:
+                            before_enter += 1
+                        if lat is None:
+                            print(f"  typed value {i}: no new dashed trace within 3 s")
+                        else:
+                            lqr.append(lat)
+                        time.sleep(0.15)
                     during = engine_figures(engine, since=since)
                     print_latency("PID (slider key)", pid)
-                    print_latency("LQR (typed value, Enter)", lqr)
+                    print_latency(f"LQR (typed value; {before_enter} of {len(lqr)} before Enter, the others at Enter)", lqr)
                     in_server = [b - a for a, b in list(dash.tuning.ghost_latencies)]
                     if in_server:
                         print(f"  of it in the server (GUI callback -> chart data handed to viser): p50 "

@@ -59,8 +59,9 @@ log = logging.getLogger("nrotor-lab")
 
 #: the sections a previewed edit must touch to be worth a prediction
 FLOWN_SECTIONS = ("controller", "vehicle", "estimation")
-#: seconds the suggestion's search may take (suggest_gains stops after the generation passing it)
-SUGGEST_BUDGET_S = 8.0
+#: seconds the suggestion's search may take: suggest_gains stops after the generation that passes
+#: it, which took up to 2.4 s more on the shared 2-core box (load 16; target: shown within 10 s)
+SUGGEST_BUDGET_S = 7.0
 #: longest legend text of a trace [characters]
 LEGEND_CHARS = 64
 
