@@ -15,13 +15,16 @@ one after the other in the same run:
 
 For each: the real-time factor and the p50 / p99 chunk lateness at 1x over ``--seconds`` of wall
 time (the engine's counters, reset after a 1 s settling), the engine thread's CPU per wall
-second, and the unpaced throughput: plant steps per second of ``engine.step(n)`` with no clock,
-and its ratio to the built-in kernel's. Targets: real-time factor within 1 % of 1.0 and p99
+second, and the unpaced throughput: plant steps per wall second and per CPU second of
+``engine.step(n)`` with no clock, the latter's ratio to the built-in kernel's, and the share of
+one core a real-time flight at 1 kHz needs (1000 / steps per CPU second: below 100 % it keeps
+real time on a core of its own; the paced figures say whether it did on the machine as loaded). Targets: real-time factor within 1 % of 1.0 and p99
 lateness < 5 ms for the Python cases. The load average is printed with the figures (the box
 is shared). Run from the repository root::
 
     python3 benchmarks/bench_exercises.py               # 20 s per case
     python3 benchmarks/bench_exercises.py --seconds 10
+    python3 benchmarks/bench_exercises.py --nice -10    # the engine thread first (needs privileges)
 """
 
 from __future__ import annotations
@@ -147,16 +150,18 @@ def paced(engine, seconds: float) -> dict:
             "cpu": c.cpu_fraction, "realigned": c.realigned, "status": status}  # fmt: skip
 
 
-def unpaced(engine) -> float:
-    """Plant steps per wall second of ``engine.step`` without a clock (no thread)."""
+def unpaced(engine) -> tuple:
+    """``(plant steps per wall second, per CPU second of this thread)`` of ``engine.step`` without a
+    clock (no thread: the steps run in the calling thread). The CPU figure hardly depends on the
+    machine's load: its inverse is the share of one core a real-time flight needs."""
     engine.step(200)
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.thread_time()
     done = engine.step(UNPACED_STEPS)
-    return done / (time.perf_counter() - w0)
+    return done / (time.perf_counter() - w0), done / (time.thread_time() - c0)
 
 
-def _session(kind, path, preset, compiled: bool, eom=None):
-    s = ExerciseSession(kind, path, preset, compile=compiled, history_seconds=30.0, eom=eom)
+def _session(kind, path, preset, compiled: bool, eom=None, nice=None):
+    s = ExerciseSession(kind, path, preset, compile=compiled, history_seconds=30.0, eom=eom, priority=nice)
     if compiled:
         end = time.monotonic() + 120.0
         while any(st.how != "compiled" for st in s.statuses()) and time.monotonic() < end:
@@ -167,6 +172,8 @@ def _session(kind, path, preset, compiled: bool, eom=None):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="wall time at 1x per case")
+    ap.add_argument("--nice", type=int, default=None,
+                    help="nice value for the engine thread (Engine(priority=...); below 0 needs privileges)")  # fmt: skip
     args = ap.parse_args(argv)
     preset = nc.load_preset(PRESET)
     warm_up(preset)
@@ -176,12 +183,13 @@ def main(argv=None) -> int:
     eom.write_text(textwrap.dedent(EOM))
 
     def cases():
-        yield "built-in", "-", lambda: Engine(preset, history_seconds=30.0)
+        nice = args.nice
+        yield "built-in", "-", lambda: Engine(preset, history_seconds=30.0, priority=nice)
         for compiled in (False, True):
             label = "compiled" if compiled else "python"
-            yield f"{label} controller", "", lambda c=compiled: _session("controller", ctrl, preset, c)
-            yield f"{label} EOM", "", lambda c=compiled: _session("eom", eom, preset, c)
-            yield f"{label} both", "", lambda c=compiled: _session("controller", ctrl, preset, c, eom=eom)
+            yield f"{label} controller", "", lambda c=compiled: _session("controller", ctrl, preset, c, nice=nice)
+            yield f"{label} EOM", "", lambda c=compiled: _session("eom", eom, preset, c, nice=nice)
+            yield f"{label} both", "", lambda c=compiled: _session("controller", ctrl, preset, c, eom=eom, nice=nice)
 
     rows = []
     for name, _how, make in cases():
@@ -190,7 +198,7 @@ def main(argv=None) -> int:
         engine = obj.engine if isinstance(obj, ExerciseSession) else obj
         how = ("; ".join(st.how_text for st in obj.statuses()) if isinstance(obj, ExerciseSession) else
                "the closed-loop kernel")  # fmt: skip
-        rate = unpaced(engine)
+        rate, cpu_rate = unpaced(engine)
         engine.reset()
         p = paced(engine, args.seconds)
         if isinstance(obj, ExerciseSession):
@@ -198,20 +206,24 @@ def main(argv=None) -> int:
             obj.stop()
             if err:
                 how += f" (ERROR: {err})"
-        rows.append((name, rate, p, how))
+        rows.append((name, rate, cpu_rate, p, how))
         print(f"done ({p['status']})")
 
-    base = rows[0][1]
+    base = rows[0][2]
     print()
     print(f"Crazyflie, 1 kHz plant, 1x for {args.seconds:g} s per case; {os.cpu_count()} cores; Python "
-          f"{sys.version.split()[0]}; load average at the end: {_loadavg()}; watchdog fired {watchdog.fired} times")  # fmt: skip
-    print(f"{'case':<22}{'RTF':>9}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'CPU %':>8}{'steps/s':>10}{'vs built-in':>12}"
-          "  target (Python cases): RTF within 1 %, p99 < 5 ms")  # fmt: skip
-    print("-" * 120)
-    for name, rate, p, how in rows:
+          f"{sys.version.split()[0]}; engine thread nice value: {'unchanged' if args.nice is None else args.nice}; "
+          f"load average at the end: {_loadavg()}; watchdog fired {watchdog.fired} times")  # fmt: skip
+    print("RTF, lateness, CPU %: paced at 1x in the engine's thread; steps/s: unpaced, per wall second and per CPU")
+    print("second; 'core at 1x' = 1000 / (steps per CPU s): the share of one core a 1 kHz real-time flight needs")
+    print(f"{'case':<22}{'RTF':>8}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'CPU %':>7}{'steps/s':>10}{'/CPU s':>10}"
+          f"{'vs built-in':>12}{'core at 1x':>11}  RTF within 1 %, p99 < 5 ms")  # fmt: skip
+    print("-" * 132)
+    for name, rate, cpu_rate, p, how in rows:
         ok = abs(p["rtf"] - 1.0) <= 0.01 and p["p99"] < 5e-3
-        print(f"{name:<22}{p['rtf']:>9.4f}{p['p50'] * 1e3:>9.3f}{p['p99'] * 1e3:>9.3f}{p['lmax'] * 1e3:>9.2f}"
-              f"{p['cpu'] * 100:>8.1f}{rate:>10.0f}{rate / base:>11.3f}x  {'PASS' if ok else 'MISS'}  {how[:60]}")  # fmt: skip
+        print(f"{name:<22}{p['rtf']:>8.4f}{p['p50'] * 1e3:>9.3f}{p['p99'] * 1e3:>9.3f}{p['lmax'] * 1e3:>9.2f}"
+              f"{p['cpu'] * 100:>7.1f}{rate:>10.0f}{cpu_rate:>10.0f}{cpu_rate / base:>11.4f}x{1000.0 / cpu_rate:>10.1%}"
+              f"  {'PASS' if ok else 'MISS'}  {how[:44]}")  # fmt: skip
     return 0
 
 
