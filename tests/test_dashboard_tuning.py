@@ -49,7 +49,7 @@ def dash(cf, tmp_path_factory):
 @pytest.fixture(scope="module")
 def page(dash):
     with chromium() as b:
-        pg = open_page(b, dash)
+        pg = open_page(b, dash, toast=False)  # viser's software-WebGL note covers the 3D view, not the panels
         yield pg
         pg.context.close()
 
@@ -102,10 +102,13 @@ def test_a_moved_slider_is_drawn_dashed_and_each_configuration_flown_adds_a_trac
     page = excited
     first = configurations(dash)
     kp0 = dash.engine.preset.controller.pid.position["x"].kp
+    # paused: the ghost stays until its configuration's response is measured, which a fast flight does soon
+    dash.engine.pause()
     nudge(page)
     # the ghost: a dashed series with data, as soon as the edit is flown ahead
     wait_page(page, lambda p: any(s["dash"] and s["finite"] > 10 and s["label"].startswith("predicted")
                                   for s in (p.evaluate(SERIES) or [])), "no dashed predicted trace")  # fmt: skip
+    dash.engine.resume()
     assert wait_until(lambda: dash.engine.preset.controller.pid.position["x"].kp > kp0)  # a slider applies
     assert wait_until(lambda: configurations(dash) == first + 1)
     nudge(page)
