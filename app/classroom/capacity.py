@@ -106,11 +106,10 @@ class Capacity:
     def describe(self, sessions: int, running: int) -> str:
         """One line for the instructor: what the machine holds and what it does now."""
         held = self.holds()
-        cost = (
-            f"{100 * self.per_session:.0f} % of a core per running session" if self.per_session else "not measured yet"
-        )
-        cap = f"about {held}" if held is not None else "not known yet (no session measured)"
-        return (
-            f"This machine holds {cap} sessions in real time ({self.cores} cores; {cost}; "
-            f"process now {100 * self.process_cores:.0f} % of a core). Sessions: {sessions}, {running} flying."
-        )
+        now = f"Sessions: {sessions}, {running} flying; the process uses {100 * self.process_cores:.0f} % of a core."
+        if not self.per_session:
+            limit = f" (at most {held} by --max-students)" if held is not None else ""
+            return (f"How many sessions this machine ({self.cores} cores) holds in real time is measured once a "
+                    f"session flies{limit}. {now}")  # fmt: skip
+        return (f"This machine holds about **{held} sessions** in real time ({self.cores} cores, "
+                f"{100 * self.per_session:.0f} % of a core per running session). {now}")  # fmt: skip
