@@ -272,7 +272,9 @@ def test_view_reads_paths_and_keep_leaves_a_control_as_it_is(gui_engine, cf):
     gui, eng, sub, _ = gui_engine
     view = View.of(eng.configuration)
     assert view.at(("vehicle", "rotors", 2, "x")) == cf.vehicle.rotors[2].x
-    assert view.at(("vehicle", "rotors", 9, "x"), "none") == "none"
+    assert view.at(("vehicle", "nothing"), "none") == "none"
+    # a rotor the layout does not have (a row about to be rebuilt): its control keeps its value
+    assert view.at(("vehicle", "rotors", 9, "x"), "none") is KEEP
     b = Bindings(eng, sub, gui)
     h = b.bind(gui.add_number("n (-)", initial_value=3.0), read=lambda v: KEEP)
     h.value = 4.0
