@@ -300,9 +300,8 @@ def test_capacity_measures_the_process_cpu_per_running_session():
     cap.sample(3)
     assert cap.per_session == pytest.approx(0.2) and cap.process_cores == pytest.approx(0.7)
     assert cap.holds() == 16  # (4 * 0.85 - 0.1) / 0.2 = 16.5
-    assert "holds about 16 sessions" in cap.describe(3, 3) and "20 % of a core per running session" in cap.describe(
-        3, 3
-    )
+    text = cap.describe(3, 3)
+    assert "holds about **16 sessions**" in text and "20 % of a core per running session" in text
 
 
 def test_throttle_paces_a_tab_and_tickets_expire():
@@ -340,3 +339,15 @@ def test_overview_rows_sort_and_judge_against_the_requirements():
         sort_rows(rows, "age")
     md = table_markdown(rows, now=10.0)
     assert "✓ 4 % / 1.20 s" in md and "✗ 25 %" in md and "crashed: hit the ground" in md
+
+
+def test_the_classroom_command_checks_its_options(capsys):
+    from app.main import _parser, main
+
+    assert not _parser().parse_args([]).classroom  # single-user mode stays the default
+    args = _parser().parse_args(["--classroom", "hexa_x", "--instructor-token", "abcdefgh", "--keep-minutes", "5"])
+    assert args.classroom and args.preset == "hexa_x" and args.instructor_token == "abcdefgh" and args.keep_minutes == 5
+    assert main(["--classroom", "--keep-minutes", "0"]) == 2
+    assert "--keep-minutes must be positive" in capsys.readouterr().out
+    assert main(["--classroom", "--instructor-token", "short"]) == 2
+    assert "--instructor-token must have at least 8 characters" in capsys.readouterr().out

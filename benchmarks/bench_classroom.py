@@ -1,0 +1,220 @@
+"""Load test of classroom mode (issue 17); a measurement, not a test. Loopback only, bounded.
+
+One classroom in this process (``app.classroom.run.Classroom``, the Crazyflie as the class
+preset). First one real headless Chromium tab joins through the lobby (``?name=``) and stays;
+then scripted students join one at a time, each through the lobby's redirect and viser's
+websocket as the browser speaks it (``tests/servers.py`` ``RawTab``: it reports a camera, so
+it gets its own live plots and trail) and each moving a gain slider as a student drags it
+(``--edits-per-s`` GUI updates per second, a random walk of ``pos x kp``). After each join the
+flights settle, every engine's counters are zeroed and, over ``--seconds``, the bench reads:
+
+* the worst real-time factor and the worst p99 lateness over all engines (``Engine.counters``);
+* the server's CPU (this process: every engine, dashboard, viser loop; the browser is another
+  process) per wall second, and per student above the empty classroom's;
+* the bytes per second each scripted tab receives.
+
+It stops at the first step that breaks real time (RTF < 0.99 or p99 >= 5 ms), at
+``--max-students`` or after ``--budget`` seconds, and prints the students held in real time,
+the CPU and bytes per student, and what a 32-core server would hold by that model
+(``(32 * 0.85 - empty) / per student``; 0.85: :data:`app.classroom.capacity.HEADROOM`). Other
+processes on the machine count against it: the load average at the start is printed.
+
+    python3 benchmarks/bench_classroom.py                  # up to 16 students, about 4 min
+    python3 benchmarks/bench_classroom.py --max-students 4 --seconds 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import http.client
+import os
+import random
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from urllib.parse import parse_qs, urlsplit
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+import nrotor_core as nc
+
+PRESET = ROOT / "presets" / "crazyflie2.yaml"
+KP = ("position", "x", "kp")
+
+
+def redirect(port: int, name: str) -> str:
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
+    conn.request("GET", f"/?name={name}")
+    resp = conn.getresponse()
+    resp.read()
+    conn.close()
+    if resp.status != 303:
+        raise RuntimeError(f"the lobby refused {name}: HTTP {resp.status}")
+    return resp.getheader("Location")
+
+
+def raw_student(room, name: str):
+    import viser
+    import websockets.sync.client
+
+    from servers import RawTab
+
+    location = redirect(room.lobby.port, name)
+    url = parse_qs(urlsplit(location).query)["websocket"][0]
+    conn = websockets.sync.client.connect(url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None)
+    tab = RawTab(conn)
+    tab.report_camera()
+    return tab
+
+
+class Students(threading.Thread):
+    """Every scripted student drags its gain: ``rate`` GUI updates per second each."""
+
+    def __init__(self, rate: float):
+        super().__init__(daemon=True)
+        self.rate = rate
+        self.tabs: list = []  # (tab, handle, value)
+        self.stop = threading.Event()
+        self.edits = 0
+
+    def run(self):
+        rng = random.Random(1)
+        while not self.stop.wait(1.0 / self.rate):
+            for i, (tab, handle, value) in enumerate(list(self.tabs)):
+                value = min(14.0, max(6.0, value + rng.uniform(-0.2, 0.2)))
+                self.tabs[i] = (tab, handle, value)
+                with contextlib.suppress(Exception):
+                    tab.edit(handle, round(value, 3))
+                    self.edits += 1
+
+
+def measure(room, students: Students, seconds: float) -> dict:
+    sessions = room.pool.all()
+    for s in sessions:
+        s.engine.reset_counters()
+    b0 = [t.bytes for t, _, _ in students.tabs]
+    c0, w0 = time.process_time(), time.perf_counter()
+    time.sleep(seconds)
+    cpu = (time.process_time() - c0) / (time.perf_counter() - w0)
+    wall = time.perf_counter() - w0
+    counters = [s.engine.counters for s in sessions if s.engine.status == "running"]
+    rates = [(t.bytes - b) / wall for (t, _, _), b in zip(students.tabs, b0, strict=False)]
+    return {
+        "n": len(sessions),
+        "flying": len(counters),
+        "rtf": min((c.rtf for c in counters), default=float("nan")),
+        "p99": max((c.lateness_p99 for c in counters), default=float("nan")),
+        "cpu": cpu,
+        "bytes": sum(rates) / len(rates) if rates else float("nan"),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Load test of nrotor-lab's classroom mode")
+    ap.add_argument("--max-students", type=int, default=16)
+    ap.add_argument("--seconds", type=float, default=5.0, help="measurement per step [s]")
+    ap.add_argument("--settle", type=float, default=2.0, help="wait after each join [s]")
+    ap.add_argument("--edits-per-s", type=float, default=2.0, help="gain updates per scripted student per second")
+    ap.add_argument(
+        "--no-stop",
+        action="store_true",
+        help="go on after real time breaks (the CPU and bytes per student up to --max-students)",
+    )
+    ap.add_argument("--budget", type=float, default=270.0, help="stop adding students after this long [s]")
+    ap.add_argument("--no-browser", action="store_true", help="scripted students only")
+    args = ap.parse_args(argv)
+    from app.classroom.capacity import HEADROOM, MAX_P99_S, MIN_RTF
+    from app.classroom.run import Classroom
+    from app.main import prepare_kernels
+
+    t_start = time.perf_counter()
+    print(f"bench_classroom: {os.cpu_count()} CPUs, load average at start {os.getloadavg()[0]:.1f}")
+    preset = nc.load_preset(PRESET)
+    with contextlib.redirect_stdout(sys.stderr):
+        prepare_kernels(preset)
+    tmp = tempfile.mkdtemp(prefix="nrotor-classroom-bench-")
+    os.environ["NROTOR_PRESET_DIR"] = tmp
+    room = Classroom(preset, port=0, check_realtime=False, folder=Path(tmp) / "class")
+    room.start()
+    c0, w0 = time.process_time(), time.perf_counter()
+    time.sleep(2.0)
+    empty = (time.process_time() - c0) / (time.perf_counter() - w0)
+    print(f"empty classroom (lobby, instructor server): {100 * empty:.1f} % of a core")
+    students = Students(args.edits_per_s)
+    students.start()
+    browser_cm = page = None
+    rows = []
+    try:
+        if not args.no_browser:
+            from browser import PW_TIMEOUT, chromium
+
+            browser_cm = chromium()
+            b = browser_cm.__enter__()
+            page = b.new_page(viewport={"width": 1000, "height": 650})
+            page.goto(f"http://127.0.0.1:{room.lobby.port}/?name=chromium")
+            page.get_by_text(preset.name).first.wait_for(timeout=3 * PW_TIMEOUT)
+            print("student 1 is a headless Chromium tab (its CPU is the browser's process, not counted)")
+        print(f"{'students':>8} {'flying':>6} {'min RTF':>8} {'p99 ms':>7} {'server CPU':>10} {'CPU/student':>11} "
+              f"{'kB/s/tab':>8}")  # fmt: skip
+        held, broken = None, False
+        while len(room.pool.all()) < args.max_students and time.perf_counter() - t_start < args.budget:
+            name = f"student{len(room.pool.all()) + 1:02d}"
+            tab = raw_student(room, name)
+            session = room.pool.get(name)
+            deadline = time.monotonic() + 60
+            while session.open_tabs == 0 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            handle = session.dashboard.controller.pid[KP]
+            students.tabs.append((tab, handle, float(handle.value)))
+            time.sleep(args.settle)
+            r = measure(room, students, args.seconds)
+            r["per"] = (r["cpu"] - empty) / max(1, r["n"])
+            ok = r["rtf"] >= MIN_RTF and r["p99"] < MAX_P99_S
+            rows.append(r)
+            print(f"{r['n']:>8} {r['flying']:>6} {r['rtf']:>8.3f} {1e3 * r['p99']:>7.2f} {100 * r['cpu']:>9.0f}% "
+                  f"{100 * r['per']:>10.1f}% {r['bytes'] / 1e3:>8.1f}{'' if ok else '   real time broken'}")  # fmt: skip
+            if ok and not broken:
+                held = r  # the last step of a run unbroken from the first
+            broken = broken or not ok
+            if broken and not args.no_stop:
+                break
+    finally:
+        students.stop.set()
+        if page is not None:
+            page.context.close()
+        if browser_cm is not None:
+            browser_cm.__exit__(None, None, None)
+        for tab, _h, _v in students.tabs:
+            with contextlib.suppress(Exception):
+                tab.conn.close()
+        room.stop()
+    print()
+    line = f"students held in real time (RTF >= {MIN_RTF}, p99 lateness < {1e3 * MAX_P99_S:.0f} ms): "
+    if held is None:
+        print(line + "0 (the first step broke it)")
+    else:
+        print(line + f"{held['n']}" + (" (the limit of this run, not the machine's)" if held is rows[-1] else ""))
+    # the cost model from the most students whose engines still got all their time (RTF kept):
+    # past that the process is starved, does less work, and its CPU per student reads too low
+    full = [r for r in rows if r["rtf"] >= MIN_RTF] or rows
+    model = full[-1] if full else None
+    if model is None:
+        return 0
+    per = model["per"]
+    print(f"server CPU per student: {100 * per:.1f} % of a core ({100 * model['cpu']:.0f} % for {model['n']} "
+          f"students, {100 * empty:.1f} % empty); bytes per scripted tab: {model['bytes'] / 1e3:.1f} kB/s")  # fmt: skip
+    if per > 0:
+        print(f"by that model a 32-core server holds about {int((32 * HEADROOM - empty) / per)} students "
+              f"(85 % of 32 cores / {100 * per:.1f} % each); this box ({os.cpu_count()} cores) about "
+              f"{int((os.cpu_count() * HEADROOM - empty) / per)}")  # fmt: skip
+    print(f"bench_classroom: {time.perf_counter() - t_start:.0f} s, {students.edits} gain edits sent")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
