@@ -98,7 +98,9 @@ def dash(cf, student, tmp_path):
 
 @pytest.fixture
 def page(browser, dash):
-    pg = open_page(browser, dash)
+    # the software-WebGL notice stays (closing it timed out under a load average of 19): these
+    # tests click only tabs at the top and move sliders from the keyboard
+    pg = open_page(browser, dash, toast=False)
     tab(pg, "Exercise")
     yield pg
     pg.context.close()
