@@ -25,7 +25,7 @@ handlers, not through ``input`` events: they stay continuous (the server coalesc
 What is typed still reaches the server as a *candidate*, never applied: the Tuning tab's
 ghost response flies it before Enter (issue 13). Each held key writes
 ``{"uuid": <the box's component>, "text": <its text>, "n": <count>}`` into one text input
-of viser's (:data:`CHANNEL_LABEL`, its row hidden by a style the script adds), whose
+of viser's (:data:`CHANNEL_LABEL`, its row hidden by the script once it is there), whose
 update the server hands to ``on_typed(uuid, text)`` (:func:`install`) instead of applying it.
 """
 
@@ -62,10 +62,14 @@ SCRIPT = """
     window.__nrotorTypedEntry.commits += 1;
   };
   const CHANNEL = "__CHANNEL__";
+  const hide = () => {  // the channel's row (its component's outer box); no CSS :has(), costly to restyle
+    const label = CHANNEL && document.querySelector(`label[for="${CHANNEL}"]`);
+    const row = label && label.closest(".mantine-Flex-root")?.parentElement;
+    if (row && row.style.display !== "none") row.style.display = "none";
+    return Boolean(row);
+  };
   if (CHANNEL) {
-    const style = document.createElement("style");  // the channel's row: outer box > flex > box > text > label
-    style.textContent = `div:has(> div > div > p > label[for="${CHANNEL}"]) { display: none !important; }`;
-    document.head.appendChild(style);
+    const timer = setInterval(() => { if (hide()) clearInterval(timer); }, 200);
   }
   let sent = 0;
   const candidate = (el) => {  // tell the server what is typed, through the channel's text input
@@ -75,6 +79,7 @@ SCRIPT = """
     if (!label || !owner) return;
     const input = label.closest(".mantine-Flex-root")?.querySelector("input");
     if (!input) return;
+    hide();
     sent += 1;
     const text = JSON.stringify({ uuid: owner.getAttribute("for"), text: el.value, n: sent });
     Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set.call(input, text);
