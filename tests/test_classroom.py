@@ -351,3 +351,17 @@ def test_the_classroom_command_checks_its_options(capsys):
     assert "--keep-minutes must be positive" in capsys.readouterr().out
     assert main(["--classroom", "--instructor-token", "short"]) == 2
     assert "--instructor-token must have at least 8 characters" in capsys.readouterr().out
+
+
+def test_an_upload_over_the_preset_limit_is_dropped_at_its_start(room):
+    import uuid
+
+    with student_tab(room, "bob") as (bob, tab):
+        button = bob.dashboard.presets.upload
+        tab.send("FileTransferStartUpload", source_component_uuid=button._impl.uuid, transfer_uuid=str(uuid.uuid4()),
+                 filename="huge.yaml", mime_type="application/x-yaml", part_count=20, size_bytes=10 * 2**20)  # fmt: skip
+        assert wait_until(lambda: bob.uploads_refused == 1)
+        assert not bob.server.gui._current_file_upload_states, "viser never started buffering it"
+        start = kp(bob)  # the tab goes on working
+        tab.edit(bob.dashboard.controller.pid[KP], start + 0.125)
+        assert wait_until(lambda: abs(kp(bob) - (start + 0.125)) < 1e-9)

@@ -12,8 +12,9 @@ connection's senders and receiver start; viser counts a tab as a client only aft
 camera message). A connection whose path ``check`` refuses is closed there (code 1008): it
 never receives the page's state, no ``on_client_connect`` runs for it, and nothing it sends is
 read. An accepted connection's receiver is throttled (:class:`Throttle`): a tab sending more
-than its share waits (its messages stay in order), and a single message larger than
-``max_message_bytes`` closes it.
+than its share waits (its messages stay in order), a single message larger than
+``max_message_bytes`` closes it, and an upload declaring more than ``max_upload_bytes`` (a
+preset file's limit) is dropped at its start message, so viser never buffers its parts.
 
 These are viser internals (``_websock_server``, ``_client_connect_cb``, ``_live_connections``);
 ``tests/test_classroom.py`` checks them against the installed viser.
@@ -26,6 +27,10 @@ import logging
 import time
 from collections.abc import Callable
 from urllib.parse import unquote
+
+import msgspec
+
+from nrotor_core.yamlio import MAX_PRESET_BYTES
 
 log = logging.getLogger("nrotor-lab")
 
@@ -50,14 +55,16 @@ class Throttle:
 
 
 class Limits:
-    """What one tab may send: messages and bytes per second (with bursts), and one message's size."""
+    """What one tab may send: messages and bytes per second (with bursts), one message's size, and the
+    declared size of one upload (a preset file: :data:`nrotor_core.yamlio.MAX_PRESET_BYTES`)."""
 
     def __init__(self, messages_per_s: float = 120.0, message_burst: float = 600.0,
                  bytes_per_s: float = 512 * 1024, byte_burst: float = 3 * 1024 * 1024,
-                 max_message_bytes: int = 2 * 1024 * 1024):  # fmt: skip
+                 max_message_bytes: int = 2 * 1024 * 1024, max_upload_bytes: int = MAX_PRESET_BYTES):  # fmt: skip
         self.messages_per_s, self.message_burst = messages_per_s, message_burst
         self.bytes_per_s, self.byte_burst = bytes_per_s, byte_burst
         self.max_message_bytes = max_message_bytes
+        self.max_upload_bytes = max_upload_bytes
 
 
 def websocket_path(server, client_id: int) -> str | None:
@@ -66,10 +73,13 @@ def websocket_path(server, client_id: int) -> str | None:
     return None if conn is None else unquote(conn.request.path)
 
 
-def install_gate(server, check: Callable[[str], bool], limits: Limits | None = None, on_refused=None) -> None:
+def install_gate(server, check: Callable[[str], bool], limits: Limits | None = None, on_refused=None,
+                 on_upload_refused=None) -> None:  # fmt: skip
     """Refuse every websocket of ``server`` whose request path ``check(path)`` rejects; throttle the rest.
 
-    ``on_refused(path)`` is told of each refusal (the path is not logged here: it may hold a key).
+    ``on_refused(path)`` is told of each refusal (the path is not logged here: it may hold a key);
+    ``on_upload_refused(client_id, filename, size)`` of each upload dropped for its size (viser
+    never sees its start, so it ignores its parts).
     """
     ws = server._websock_server
     limits = limits or Limits()
@@ -89,12 +99,32 @@ def install_gate(server, check: Callable[[str], bool], limits: Limits | None = N
                 on_refused(path)
             await connection.close(REFUSED, "this page needs its classroom link")
             return
-        _throttle(connection, limits)
+        _throttle(
+            connection, limits, lambda name, size: on_upload_refused and on_upload_refused(conn.client_id, name, size)
+        )
 
     ws._client_connect_cb.insert(0, gate)
 
 
-def _throttle(connection, limits: Limits) -> None:
+#: the one message type whose content the gate reads (an upload's start, with its declared size)
+_UPLOAD_START = b"FileTransferStartUpload"
+
+
+def _oversized_upload(raw: bytes, limit: int) -> tuple[str, int] | None:
+    """``(filename, size)`` if ``raw`` starts an upload larger than ``limit`` bytes, else None."""
+    if _UPLOAD_START not in raw:
+        return None
+    try:
+        msg = msgspec.msgpack.decode(raw)
+    except msgspec.DecodeError:
+        return None
+    if not isinstance(msg, dict) or msg.get("type") != "FileTransferStartUpload":
+        return None
+    size = msg.get("size_bytes")
+    return (str(msg.get("filename", "")), int(size)) if isinstance(size, int) and size > limit else None
+
+
+def _throttle(connection, limits: Limits, refused_upload) -> None:
     """Wrap ``connection.recv`` so that the tab's messages are paced by ``limits``."""
     messages = Throttle(limits.messages_per_s, limits.message_burst)
     data = Throttle(limits.bytes_per_s, limits.byte_burst)
@@ -103,14 +133,18 @@ def _throttle(connection, limits: Limits) -> None:
         connection.protocol.max_message_size = limits.max_message_bytes
 
     async def paced_recv(*args, **kwargs):
-        raw = await recv(*args, **kwargs)
-        size = len(raw)
-        if size > limits.max_message_bytes:  # (the protocol refuses it first where it reads the limit)
-            await connection.close(1009, "message too big")
-            return await recv(*args, **kwargs)  # raises ConnectionClosed: viser's teardown runs
-        wait = max(messages.delay(1.0), data.delay(size))
-        if wait > 0:
-            await asyncio.sleep(wait)
-        return raw
+        while True:
+            raw = await recv(*args, **kwargs)
+            size = len(raw)
+            if size > limits.max_message_bytes:  # (the protocol refuses it first where it reads the limit)
+                await connection.close(1009, "message too big")
+                return await recv(*args, **kwargs)  # raises ConnectionClosed: viser's teardown runs
+            wait = max(messages.delay(1.0), data.delay(size))
+            if wait > 0:
+                await asyncio.sleep(wait)
+            big = _oversized_upload(raw, limits.max_upload_bytes)
+            if big is None:
+                return raw
+            refused_upload(*big)  # dropped: viser ignores the parts of a transfer it never saw start
 
     connection.recv = paced_recv

@@ -96,6 +96,7 @@ class StudentSession:
         self.created = time.time()
         self.last_change = time.time()
         self.tabs: set = set()
+        self.uploads_refused = 0  # uploads dropped by the gate for their size
         self.closed_since = time.monotonic()  # when its last tab closed (now: none has opened yet)
         self.auto_paused = True  # paused because no tab is open (the first tab starts it)
         self.running_since = None  # monotonic time the flight last started running
@@ -107,7 +108,7 @@ class StudentSession:
         self.server = None
         try:
             self.server = make_server(host, port)
-            install_gate(self.server, self._allowed)
+            install_gate(self.server, self._allowed, on_upload_refused=self._upload_refused)
             self.dashboard = Dashboard(self.server, self.engine, shipped_dir)
             self.dashboard.start()
         except BaseException:
@@ -130,6 +131,15 @@ class StudentSession:
 
     def _allowed(self, path: str) -> bool:
         return hmac.compare_digest(path.rstrip("/").encode(), self.ws_path.encode())
+
+    def _upload_refused(self, client_id, filename: str, size: int) -> None:
+        from nrotor_core.yamlio import MAX_PRESET_BYTES
+
+        self.uploads_refused += 1
+        client = self.server.get_clients().get(client_id)
+        if client is not None:
+            client.add_notification("Upload refused", f"{filename} has {size / 2**20:.1f} MiB; a preset file may have "
+                                    f"at most {MAX_PRESET_BYTES / 2**20:.0f} MiB.", color="red", with_close_button=True)  # fmt: skip
 
     def url(self, host: str) -> str:
         """The page for a browser that reached this server as ``host`` (its Host header, port dropped)."""
