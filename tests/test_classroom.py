@@ -183,6 +183,8 @@ def test_the_instructor_sees_every_student_and_pushes_to_all(room):
             # freeze all: both pause; resume all: both fly again (each has a tab open)
             itab.edit(console.freeze, True)
             assert wait_until(lambda: alice.engine.status == "paused" and bob.engine.status == "paused")
+            alice.engine.resume()  # alice presses play in her Sim tab: the class stays frozen
+            assert wait_until(lambda: alice.engine.status == "paused")
             itab.edit(console.thaw, True)
             assert wait_until(lambda: alice.engine.status == "running" and bob.engine.status == "running")
             # the projector mirrors bob

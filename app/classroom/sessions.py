@@ -297,9 +297,15 @@ class SessionPool:
 
     # ------------------------------------------------------------ the class
     def freeze(self, frozen: bool) -> None:
-        """Pause every flight (``True``), or resume those with a tab open (``False``)."""
+        """Pause every flight (``True``; one a student resumes meanwhile is paused again by the
+        monitor), or resume those with a tab open (``False``). Each student's tabs are told."""
         self.frozen = bool(frozen)
         for s in self.all():
+            try:
+                s.dashboard.ctx.notify("Class", "The instructor froze every flight." if frozen
+                                       else "The instructor resumed the flights.")  # fmt: skip
+            except Exception:
+                log.exception("telling %s of the freeze failed", s.name)
             if frozen:
                 s.run_if(False)
             elif s.open_tabs > 0:
@@ -350,6 +356,8 @@ class SessionPool:
                 live = self.all()
                 for s in live:
                     s.observe()
+                    if self.frozen and s.engine.status == "running":  # resumed from the Sim tab meanwhile
+                        s.run_if(False)
                     if s.open_tabs == 0 and time.monotonic() - s.closed_since > self.keep_s:
                         log.info("freeing the session of %s (no tab for %.0f min)", s.name, self.keep_s / 60)
                         self.free(s)
