@@ -192,7 +192,11 @@ def test_the_instructor_sees_every_student_and_pushes_to_all(room):
             assert wait_until(lambda: console.student.value == "bob")
             itab.edit(console.project, True)
             assert wait_until(lambda: room.instructor.projector.session is bob and room.instructor.projector.frames > 5)
-            # collect: one zip, one preset per student, each a valid preset of the flying configuration
+            # collect: the button sends the archive to that tab; one zip, one preset per student, each a
+            # valid preset of the flying configuration
+            frames = itab.bytes
+            itab.edit(console.collect, True)
+            assert wait_until(lambda: "Collected" in console.message.content and itab.bytes > frames + 1000)
             data = room.instructor.archive()
             with zipfile.ZipFile(io.BytesIO(data)) as z:
                 names = set(z.namelist())
