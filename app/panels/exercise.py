@@ -42,7 +42,7 @@ def status_text(statuses) -> str:
     """The status lines: each file, its version, how it runs."""
     lines = []
     for st in statuses:
-        lines.append(f"**Flying {TITLES[st.kind]}**: `{plain(st.path)}`")
+        lines.append(f"**Flying {TITLES[st.kind]}**: {plain(st.path)}")  # no code span: it would show the escapes
         if st.version:
             arch = f" ({plain(st.architecture)})" if st.architecture else ""
             lines.append(f"version {st.version}{arch} · runs **{st.how}** · {plain(st.how_text)}")
