@@ -123,8 +123,8 @@ def row(page, label):
 def tab(page, name):
     t = page.get_by_role("tab", name=name, exact=True)
     if t.get_attribute("aria-selected") != "true":
-        t.click()
-    page.wait_for_function("t => t.getAttribute('aria-selected') === 'true'", arg=t.element_handle())
+        t.click(timeout=120000)  # the page may be slow to settle on a loaded box
+    page.wait_for_function("t => t.getAttribute('aria-selected') === 'true'", arg=t.element_handle(), timeout=120000)
 
 
 def wait_latency(page, timeout=3.0):
