@@ -18,9 +18,13 @@ listens in the capture phase on ``window``, ahead of React's listeners on its ro
   re-dispatch one ``input`` event that React does see: Mantine's ``onChange`` runs once
   with the whole number and viser sends that one value.
 
-Slider drags, the step arrows and arrow keys change the value through Mantine's own
-handlers, not through ``input`` events: they stay continuous (the server coalesces them,
-:mod:`app.state`).
+Keys on these boxes are kept from React too: react-number-format (Mantine's NumberInput)
+notes the caret at each ``keydown`` and reads the next ``input`` event as that one key's
+edit, so "7.25" typed over "12" was read as one character inserted into "12" and refused;
+with no keydown seen it compares the whole old text with the new one. (The arrow keys no
+longer step a box's value; the slider beside it still takes them.) Slider drags and the
+step buttons change the value through Mantine's own handlers, not through ``input``
+events: they stay continuous (the server coalesces them, :mod:`app.state`).
 
 What is typed still reaches the server as a *candidate*, never applied: the Tuning tab's
 ghost response flies it before Enter (issue 13). Each held key writes
@@ -92,7 +96,12 @@ SCRIPT = """
     candidate(e.target);
   }, true);
   window.addEventListener("keydown", (e) => {
-    if (box(e.target) && e.key === "Enter") commit(e.target);
+    if (!box(e.target)) return;
+    if (e.key === "Enter") commit(e.target);
+    // React sees no key of these boxes: react-number-format notes the caret at each keydown and
+    // reads the next input event as that one key's edit (a whole number typed since would be
+    // misread); the keys still type, as the browser's own default action
+    e.stopImmediatePropagation();
   }, true);
   window.addEventListener("change", (e) => { if (box(e.target)) commit(e.target); }, true);
   window.addEventListener("focusout", (e) => { if (box(e.target)) commit(e.target); }, true);

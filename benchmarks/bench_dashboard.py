@@ -6,9 +6,10 @@ Prints, while the Crazyflie flies a moving reference (x sine, yaw sawtooth):
   analysis child process per wall second, 100 % = one core; simulation thread included)
   with one and with three browser tabs connected; target below 30 % of one core;
 * the **bytes per second each tab receives** over its websocket (counted in the browser);
-  target below 2 MB/s per client;
-* the **latency from a GUI event to the engine applying it**: the last key of a gain typed
-  into the page (viser sends a number box at every key) until the engine's configuration
+  target at most 300 kB/s per client (issue 13), with the live charts still **redrawn** at
+  least 15 times a second (each chart's uPlot ``setData`` calls in the page, counted);
+* the **latency from a GUI event to the engine applying it**: the Enter after a gain typed
+  into the page (a typed number applies on Enter: app/typed_entry.py) until the engine's configuration
   holds it (end to end: browser, websocket, server), and the server's part alone (the GUI
   callback until ``Change.applied``); target 100 ms. The headless browser renders in
   software, so its share of the end-to-end figure is larger than on a real desktop.
@@ -23,6 +24,7 @@ change below 20 %. Exits 0 whatever the figures (``MISS`` marks a missed target)
 
     python3 benchmarks/bench_dashboard.py               # 15 s per phase
     python3 benchmarks/bench_dashboard.py --seconds 5   # quicker, noisier
+    python3 benchmarks/bench_dashboard.py --phases cli --clients 1   # bytes per client only
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ PRESET = ROOT / "presets" / "crazyflie2.yaml"
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]  # fmt: skip
 CPU_TARGET = 0.30
-BYTES_TARGET = 2.0e6
+BYTES_TARGET = 300e3  # issue 13: at most 300 kB/s per client with all charts live (was 2 MB/s)
+REDRAW_TARGET = 15.0  # and the live charts still redrawn at least this often [1/s]
 LATENCY_TARGET = 0.100
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -110,6 +113,29 @@ class Tab:
         self.page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=60000)
         self.page.get_by_role("tab", name="Controller").wait_for(timeout=60000)
 
+    #: wraps each uPlot chart's setData (viser registers every inline chart in __viserTestpoints) to count redraws
+    COUNT_REDRAWS = """() => {
+        const reg = window.__viserTestpoints?.uplots || {};
+        window.__redraws = window.__redraws || {};
+        for (const [uuid, tp] of Object.entries(reg)) {
+            const chart = tp.chart;
+            if (chart.__counted) continue;
+            chart.__counted = true;
+            const title = chart.root.querySelector('.u-title')?.textContent || uuid;
+            const orig = chart.setData.bind(chart);
+            window.__redraws[title] = 0;
+            chart.setData = (...a) => { window.__redraws[title] += 1; return orig(...a); };
+        }
+        return Object.keys(window.__redraws).length;
+    }"""
+
+    def redraws(self) -> dict:
+        """Redraws so far of each live chart of this tab (from :meth:`count_redraws`), by title."""
+        return self.page.evaluate("() => ({...(window.__redraws || {})})")
+
+    def count_redraws(self) -> int:
+        return self.page.evaluate(self.COUNT_REDRAWS)
+
     def _ws(self, ws):
         ws.on("framereceived", lambda payload: self._count(payload))
 
@@ -123,19 +149,28 @@ class Tab:
 def phase_clients(browser, url: str, pid: int, n: int, seconds: float) -> dict:
     tabs = [Tab(browser, url) for _ in range(n)]
     time.sleep(3.0)  # initial state sent, shaders compiled
+    for t in tabs:  # the live charts mounted (viser registers each in __viserTestpoints), then counted
+        t.page.wait_for_function("() => Object.keys(window.__viserTestpoints?.uplots || {}).length >= 4",
+                                 timeout=60000)  # fmt: skip
+        t.count_redraws()
     b0 = [t.bytes for t in tabs]
+    r0 = [t.redraws() for t in tabs]
     c0, w0 = cpu_seconds(pid), time.perf_counter()
     deadline = w0 + seconds
     while time.perf_counter() < deadline:  # keep playwright's event loop turning (frame counters)
         tabs[0].page.wait_for_timeout(200)
     c1, w1 = cpu_seconds(pid), time.perf_counter()
     rates = [(t.bytes - b) / (w1 - w0) for t, b in zip(tabs, b0)]
+    redraws = []
+    for t, before in zip(tabs, r0, strict=True):
+        after = t.redraws()
+        redraws.append({k: (after[k] - before.get(k, 0)) / (w1 - w0) for k in after})
     for t in tabs:
         t.close()
-    return {"cpu": (c1 - c0) / (w1 - w0), "bytes": rates}
+    return {"cpu": (c1 - c0) / (w1 - w0), "bytes": rates, "redraws": redraws}
 
 
-def run_cli_phases(browser, seconds: float, folder: Path) -> None:
+def run_cli_phases(browser, seconds: float, folder: Path, clients=(1, 3)) -> None:
     port = free_port()
     preset = flying_preset_file(folder)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -158,13 +193,21 @@ def run_cli_phases(browser, seconds: float, folder: Path) -> None:
     print("server: " + next(l for l in lines if "ready in" in l))
     url = f"http://127.0.0.1:{port}/"
     try:
-        for n in (1, 3):
+        for n in clients:
             r = phase_clients(browser, url, proc.pid, n, seconds)
             worst = max(r["bytes"])
             print(f"{n} client(s): server CPU {100 * r['cpu']:5.1f} % of one core "
                   f"[{verdict(r['cpu'] < CPU_TARGET)} < {100 * CPU_TARGET:.0f} %]; per client "
                   + ", ".join(f"{b / 1e6:.2f}" for b in r["bytes"])
-                  + f" MB/s [{verdict(worst < BYTES_TARGET)} < {BYTES_TARGET / 1e6:.0f} MB/s]")  # fmt: skip
+                  + f" MB/s [{verdict(worst < BYTES_TARGET)} < {BYTES_TARGET / 1e3:.0f} kB/s]")  # fmt: skip
+            live = {k: v for k, v in r["redraws"][0].items() if v > 0}
+            if not live:
+                print("  tab 1: no chart redrawn")
+            else:
+                slowest = min(live, key=live.get)
+                print(f"  tab 1: {len(live)} charts redrawn, slowest {live[slowest]:.1f} per s ({slowest!r}) "
+                      f"[{verdict(live[slowest] >= REDRAW_TARGET)} >= {REDRAW_TARGET:g}]; "
+                      + ", ".join(f"{k[:24]!r} {v:.1f}" for k, v in sorted(live.items())))  # fmt: skip
     finally:
         proc.send_signal(signal.SIGINT)
         try:
@@ -200,11 +243,10 @@ def run_latency_phase(browser, seconds: float, edits: int) -> None:
         label = page.locator("label").filter(has_text=re.compile(r"^pos x kp \(1/s²\)$")).first
         box = label.locator("xpath=ancestor::div[contains(@class,'Flex-root')][1]").locator(
             "input:not([type='hidden'])").last  # fmt: skip
-        # viser sends a number box's value at every keystroke: the GUI event that matters is
-        # the last key. Its time is taken in the page (keydown, epoch ms) and compared with
-        # the moment this process sees the engine holding the value (same clock).
-        page.evaluate("""() => document.addEventListener('keydown',
-            () => { window.__lastKey = performance.timeOrigin + performance.now(); }, true)""")
+        # a typed number applies on Enter (app/typed_entry.py): the GUI event that matters is the
+        # Enter key. Its time is taken here as playwright sends it (the page's script keeps the
+        # boxes' keys from other listeners) and compared with the moment this process sees the
+        # engine holding the value (same clock).
         e2e, server_part, browser_part = [], [], []
         wall_minus_perf = time.time() - time.perf_counter()  # to put perf_counter stamps on the page's clock
         for i in range(edits):
@@ -212,7 +254,7 @@ def run_latency_phase(browser, seconds: float, edits: int) -> None:
             text = f"{value:.2f}"
             box.click()
             box.press("Control+a")
-            box.press_sequentially(text[:-1])
+            box.press_sequentially(text)
             time.sleep(0.3)
             dash.submitter.flush()
             before = dash.submitter.last_latency
@@ -228,13 +270,13 @@ def run_latency_phase(browser, seconds: float, edits: int) -> None:
 
             watcher = threading.Thread(target=watch)
             watcher.start()
-            box.press(text[-1])
+            key_at = time.time()
+            box.press("Enter")
             watcher.join()
             t_wall = seen.get("wall")
             if t_wall is None:
                 print(f"  edit {i}: {text} not applied within 5 s")
                 continue
-            key_at = page.evaluate("() => window.__lastKey") / 1e3
             e2e.append(t_wall - key_at)
             deadline = time.perf_counter() + 2
             while dash.submitter.last_latency is before and time.perf_counter() < deadline:
@@ -243,8 +285,8 @@ def run_latency_phase(browser, seconds: float, edits: int) -> None:
                 a, b = dash.submitter.last_latency
                 server_part.append(b - a)
                 browser_part.append(a + wall_minus_perf - key_at)
-        for name, xs, target in (("end to end (key down in the page -> engine)", e2e, None),
-                                 ("  of it in the browser and websocket (key down -> GUI callback)", browser_part, None),
+        for name, xs, target in (("end to end (Enter sent to the page -> engine)", e2e, None),
+                                 ("  of it in the browser and websocket (Enter -> GUI callback)", browser_part, None),
                                  ("  of it in the server (GUI callback -> Change.applied)", server_part, LATENCY_TARGET)):  # fmt: skip
             if not xs:
                 print(f"latency {name}: no samples")
@@ -266,15 +308,22 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=15.0, help="measuring time per phase [s]")
     ap.add_argument("--edits", type=int, default=20, help="gain edits timed for the latency")
     ap.add_argument("--chromium", default="/usr/bin/chromium")
+    ap.add_argument("--phases", default="cli,latency",
+                    help="comma-separated: cli (CPU and bytes per client), latency (GUI event -> engine)")  # fmt: skip
+    ap.add_argument("--clients", default="1,3", help="tab counts of the cli phase, e.g. 1")
     args = ap.parse_args(argv)
+    phases = set(args.phases.split(","))
+    clients = tuple(int(n) for n in args.clients.split(","))
     from playwright.sync_api import sync_playwright
 
     print(f"bench_dashboard: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
     with sync_playwright() as p, tempfile.TemporaryDirectory() as folder:
         browser = p.chromium.launch(executable_path=args.chromium, headless=True, args=ARGS)
         try:
-            run_cli_phases(browser, args.seconds, Path(folder))
-            run_latency_phase(browser, args.seconds, args.edits)
+            if "cli" in phases:
+                run_cli_phases(browser, args.seconds, Path(folder), clients)
+            if "latency" in phases:
+                run_latency_phase(browser, args.seconds, args.edits)
         finally:
             browser.close()
     print(f"load average {os.getloadavg()[0]:.2f} at the end")

@@ -100,6 +100,13 @@ def test_typing_25_applies_25_only_and_only_on_enter(dash, page):
     b.blur()
     assert wait_until(lambda: kp(dash) == 30.0), kp(dash)
     assert received == [25.0, 30.0]
+    # a number with decimals over an integer (react-number-format once misread it as one key's edit)
+    b.click()
+    b.press("Control+a")
+    b.press_sequentially("7.25")
+    b.press("Enter")
+    assert wait_until(lambda: kp(dash) == 7.25), kp(dash)
+    assert received == [25.0, 30.0, 7.25]
 
 
 def test_a_slider_drag_still_applies_continuously(dash, page):
