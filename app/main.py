@@ -37,6 +37,19 @@ def _parser() -> argparse.ArgumentParser:
                     help="address to listen on (default 127.0.0.1: this computer only; 0.0.0.0 exposes it "
                          "to your network)")  # fmt: skip
     ap.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if taken)")
+    ap.add_argument("--classroom", action="store_true",
+                    help="classroom mode: each student who opens the page gets a private session (app/classroom)")
+    ap.add_argument("--instructor-token", metavar="T",
+                    help="with --classroom: the instructor token (default: a random one, printed)")
+    ap.add_argument("--keep-minutes", type=float, default=30.0, metavar="M",
+                    help="with --classroom: keep a session M minutes after its last tab closes, then save and free it")
+    ap.add_argument("--max-students", type=int, default=None, metavar="N", help="with --classroom: at most N sessions")
+    ap.add_argument("--eom", metavar="FILE",
+                    help="fly your equations of motion (state_derivative in FILE) with the lab's stabilising "
+                         "controller (with --controller: yours); reloaded whenever FILE is saved")  # fmt: skip
+    ap.add_argument("--controller", metavar="FILE",
+                    help="fly your controller (FILE) on the lab's vehicle (with --eom: on yours); its PARAMS become "
+                         "sliders; reloaded whenever FILE is saved")  # fmt: skip
     return ap
 
 
@@ -193,6 +206,10 @@ def main(argv=None) -> int:
         print(f"nrotor-lab: {err}", file=sys.stderr)
         return 2
 
+    if args.classroom:  # a private session per student (app/classroom)
+        from .classroom.run import run_classroom
+
+        return run_classroom(args, preset)
     from .server import Dashboard, make_server, show_preparing, stop_server
 
     try:
@@ -214,16 +231,30 @@ def main(argv=None) -> int:
 
     ready = threading.Event()
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    engine = dashboard = None
+    engine = dashboard = session = None
     try:
         layout = show_preparing(server, "loading the simulation kernels (the first start compiles them, "
                                         "10-60 s)")  # fmt: skip
         prepare_kernels(preset)
-        from nrotor_core.engine import Engine
+        if args.eom or args.controller:  # a student's file flies (nrotor_core.exercises.session)
+            from nrotor_core.exercises.session import ExerciseSession
+            from nrotor_core.exercises.student_runner import warm_up
 
-        engine = Engine(preset, history_seconds=30.0)
-        engine.start()
-        dashboard = Dashboard(server, engine, SHIPPED_DIR, layout=layout)
+            warm_up(preset)
+            if args.controller:
+                session = ExerciseSession("controller", args.controller, preset, eom=args.eom, history_seconds=30.0)
+            else:
+                session = ExerciseSession("eom", args.eom, preset, history_seconds=30.0)
+            if session.error is not None:
+                print(f"nrotor-lab: {session.error} (the simulation waits until the file is saved fixed)")
+            session.start()
+            engine = session.engine
+        else:
+            from nrotor_core.engine import Engine
+
+            engine = Engine(preset, history_seconds=30.0)
+            engine.start()
+        dashboard = Dashboard(server, engine, SHIPPED_DIR, layout=layout, exercise=session)
         dashboard.start()
         ready.set()
         print(f"nrotor-lab: ready in {time.perf_counter() - t_start:.1f} s, flying {preset.name}")
@@ -235,6 +266,8 @@ def main(argv=None) -> int:
         print("\nnrotor-lab: stopping")
         if dashboard is not None:
             dashboard.stop()
+        if session is not None:
+            session.stop()
         if engine is not None:
             engine.stop()
         stop_server(server)

@@ -35,12 +35,17 @@ from .camera import TabCamera, framing_pose
 from .context import Context
 from .panels.analysis import AnalysisPanel
 from .panels.controller import ControllerPanel
+from .panels.designer import DesignerPanel
 from .panels.estimation import EstimationPanel
+from .panels.explore import ExplorePanel
+from .panels.exercise import ExercisePanel
 from .panels.presets import PresetsPanel
 from .panels.reference import ReferencePanel
+from .panels.robustness import RobustnessPanel
 from .panels.rotors import RotorsPanel
 from .panels.scenario import ScenarioPanel
 from .panels.simulation import SimulationPanel
+from .panels.tuning import TuningPanel
 from .panels.vehicle import VehiclePanel
 from .plots import LivePlots, history_view
 from .scene import VehicleScene, add_trail, layout_signature, update_trail
@@ -58,11 +63,14 @@ STATUS_HZ = 4.0
 CAMERA_HZ = 15.0
 SCENARIO_HZ = 10.0  # the next event's countdown
 ESTIMATION_HZ = 2.0  # the Estimation tab's RMS line
+TUNING_HZ = 4.0  # the Tuning tab's step responses (issue 13)
 #: width of the plots panel docked left [px]: with the controls' "medium" width right, the 3D
 #: view keeps about half of a 1280 px window (at 420 px and "large" it had a third)
 PLOT_PANEL_PX = 340
 #: at most this many points of each tab's trail
-TRAIL_POINTS = 300
+TRAIL_POINTS = 150  # (each point is sent twice, as segment ends: 300 points at 10 Hz were 72 kB/s per tab)
+#: a following camera moves once the vehicle has moved this fraction of its extent
+FOLLOW_TOLERANCE = 0.02
 
 
 
@@ -128,9 +136,11 @@ class Dashboard:
         The presets offered in the Presets and Vehicle tabs.
     """
 
-    def __init__(self, server, engine, shipped_dir=SHIPPED_DIR, layout: Layout | None = None):
+    def __init__(self, server, engine, shipped_dir=SHIPPED_DIR, layout: Layout | None = None, exercise=None):
         self.server = server
         self.engine = engine
+        self.exercise_session = exercise  # an ExerciseSession flying a student's file (nrotor-lab --eom/--controller)
+        self.exercise = None
         self.submitter = Submitter(engine, self._on_error)
         self.ctx = Context(server=server, engine=engine, submitter=self.submitter, shipped_dir=Path(shipped_dir))
         self._stop = threading.Event()
@@ -151,7 +161,9 @@ class Dashboard:
         self.scene.build(preset.vehicle)
         self._build_gui(preset)
         self.background = Background(engine, self.analysis, self.rotors)
+        self.analysis.listeners.append(self.controller.show_analysis)  # the summaries under the gains
         self.presets.loaded.append(lambda _preset: self._fresh_start.set())
+        self.presets.loaded.append(lambda _preset: self.designer.start_from(self.engine.preset))
         self._set_initial_camera(preset.simulation.position)
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
@@ -166,12 +178,33 @@ class Dashboard:
         self.header = gui.add_markdown(header_text(preset))
         self.error_md = gui.add_markdown("", visible=False)
         tabs = gui.add_tab_group()
+        if self.exercise_session is not None:
+            with tabs.add_tab("Exercise", viser.Icon.SCHOOL):
+                self.exercise = ExercisePanel(ctx, self.exercise_session)
+        kind = self.exercise_session.kind if self.exercise is not None else None
+        # the built-in controller's gains are hidden where they do not fly as shown: the EOM exercise's
+        # stabilising controller is a black box (sec. 3.1.2), and a student's controller replaces it
+        hidden = kind is not None
         with tabs.add_tab("Controller", viser.Icon.ADJUSTMENTS):
-            self.controller = ControllerPanel(ctx)
+            if kind == "eom":
+                gui.add_markdown("The lab's stabilising controller flies your equations of motion; its design and "
+                                 "gains are not shown (sec. 3.1.2).")  # fmt: skip
+            elif kind == "controller":
+                gui.add_markdown("Your controller file flies the vehicle: its PARAMS are sliders in the Exercise "
+                                 "tab. The built-in controller's gains are hidden: they do not fly.")  # fmt: skip
+            with gui.add_folder("controller", visible=False) if hidden else contextlib.nullcontext():
+                self.controller = ControllerPanel(ctx)
+            if hidden:  # (the Tuning tab previews and suggests the built-in controller's gains)
+                with gui.add_folder("tuning", visible=False):
+                    self.tuning = TuningPanel(ctx, self.layout.plot_panel)
+        if not hidden:
+            with tabs.add_tab("Tuning", viser.Icon.ADJUSTMENTS_HORIZONTAL):
+                self.tuning = TuningPanel(ctx, self.layout.plot_panel)
         with tabs.add_tab("Estimation", viser.Icon.GHOST):
             self.estimation = EstimationPanel(ctx)
         with tabs.add_tab("Vehicle", viser.Icon.DRONE):
             self.vehicle = VehiclePanel(ctx)
+            self.designer = DesignerPanel(ctx)
         with tabs.add_tab("Rotors", viser.Icon.PROPELLER):
             self.rotors = RotorsPanel(ctx)
         with tabs.add_tab("Reference", viser.Icon.TARGET):
@@ -182,6 +215,10 @@ class Dashboard:
             self.scenario = ScenarioPanel(ctx)
         with tabs.add_tab("Analysis", viser.Icon.CHART_DOTS):
             self.analysis = AnalysisPanel(ctx)
+        with tabs.add_tab("Explore", viser.Icon.COMPASS):
+            self.explore = ExplorePanel(ctx)
+        with tabs.add_tab("Robustness", viser.Icon.GRID_DOTS):
+            self.robustness = RobustnessPanel(ctx)
         with tabs.add_tab("Presets", viser.Icon.FILE):
             self.presets = PresetsPanel(ctx)
         self.simulation.frame_camera.on_click(lambda e: self._frame_camera(e.client))
@@ -280,6 +317,8 @@ class Dashboard:
     # ------------------------------------------------------------ render loop
     def start(self) -> None:
         self.background.start()
+        if self.exercise is not None:
+            self.exercise.start()
         self._render_thread = threading.Thread(target=self._render_loop, name="nrotor-lab-render", daemon=True)
         self._render_thread.start()
 
@@ -288,13 +327,17 @@ class Dashboard:
         if self._render_thread is not None:
             self._render_thread.join(2.0)
         self.background.stop()
+        self.tuning.stop()
         self.submitter.stop()
+        if self.exercise is not None:
+            self.exercise.stop()
+        self.robustness.close()
 
     def _render_loop(self) -> None:
         period = 1.0 / POSE_HZ
-        due = {"plot": 0.0, "trail": 0.0, "status": 0.0, "camera": 0.0, "scenario": 0.0, "estimation": 0.0}
+        due = {"plot": 0.0, "trail": 0.0, "status": 0.0, "camera": 0.0, "scenario": 0.0, "estimation": 0.0, "tuning": 0.0}
         every = {"plot": 1 / PLOT_HZ, "trail": 1 / TRAIL_HZ, "status": 1 / STATUS_HZ, "camera": 1 / CAMERA_HZ,
-                 "scenario": 1 / SCENARIO_HZ, "estimation": 1 / ESTIMATION_HZ}  # fmt: skip
+                 "scenario": 1 / SCENARIO_HZ, "estimation": 1 / ESTIMATION_HZ, "tuning": 1 / TUNING_HZ}  # fmt: skip
         next_frame = time.perf_counter()
         cpu0 = time.thread_time()
         last_version = None
@@ -317,7 +360,10 @@ class Dashboard:
                     self.scene.update_pose(snap)
                     for name, when in list(due.items()):
                         if t0 >= when:
-                            due[name] = t0 + every[name]
+                            # from the due time, not from now: 20 Hz on 30 Hz frames stays 20 Hz (from now, every
+                            # tick waited for the next frame after its period and ran at 15 Hz); a tick late by
+                            # more than a period starts afresh
+                            due[name] = when + every[name] if t0 - when < every[name] else t0 + every[name]
                             getattr(self, f"_tick_{name}")(snap)
             except Exception:
                 self.render_failures += 1
@@ -391,6 +437,9 @@ class Dashboard:
         if status is not None:
             self.scenario.tick(status())
 
+    def _tick_tuning(self, snap) -> None:
+        self.tuning.tick(snap)
+
     def _tick_estimation(self, snap) -> None:
         preset = self.engine.preset
         hist = None if preset.estimation.ideal else self.engine.history(seconds=self.plots.window_seconds)
@@ -403,6 +452,7 @@ class Dashboard:
             if not view.follows:
                 continue
             try:
-                view.camera.follow(p, tolerance=1e-3 * self.scene.L)
+                # a hovering vehicle's jitter moves no camera (the user's orbit waits for the camera to rest)
+                view.camera.follow(p, tolerance=FOLLOW_TOLERANCE * self.scene.extent)
             except Exception:
                 log.debug("camera update for client %s failed", view.client.client_id, exc_info=True)

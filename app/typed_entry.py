@@ -45,7 +45,7 @@ log = logging.getLogger("nrotor-lab")
 #: the boxes whose typing is held back until Enter or leaving them
 SELECTOR = "input.mantine-NumberInput-input"
 #: the text input that carries typed candidates to the server (hidden in the page)
-CHANNEL_LABEL = "typed candidate"
+CHANNEL_LABEL = "typed candidate (-)"
 
 SCRIPT = """
 (() => {

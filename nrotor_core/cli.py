@@ -13,7 +13,6 @@ a file, or the name of a shipped or saved preset.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import multiprocessing
@@ -24,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import actuators, dynamics, exercises, linearisation, presets
+from . import actuators, dynamics, exercises, linearisation, presets, sweep_cli
 from .analysis import analyse
 from .errors import NRotorError, PresetError, SingularityError, escape_text
 from .explore import explore_allocation, explore_rotation, figure_2_8_letters
-from .simulation import simulate
+from .simulation import simulate, simulate_euler_replay
 from .trim import single_failure_report, torque_ranges, trim
 from .userpresets import resolve_preset
 
@@ -328,12 +327,7 @@ def cmd_eom(args):
 
 def _euler_replay(p, args):
     """The flight recorded at every step and its Euler-angle replay (``--euler-replay``, 2.6.3 f)."""
-    sim = p.simulation if p.simulation.record_every == 1 else dataclasses.replace(p.simulation, record_every=1)
-    result = simulate(p, args.duration, simulation=sim)
-    end = float(result.t[-1]) if len(result.t) else 0.0
-    kicks = [(e.t, e.value["force"], e.value["torque"], e.value["duration"]) for e in p.scenario
-             if e.kind == "kick" and e.t <= end]  # fmt: skip
-    return result, dynamics.euler_angle_replay(p.vehicle, result, kicks=kicks)
+    return simulate_euler_replay(p, args.duration)
 
 
 def cmd_simulate(args):
@@ -792,6 +786,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=CHECK_TIMEOUT, metavar="S",
                    help=f"stop a check that runs longer than this [s] (default {CHECK_TIMEOUT:g}): a function that "
                    "never returns does not hang it")  # fmt: skip
+    sweep_cli.add_parser(sub)  # nrotor sweep (issue 15): its options and notes live in sweep_cli
     return parser
 
 

@@ -78,13 +78,14 @@ def row_input(page, label):
 
 
 def set_number(page, label, value, commit=False):
-    """Type ``value`` as a user does. viser sends the value at every key (Enter adds nothing);
+    """Type ``value`` as a user does; a number box gets Enter too (a typed number applies on Enter
+    or on leaving the box: app/typed_entry.py), a text box only with ``commit``;
     ``fill`` right after a server-side update of the same input is sometimes dropped."""
     box = row_input(page, label).last
     box.focus()
     box.press("Control+a")
     box.press_sequentially(str(value))
-    if commit:
+    if commit or "mantine-NumberInput-input" in (box.get_attribute("class") or ""):
         box.press("Enter")
     return box
 
@@ -110,9 +111,9 @@ def test_page_connects_and_canvas_renders(fresh, page):
     assert page.get_by_text("position vs reference (m)").count() >= 1
 
 
-def test_each_key_typed_in_a_gain_box_reaches_the_engine(fresh, page):
-    """viser sends a number box's value at every key: each key is an edit the engine applies,
-    and the box keeps what is typed meanwhile (the latency, event -> applied, is printed)."""
+def test_each_value_typed_in_a_gain_box_reaches_the_engine_on_enter(fresh, page):
+    """A typed number applies on Enter (app/typed_entry.py): each Enter is an edit the engine
+    applies, and the box keeps what is typed meanwhile (the latency, event -> applied, is printed)."""
     tab(page, "Controller")
     dash = fresh
     box = set_number(page, "pos x kp (1/s²)", 7.2)
@@ -120,13 +121,15 @@ def test_each_key_typed_in_a_gain_box_reaches_the_engine(fresh, page):
     for digit in "123":
         value = float(f"7.2{digit}")
         before = dash.submitter.last_latency
-        box.press(digit)  # 7.2 -> 7.21: one event
+        box.press(digit)  # 7.2 -> 7.21, then Enter: one event
+        box.press("Enter")
         assert wait_until(lambda value=value: dash.engine.preset.controller.pid.position["x"].kp == value)
         assert wait_until(lambda before=before: dash.submitter.last_latency is not before)
         t_event, t_applied = dash.submitter.last_latency
         latencies.append(t_applied - t_event)
         assert box.input_value() == f"7.2{digit}"
         box.press("Backspace")
+        box.press("Enter")
         assert wait_until(lambda: dash.engine.preset.controller.pid.position["x"].kp == 7.2)
         assert dash.submitter.flush()
     print("event -> engine applied:", ", ".join(f"{1e3 * x:.1f} ms" for x in latencies))

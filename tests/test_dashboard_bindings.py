@@ -99,11 +99,13 @@ def shows(page, label, value, rel=1e-9):
 
 
 def type_number(page, label, value):
-    """Type ``value`` into the box of ``label`` as a user does (viser sends at every key)."""
+    """Type ``value`` into the box of ``label`` as a user does and press Enter (a typed number
+    applies on Enter or on leaving the box: app/typed_entry.py)."""
     b = box(page, label)
     b.focus()
     b.press("Control+a")
     b.press_sequentially(str(value))
+    b.press("Enter")
 
 
 def open_folder(page, title, label=None, *, inner=None):

@@ -49,11 +49,13 @@ def row(page, label):
 
 
 def set_number(page, label, value):
-    """Type ``value`` as a user does (viser sends the value at every key)."""
+    """Type ``value`` as a user does and press Enter (a typed number applies on Enter or on leaving
+    the box: app/typed_entry.py)."""
     box = row(page, label).locator("input:not([type='hidden'])").last
     box.focus()
     box.press("Control+a")
     box.press_sequentially(str(value))
+    box.press("Enter")
     return box
 
 

@@ -103,9 +103,9 @@ def test_a_10_by_10_map_marks_the_current_gains_and_the_engine_keeps_real_time(d
     kp0, kd0 = gains(eng)
     assert (kp0, kd0) == (preset.controller.pid.position["x"].kp, preset.controller.pid.position["x"].kd)
     tab(page, "Robustness")
-    for label, handle, value in (("Across from", panel.lo1, ACROSS[0]), ("Across to", panel.hi1, ACROSS[1]),
-                                 ("Up from", panel.lo2, UP[0]), ("Up to", panel.hi2, UP[1]),
-                                 ("Across values", panel.n1, N), ("Up values", panel.n2, N)):  # fmt: skip
+    for label, handle, value in (("across from (field unit)", panel.lo1, ACROSS[0]), ("across to (field unit)", panel.hi1, ACROSS[1]),
+                                 ("up from (field unit)", panel.lo2, UP[0]), ("up to (field unit)", panel.hi2, UP[1]),
+                                 ("across values (-)", panel.n1, N), ("up values (-)", panel.n2, N)):  # fmt: skip
         set_number(page, label, f"{value:g}")
         assert wait_until(lambda h=handle, v=value: h.value == v), (label, handle.value)  # reached the server
     assert (panel.p1.value, panel.p2.value, panel.test.value) == (KP, KD, "step-x")
@@ -149,8 +149,8 @@ def test_a_10_by_10_map_marks_the_current_gains_and_the_engine_keeps_real_time(d
         assert (g > r) == (values[i2, i1] == 1.0), (i1, i2, (r, g, b), values[i2, i1])
 
     # a cell chosen: a preview, and the engine's gains unchanged until Apply
-    choose(page, "Cell across", "20")
-    choose(page, "Cell up", "10")
+    choose(page, "cell across (field unit)", "20")
+    choose(page, "cell up (field unit)", "10")
     visible(page, re.escape("Standard x step (normalised)"))
     visible(page, r"Nothing changes until")
     assert gains(eng) == (kp0, kd0)

@@ -88,16 +88,16 @@ class RobustnessPanel:
                          "(each cell one non-linear flight). The sweep runs in a low-priority process: "
                          "the live flight keeps real time.")  # fmt: skip
         self.course = gui.add_button("Course picture: x loop (kp, kd)")
-        self.p1 = gui.add_text("Across", COURSE["p1"], hint="a field path, e.g. vehicle.mass")
-        self.lo1 = gui.add_number("Across from", 0.0)
-        self.hi1 = gui.add_number("Across to", 200.0)
-        self.n1 = gui.add_number("Across values", COURSE["n"], min=VALUES_RANGE[0], max=VALUES_RANGE[1], step=1)
-        self.p2 = gui.add_text("Up", COURSE["p2"], hint="a field path, e.g. controller.pid.position.x.kd")
-        self.lo2 = gui.add_number("Up from", 0.0)
-        self.hi2 = gui.add_number("Up to", 60.0)
-        self.n2 = gui.add_number("Up values", COURSE["n"], min=VALUES_RANGE[0], max=VALUES_RANGE[1], step=1)
-        self.test = gui.add_dropdown("Test", tuple(TESTS), initial_value=COURSE["test"])
-        self.metric = gui.add_dropdown("Metric", tuple(METRIC_CHOICES), initial_value=COURSE["metric"])
+        self.p1 = gui.add_text("across: field path (-)", COURSE["p1"], hint="a field path, e.g. vehicle.mass")
+        self.lo1 = gui.add_number("across from (field unit)", 0.0)
+        self.hi1 = gui.add_number("across to (field unit)", 200.0)
+        self.n1 = gui.add_number("across values (-)", COURSE["n"], min=VALUES_RANGE[0], max=VALUES_RANGE[1], step=1)
+        self.p2 = gui.add_text("up: field path (-)", COURSE["p2"], hint="a field path, e.g. controller.pid.position.x.kd")
+        self.lo2 = gui.add_number("up from (field unit)", 0.0)
+        self.hi2 = gui.add_number("up to (field unit)", 60.0)
+        self.n2 = gui.add_number("up values (-)", COURSE["n"], min=VALUES_RANGE[0], max=VALUES_RANGE[1], step=1)
+        self.test = gui.add_dropdown("test (-)", tuple(TESTS), initial_value=COURSE["test"])
+        self.metric = gui.add_dropdown("metric (-)", tuple(METRIC_CHOICES), initial_value=COURSE["metric"])
         self.run_button = gui.add_button("Run sweep", icon=viser.Icon.PLAYER_PLAY)
         self.stop_button = gui.add_button("Stop sweep", icon=viser.Icon.PLAYER_STOP, disabled=True)
         self.progress = gui.add_progress_bar(0.0, visible=False)
@@ -105,8 +105,8 @@ class RobustnessPanel:
         self.image = gui.add_image(np.full((8, 8, 3), 255, np.uint8), label="Robustness map", format="png",
                                    visible=False)  # fmt: skip
         self.axes_md = gui.add_markdown("", visible=False)
-        self.cell1 = gui.add_dropdown("Cell across", (NO_CELL,), disabled=True)
-        self.cell2 = gui.add_dropdown("Cell up", (NO_CELL,), disabled=True)
+        self.cell1 = gui.add_dropdown("cell across (field unit)", (NO_CELL,), disabled=True)
+        self.cell2 = gui.add_dropdown("cell up (field unit)", (NO_CELL,), disabled=True)
         self.cell_md = gui.add_markdown("")
         self.preview_plot = gui.add_uplot(
             (np.zeros(2), np.zeros(2), np.zeros(2)),
