@@ -37,12 +37,23 @@ def _parser() -> argparse.ArgumentParser:
                     help="address to listen on (default 127.0.0.1: this computer only; 0.0.0.0 exposes it "
                          "to your network)")  # fmt: skip
     ap.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if taken)")
-    ap.add_argument("--classroom", action="store_true",
-                    help="classroom mode: each student who opens the page gets a private session (app/classroom)")
-    ap.add_argument("--instructor-token", metavar="T",
-                    help="with --classroom: the instructor token (default: a random one, printed)")
-    ap.add_argument("--keep-minutes", type=float, default=30.0, metavar="M",
-                    help="with --classroom: keep a session M minutes after its last tab closes, then save and free it")
+    ap.add_argument(
+        "--classroom",
+        action="store_true",
+        help="classroom mode: each student who opens the page gets a private session (app/classroom)",
+    )
+    ap.add_argument(
+        "--instructor-token",
+        metavar="T",
+        help="with --classroom: the instructor token (default: a random one, printed)",
+    )
+    ap.add_argument(
+        "--keep-minutes",
+        type=float,
+        default=30.0,
+        metavar="M",
+        help="with --classroom: keep a session M minutes after its last tab closes, then save and free it",
+    )
     ap.add_argument("--max-students", type=int, default=None, metavar="N", help="with --classroom: at most N sessions")
     ap.add_argument("--eom", metavar="FILE",
                     help="fly your equations of motion (state_derivative in FILE) with the lab's stabilising "

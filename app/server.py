@@ -37,8 +37,8 @@ from .panels.analysis import AnalysisPanel
 from .panels.controller import ControllerPanel
 from .panels.designer import DesignerPanel
 from .panels.estimation import EstimationPanel
-from .panels.explore import ExplorePanel
 from .panels.exercise import ExercisePanel
+from .panels.explore import ExplorePanel
 from .panels.presets import PresetsPanel
 from .panels.reference import ReferencePanel
 from .panels.robustness import RobustnessPanel
@@ -71,7 +71,6 @@ PLOT_PANEL_PX = 340
 TRAIL_POINTS = 150  # (each point is sent twice, as segment ends: 300 points at 10 Hz were 72 kB/s per tab)
 #: a following camera moves once the vehicle has moved this fraction of its extent
 FOLLOW_TOLERANCE = 0.02
-
 
 
 def make_server(host: str = "127.0.0.1", port: int = 8080) -> viser.ViserServer:
@@ -335,7 +334,15 @@ class Dashboard:
 
     def _render_loop(self) -> None:
         period = 1.0 / POSE_HZ
-        due = {"plot": 0.0, "trail": 0.0, "status": 0.0, "camera": 0.0, "scenario": 0.0, "estimation": 0.0, "tuning": 0.0}
+        due = {
+            "plot": 0.0,
+            "trail": 0.0,
+            "status": 0.0,
+            "camera": 0.0,
+            "scenario": 0.0,
+            "estimation": 0.0,
+            "tuning": 0.0,
+        }
         every = {"plot": 1 / PLOT_HZ, "trail": 1 / TRAIL_HZ, "status": 1 / STATUS_HZ, "camera": 1 / CAMERA_HZ,
                  "scenario": 1 / SCENARIO_HZ, "estimation": 1 / ESTIMATION_HZ, "tuning": 1 / TUNING_HZ}  # fmt: skip
         next_frame = time.perf_counter()
@@ -420,7 +427,7 @@ class Dashboard:
                     done[seconds] = np.zeros((2, 3))  # no trail: one segment of zero length
                 else:
                     t, pos = hist["t"], hist["position"]
-                    pos = pos[int(np.searchsorted(t, t[-1] - seconds)):]
+                    pos = pos[int(np.searchsorted(t, t[-1] - seconds)) :]
                     step = max(1, -(-len(pos) // TRAIL_POINTS))
                     done[seconds] = np.vstack([pos[::step], here])
             try:

@@ -157,8 +157,10 @@ def agreement(np, nc, sim, kcl, ncl):
             same = a["rows"] == b["rows"] and np.array_equal(a["status"], b["status"])
             errs = {}
             if same:
-                for label, u, v in zip(names, a["rec"] + a["final"], b["rec"] + b["final"]):
-                    errs[label] = float(np.max(np.abs(u - v), initial=0.0) / max(1.0, float(np.max(np.abs(u), initial=0.0))))
+                for label, u, v in zip(names, a["rec"] + a["final"], b["rec"] + b["final"], strict=False):
+                    errs[label] = float(
+                        np.max(np.abs(u - v), initial=0.0) / max(1.0, float(np.max(np.abs(u), initial=0.0)))
+                    )
             e = max(errs.values()) if same else math.inf
             worst = max(worst, e)
             ok = ok and same and e <= AGREE_TOL
@@ -169,10 +171,14 @@ def agreement(np, nc, sim, kcl, ncl):
             shares = [ctrl.shares(r[3], r[4:7]) for r in aux]
             rp = np.mean([s[1] < 1.0 for s in shares])
             yaw = np.mean([s[2] < 1.0 for s in shares])
-            coll = np.mean([abs(s[0] - r[3]) > 1e-15 for s, r in zip(shares, aux)])
+            coll = np.mean([abs(s[0] - r[3]) > 1e-15 for s, r in zip(shares, aux, strict=False)])
             rest = np.mean(a["rec"][1][:, 2] == 0.0)
             crash = int(a["status"][0])
-            verdict = "" if same else f"   rows/status differ: numba {a['rows']} {a['status']}, numpy {b['rows']} {b['status']}"
+            verdict = (
+                ""
+                if same
+                else f"   rows/status differ: numba {a['rows']} {a['status']}, numpy {b['rows']} {b['status']}"
+            )
             print(
                 f"{kind + ' ' + name:<52}{a['rows']:>6}  {crash if crash else '-':>5}{e:>15.1e}"
                 f"   {rp:>4.0%} {yaw:>4.0%} {coll:>4.0%}; {rest:>4.0%}{verdict}"
@@ -238,7 +244,8 @@ def bench_throughput(np, nc, sim, kcl, ncl, bp, numba_steps, numba_reps, numpy_s
                                                 numba_reps)  # fmt: skip
         # for reference: the kernel without recording (record_every larger than the flight)
         runners[f"numba {kind}, no rows"] = (
-            make_runner(np, sim, kcl.closed_loop, su, numba_steps, CHUNK, record_every=10**9), max(2, numba_reps // 2)
+            make_runner(np, sim, kcl.closed_loop, su, numba_steps, CHUNK, record_every=10**9),
+            max(2, numba_reps // 2),
         )
     rates = bp.time_interleaved(runners)
     head = f"{'loop':<52}{'steps':>11}{'reps':>6}{'best':>13}{'median':>13}   (steps/s)"
@@ -255,7 +262,9 @@ def bench_throughput(np, nc, sim, kcl, ncl, bp, numba_steps, numba_reps, numpy_s
             name = key.format(kind)
             r = rates[name]
             steps = numpy_steps if name.startswith("numpy") else numba_steps
-            print(f"{label.format(kind.upper()):<52}{steps:>11,}{len(r):>6}{bp.fmt_rate(max(r)):>13}{bp.fmt_rate(statistics.median(r)):>13}")
+            print(
+                f"{label.format(kind.upper()):<52}{steps:>11,}{len(r):>6}{bp.fmt_rate(max(r)):>13}{bp.fmt_rate(statistics.median(r)):>13}"
+            )
     for kind in CONTROLLERS:
         nb, npy, nr = rates[f"numba {kind}"], rates[f"numpy {kind}"], rates[f"numba {kind}, no rows"]
         print(
@@ -436,7 +445,9 @@ def bench_batch(np, nc, sim, reps):
         [sim.fly(f, copy=False) for f in prepared]
         flights["fly1"].append(time.perf_counter() - t)
     steps = sum(r.t.size for r in results["single"])
-    if any(r.crash is not None for r in results["single"]) or steps != BATCH * (round(FLIGHT_S / base.simulation.dt) + 1):
+    if any(r.crash is not None for r in results["single"]) or steps != BATCH * (
+        round(FLIGHT_S / base.simulation.dt) + 1
+    ):
         raise RuntimeError("a batch flight did not run to the end")
     # the same flights every way (the timed rows each flew their own masses)
     same = fresh(variants, 0)

@@ -160,7 +160,7 @@ def phase_clients(browser, url: str, pid: int, n: int, seconds: float) -> dict:
     while time.perf_counter() < deadline:  # keep playwright's event loop turning (frame counters)
         tabs[0].page.wait_for_timeout(200)
     c1, w1 = cpu_seconds(pid), time.perf_counter()
-    rates = [(t.bytes - b) / (w1 - w0) for t, b in zip(tabs, b0)]
+    rates = [(t.bytes - b) / (w1 - w0) for t, b in zip(tabs, b0, strict=False)]
     redraws = []
     for t, before in zip(tabs, r0, strict=True):
         after = t.redraws()
@@ -190,7 +190,7 @@ def run_cli_phases(browser, seconds: float, folder: Path, clients=(1, 3)) -> Non
         proc.kill()
         print("ABORT: nrotor-lab did not get ready:\n" + "\n".join(lines))
         sys.exit(1)
-    print("server: " + next(l for l in lines if "ready in" in l))
+    print("server: " + next(line for line in lines if "ready in" in line))
     url = f"http://127.0.0.1:{port}/"
     try:
         for n in clients:

@@ -63,8 +63,13 @@ def correctness_check(preset) -> bool:
     rows = h["t"].size
     ok = rows == 400 and all(
         np.array_equal(h[a], getattr(ref, b)[:rows])
-        for a, b in (("t", "t"), ("state", "states"), ("commands", "commands"), ("thrusts", "thrusts"),
-                     ("body_rates", "body_rates"))
+        for a, b in (
+            ("t", "t"),
+            ("state", "states"),
+            ("commands", "commands"),
+            ("thrusts", "thrusts"),
+            ("body_rates", "body_rates"),
+        )
     )
     eng.stop()
     return ok
@@ -124,6 +129,7 @@ def run_phase(eng: Engine, speed: float, seconds: float) -> dict:
     lat_q = np.array([ch.first_step - ch.queued for ch in applied])
     # the snapshots' own publication times bound the window exactly
     rtf = (snap1.t - snap0.t) / (snap1.wall - snap0.wall)
+
     def pct(a, q):
         return float(np.percentile(a, q)) if len(a) else float("nan")
 
@@ -184,7 +190,12 @@ def main(argv=None) -> int:
     print(f"{'figure':<44}{'value':>14}  {'target':<22}")
     print("-" * 86)
     rows = [
-        ("achieved real-time factor at 1x", f"{one['rtf_rel']:.5f}", "within 1% of 1.0", abs(one["rtf_rel"] - 1.0) <= 0.01),
+        (
+            "achieved real-time factor at 1x",
+            f"{one['rtf_rel']:.5f}",
+            "within 1% of 1.0",
+            abs(one["rtf_rel"] - 1.0) <= 0.01,
+        ),
         ("chunk deadline lateness p50 at 1x", f"{one['p50'] * ms:.3f} ms", "", None),
         ("chunk deadline lateness p99 at 1x", f"{one['p99'] * ms:.3f} ms", "p99 < 5 ms", one["p99"] < 5e-3),
         ("chunk deadline lateness max at 1x", f"{one['lmax'] * ms:.3f} ms", "", None),
@@ -193,13 +204,23 @@ def main(argv=None) -> int:
         ("submit -> first step using it, p99", f"{one['lat_p99'] * ms:.3f} ms", "p99 < 10 ms", one["lat_p99"] < 10e-3),
         ("  (of which queued -> first step, p99)", f"{one['latq_p99'] * ms:.3f} ms", "", None),
         ("submit -> first step using it, max", f"{one['lat_max'] * ms:.3f} ms", "", None),
-        ("chunks / overruns / re-anchorings at 1x", f"{one['chunks']} / {one['overruns']} / {one['realigned']}", "", None),
+        (
+            "chunks / overruns / re-anchorings at 1x",
+            f"{one['chunks']} / {one['overruns']} / {one['realigned']}",
+            "",
+            None,
+        ),
         ("changes submitted / applied at 1x", f"{one['n_changes']} / {one['n_applied']}", "", None),
         ("snapshot reads at 1x / p99 cost", f"{one['reads']} / {one['read_p99'] * 1e6:.1f} us", "", None),
     ]
     keeps_up = abs(ten["rtf_rel"] - 1.0) <= 0.01 and ten["realigned"] == 0
     rows += [
-        (f"10x for {ten['seconds']:.1f} s: achieved factor / 10", f"{ten['rtf_rel']:.5f}", "keeps up (within 1%,", keeps_up),
+        (
+            f"10x for {ten['seconds']:.1f} s: achieved factor / 10",
+            f"{ten['rtf_rel']:.5f}",
+            "keeps up (within 1%,",
+            keeps_up,
+        ),
         ("10x: re-anchorings (time dropped)", f"{ten['realigned']}", " none dropped)", None),
         ("10x: lateness p50 / p99", f"{ten['p50'] * ms:.3f} / {ten['p99'] * ms:.3f} ms", "", None),
         ("10x: engine thread CPU", f"{ten['cpu'] * 100:.2f} %", "", None),

@@ -84,9 +84,7 @@ def run_child(env) -> dict:
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
     code = CHILD.replace("PRESET", repr(str(PRESET)))
     t = time.perf_counter()
-    out = subprocess.run(
-        [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, check=False
-    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t
     if out.returncode != 0:
         raise RuntimeError(f"start-up subprocess failed:\n{out.stderr}")
@@ -145,11 +143,11 @@ def agreement(np, nc, kp, nplant):
             kp.internal_from_state(state0, x)
             motor = np.clip(cmds[0] * 0.5, rotors[:, kp.R_FMIN], rotors[:, kp.R_FMAX])
             S = np.empty((AGREE_STEPS + 1, 12))
-            I = np.empty((AGREE_STEPS + 1, kp.N_X))
+            I = np.empty((AGREE_STEPS + 1, kp.N_X))  # noqa: E741 - the kernel's name for the internal states
             M = np.empty((AGREE_STEPS + 1, n))
             integ(x, motor, cmds, DT, body, J, J_inv, rotors, S, I, M)
             results.append((S, I, M))
-        for label, a, b in zip(("states", "internals", "motors"), results[0], results[1]):
+        for label, a, b in zip(("states", "internals", "motors"), results[0], results[1], strict=False):
             errs[label] = float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(a)))))
         sat = float(np.mean((cmds < rotors[:, kp.R_FMIN]) | (cmds > rotors[:, kp.R_FMAX])))
         e = max(errs.values())
@@ -174,7 +172,7 @@ def make_runner(np, kp, integ, veh, n_steps):
     kp.internal_from_state(np.zeros(12), x0)
     # outputs allocated and touched once, so page faults stay out of the timing
     S = np.zeros((n_steps + 1, 12))
-    I = np.zeros((n_steps + 1, kp.N_X))
+    I = np.zeros((n_steps + 1, kp.N_X))  # noqa: E741 - the kernel's name for the internal states
     M = np.zeros((n_steps + 1, n))
 
     def run():
@@ -264,9 +262,15 @@ def main(argv=None):
     head = f"{'integrator':<40}{'steps':>10}{'reps':>6}{'best':>13}{'median':>13}   (steps/s)"
     print(head)
     print("-" * len(head))
-    print(f"{'numba kernels.plant.integrate_plant':<40}{numba_steps:>10,}{numba_reps:>6}{fmt_rate(nb_best):>13}{fmt_rate(nb_med):>13}")
-    print(f"{'numpy benchmarks/numpy_plant.py':<40}{numpy_steps:>10,}{numpy_reps:>6}{fmt_rate(np_best):>13}{fmt_rate(np_med):>13}")
-    print(f"{'numba nc.integrate (allocates outputs)':<40}{numba_steps:>10,}{3:>6}{fmt_rate(max(e2e)):>13}{fmt_rate(statistics.median(e2e)):>13}")
+    print(
+        f"{'numba kernels.plant.integrate_plant':<40}{numba_steps:>10,}{numba_reps:>6}{fmt_rate(nb_best):>13}{fmt_rate(nb_med):>13}"
+    )
+    print(
+        f"{'numpy benchmarks/numpy_plant.py':<40}{numpy_steps:>10,}{numpy_reps:>6}{fmt_rate(np_best):>13}{fmt_rate(np_med):>13}"
+    )
+    print(
+        f"{'numba nc.integrate (allocates outputs)':<40}{numba_steps:>10,}{3:>6}{fmt_rate(max(e2e)):>13}{fmt_rate(statistics.median(e2e)):>13}"
+    )
     print(f"per step: numba {1e9 / nb_best:.0f} ns, numpy {1e6 / np_best:.1f} us (best)")
     print()
     print("== targets ==")

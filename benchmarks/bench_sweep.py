@@ -211,10 +211,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
     sys.path.insert(0, str(HERE))
+    import bench_closed_loop as bcl
     import numba
     import numpy as np
-
-    import bench_closed_loop as bcl
 
     import nrotor_core as nc
     from nrotor_core import simulation as sim

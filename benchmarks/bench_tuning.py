@@ -226,7 +226,9 @@ def main(argv=None) -> int:
                     since = start_window(engine)
                     thumb = row(page, "pos x kp (1/s²)").locator("[role='slider']").first
                     thumb.focus()
-                    pid = ghost_events(page, args.events, lambda i: thumb.press("ArrowRight" if i % 2 == 0 else "ArrowLeft"))
+                    pid = ghost_events(
+                        page, args.events, lambda i: thumb.press("ArrowRight" if i % 2 == 0 else "ArrowLeft")
+                    )
                     dash.submitter.patch({"controller": {"type": "lqr"}})
                     dash.submitter.flush()
                     while engine.preset.controller.type != "lqr":
@@ -256,7 +258,9 @@ def main(argv=None) -> int:
                         time.sleep(0.15)
                     during = engine_figures(engine, since=since)
                     print_latency("PID (slider key)", pid)
-                    print_latency(f"LQR (typed value; {before_enter} of {len(lqr)} before Enter, the others at Enter)", lqr)
+                    print_latency(
+                        f"LQR (typed value; {before_enter} of {len(lqr)} before Enter, the others at Enter)", lqr
+                    )
                     in_server = [b - a for a, b in list(dash.tuning.ghost_latencies)]
                     if in_server:
                         print(f"  of it in the server (GUI callback -> chart data handed to viser): p50 "

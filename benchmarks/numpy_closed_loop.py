@@ -164,7 +164,9 @@ class NumpyController:
             acc = self.pid_level(POSITION, mem, np.array([e_b[0], e_b[1], ez]), np.array([v_b[0], v_b[1], meas[5]]),
                                  h, self.pos_lo, self.pos_hi)  # fmt: skip
             # small-angle relations: p_x'' = g pitch, p_y'' = -g roll
-            roll_ref, pitch_ref = np.clip(np.arctan(np.array([-acc[1], acc[0]]) / self.g), -self.max_tilt, self.max_tilt)
+            roll_ref, pitch_ref = np.clip(
+                np.arctan(np.array([-acc[1], acc[0]]) / self.g), -self.max_tilt, self.max_tilt
+            )
             e_att = np.array([roll_ref - roll, pitch_ref - pitch, eyaw])
             w = self.pid_level(ATTITUDE, mem, e_att, meas[9:12], h, -self.rate_hi, self.rate_hi)
             df = self.m * acc[2]
@@ -179,7 +181,9 @@ class NumpyController:
             u = -(self.K_outer * X).sum(axis=1)
             out = np.clip(u, self.lqr_lo, self.lqr_hi)
             err = X[:, 0]
-            grow = (self.K_outer[:, 3] != 0.0) & ~(((u > self.lqr_hi) & (err < 0.0)) | ((u < self.lqr_lo) & (err > 0.0)))
+            grow = (self.K_outer[:, 3] != 0.0) & ~(
+                ((u > self.lqr_hi) & (err < 0.0)) | ((u < self.lqr_lo) & (err > 0.0))
+            )
             mem[LQR_OUTER_INT] = np.where(grow, integ + err * h, integ)
             # x -> pitch rate, y -> roll rate; no rate that tilts further once at the limit
             w = out[[1, 0, 3]]

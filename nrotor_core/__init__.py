@@ -53,7 +53,7 @@ _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 
 # ``trim`` names a module and its function: importing the module would bind the module here
 # (the import system sets the attribute), so the function is bound before that can happen.
-from .trim import trim  # noqa: E402
+from .trim import trim  # noqa: E402, F401 - re-exported
 
 __all__ = sorted(_WHERE)
 

@@ -14,6 +14,7 @@ defined; ``nrotor_core.kernels`` does so. It also announces each kernel compiled
 cache miss on stderr (:class:`CompileProgress`), from the Python API as from the CLI.
 """
 
+import contextlib
 import hashlib
 import os
 import sys
@@ -86,10 +87,8 @@ class CompileProgress(event.Listener):
 
     def _say(self, text):
         stream = self.stream or sys.stderr
-        try:
+        with contextlib.suppress(OSError, ValueError):  # a closed stream must not break a compile
             print(text, file=stream, flush=True)
-        except (OSError, ValueError):  # a closed stream must not break a compile
-            pass
 
 
 def _kernel_name(dispatcher) -> str | None:

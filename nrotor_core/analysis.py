@@ -682,7 +682,10 @@ def analyse(preset, **overrides) -> Analysis:
         separation_outer=outer_fast,
         separation_outer_from=outer_from,
         motor_time_constant=tau,
-        note=("full-wrench mode (tilted rotors, rank 6): x and y fly on the sideways force, not through pitch and "
-              "roll, so they have no cascade channel here; the full sampled loop is exact"
-              if c.cs[kc.C_MODE] == kc.MODE_WRENCH else ""),
+        note=(
+            "full-wrench mode (tilted rotors, rank 6): x and y fly on the sideways force, not through pitch and "
+            "roll, so they have no cascade channel here; the full sampled loop is exact"
+            if c.cs[kc.C_MODE] == kc.MODE_WRENCH
+            else ""
+        ),
     )

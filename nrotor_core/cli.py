@@ -48,13 +48,13 @@ def _fmt(v) -> str:
 def _table(headers, rows) -> str:
     cells = [[str(h) for h in headers]] + [[_fmt(v) for v in row] for row in rows]
     widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in cells]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=False)) for r in cells]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
 
 
 def _matrix(M, row_names, col_names) -> str:
-    return _table([""] + list(col_names), [[r] + list(map(float, row)) for r, row in zip(row_names, M)])
+    return _table([""] + list(col_names), [[r] + list(map(float, row)) for r, row in zip(row_names, M, strict=False)])
 
 
 def _strict(value, where: str, found: list):
@@ -247,7 +247,7 @@ def cmd_trim(args):
                 [i + 1, t.thrusts[i], t.commands[i], r.thrust_min, r.thrust_max, r.efficiency]
                 for i, r in enumerate(v.rotors)
             ],
-        ),  # fmt: skip
+        ),
         f"margin to the nearest thrust limit: {t.margin:.6g} N (rotors {', '.join(str(i + 1) for i in t.limiting)})",
     ]
     _emit(args, payload, "\n".join(text))
@@ -318,9 +318,9 @@ def cmd_eom(args):
     rounded = (np.abs(d) <= resolution) & (d != 0.0)
     d = np.where(rounded, 0.0, d)
     names = [f"d({n})/dt" for n in dynamics.STATE_NAMES]
-    text = ["state derivative (eq. 2.15):", _table(["", "value"], zip(names, d))]
+    text = ["state derivative (eq. 2.15):", _table(["", "value"], zip(names, d, strict=False))]
     if rounded.any():
-        text.append(f"(shown as 0: {', '.join(n for n, r in zip(names, rounded) if r)}, zero to rounding: below "
+        text.append(f"(shown as 0: {', '.join(n for n, r in zip(names, rounded, strict=False) if r)}, zero to rounding: below "
                     f"{ROUNDING_ULPS} eps x the magnitude of the terms they sum)")  # fmt: skip
     _emit(args, {"state_dot": d.tolist(), "resolution": resolution.tolist()}, text)
 
@@ -488,7 +488,7 @@ def cmd_rotation(args):
         *_rotation_matrix_text("the other order, (A1)R(I) (A2)R(A1) (B)R(A2): roll first, the intrinsic "
                                "(x, y', z'') angles of sec. 2.3.3, to another body frame B':", r.B_R_I_other, "B'", "I"),
         *_rotation_matrix_text("difference, (B)R(I) minus (B')R(I) (2.6.3 b):", r.difference, "B", "I"),
-        f"T(psi), omega = T psi_dot (eq. 2.10, 2.11); det T = cos(pitch) = "
+        "T(psi), omega = T psi_dot (eq. 2.10, 2.11); det T = cos(pitch) = "
         + (f"{r.det_T:.6g}:" if abs(r.det_T) >= ROTATION_ROUNDING else "0 (to rounding):"),
         _matrix(np.where(np.abs(r.T) < ROTATION_ROUNDING, 0.0, r.T), ["omega_x", "omega_y", "omega_z"], rates),
         "",

@@ -28,10 +28,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .actuators import wrench_matrix
+from .config.vehicle import Vehicle
 from .errors import PresetError, SingularityError
 from .kernels import plant as kp
 from .rotation import euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv, rotation_matrix
-from .config.vehicle import Vehicle
 
 #: Names of the 12 states of sec. 3.1.2, in order.
 STATE_NAMES = (
@@ -150,7 +150,9 @@ class PlantTrajectory:
     produced_thrusts: np.ndarray
 
 
-def integrate_trajectory(vehicle: Vehicle, state0, thrust_commands, dt: float, *, motor_thrust0=None) -> PlantTrajectory:
+def integrate_trajectory(
+    vehicle: Vehicle, state0, thrust_commands, dt: float, *, motor_thrust0=None
+) -> PlantTrajectory:
     """RK4 integration with the actuator model; see :func:`integrate`."""
     s0 = _as_state(state0, "state0")
     cmds = np.ascontiguousarray(thrust_commands, dtype=float)
@@ -165,7 +167,9 @@ def integrate_trajectory(vehicle: Vehicle, state0, thrust_commands, dt: float, *
         raise PresetError(f"must be in (0, 1] s, got {dt}", "dt")
     body, J, J_inv, rotors = vehicle.plant_arrays()
     if motor_thrust0 is None:
-        motor = np.clip(cmds[0] if len(cmds) else np.zeros(vehicle.n_rotors), rotors[:, kp.R_FMIN], rotors[:, kp.R_FMAX])
+        motor = np.clip(
+            cmds[0] if len(cmds) else np.zeros(vehicle.n_rotors), rotors[:, kp.R_FMIN], rotors[:, kp.R_FMAX]
+        )
     else:
         motor = np.array(_as_thrusts(vehicle, motor_thrust0, "motor_thrust0"))
     x = np.empty(kp.N_X)

@@ -15,8 +15,15 @@ import numpy as np
 
 from .config.controller import decimation
 from .config.estimation import (  # noqa: F401 - the section's names, re-exported
-    ATTITUDE_ESTIMATORS, ATTITUDE_SOURCES, LATENCY_RANGE, LIMITS, MAX_LATENCY, MAX_SEED, POSITION_ESTIMATORS,
-    EstimationConfig, estimation_from_dict,
+    ATTITUDE_ESTIMATORS,
+    ATTITUDE_SOURCES,
+    LATENCY_RANGE,
+    LIMITS,
+    MAX_LATENCY,
+    MAX_SEED,
+    POSITION_ESTIMATORS,
+    EstimationConfig,
+    estimation_from_dict,
 )  # fmt: skip
 from .kernels import estimation as ke
 from .kernels import plant as kp
@@ -98,7 +105,9 @@ def initial_estimator_memory(est: np.ndarray, x: np.ndarray, motor: np.ndarray, 
     state = np.empty(12)
     kp.state_from_internal(x, state)
     emem[ke.M_GYRO : ke.M_GYRO + 3] = x[10:13] + est[ke.E_GYRO_BIAS : ke.E_GYRO_BIAS + 3]
-    emem[ke.M_ACC : ke.M_ACC + 3] = np.array(ke.specific_force(x, motor, body, rotors)) + est[ke.E_ACC_BIAS : ke.E_ACC_BIAS + 3]
+    emem[ke.M_ACC : ke.M_ACC + 3] = (
+        np.array(ke.specific_force(x, motor, body, rotors)) + est[ke.E_ACC_BIAS : ke.E_ACC_BIAS + 3]
+    )
     emem[ke.M_ATT : ke.M_ATT + 3] = state[6:9]
     pose = np.concatenate([state[0:3], state[6:9]])
     emem[ke.M_MOCAP : ke.M_MOCAP + 6] = pose
@@ -147,5 +156,5 @@ def rms_errors(states: np.ndarray, estimates: np.ndarray) -> dict:
     ``velocity`` [m/s], ``attitude`` [rad, wrapped], ``euler_rates`` [rad/s]."""
     err = estimation_errors(states, estimates)
     if err.shape[0] == 0:
-        return {g: 0.0 for g in GROUPS}
+        return dict.fromkeys(GROUPS, 0.0)
     return {g: float(np.sqrt(np.mean(np.sum(err[:, s] ** 2, axis=1)))) for g, s in GROUPS.items()}

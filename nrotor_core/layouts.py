@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import math
 
-from .errors import PresetError
 from .config.vehicle import Rotor
+from .errors import PresetError
 
 
 def evenly_spaced(

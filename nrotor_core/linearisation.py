@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .actuators import ACTUATORS, WRENCH, layout_matrix, wrench_matrix
-from .dynamics import STATE_NAMES
 from .config.vehicle import Vehicle
+from .dynamics import STATE_NAMES
 
 
 @dataclass(frozen=True)
@@ -127,9 +127,7 @@ def outer_model(vehicle: Vehicle, yaw: float = 0.0) -> LinearModel:
     B = np.zeros((9, 4))
     B[5, 0] = 1.0 / vehicle.mass
     B[6:9, 1:4] = np.eye(3)
-    return LinearModel(
-        A[:9, :9].copy(), B, STATE_NAMES[:9], ("f_total", "omega_x_ref", "omega_y_ref", "omega_z_ref")
-    )
+    return LinearModel(A[:9, :9].copy(), B, STATE_NAMES[:9], ("f_total", "omega_x_ref", "omega_y_ref", "omega_z_ref"))
 
 
 def inner_model(vehicle: Vehicle) -> LinearModel:

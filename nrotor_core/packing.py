@@ -131,7 +131,7 @@ class LoopSetup:
         """The estimators' memory converged at the internal state ``x`` (see :mod:`.estimation`)."""
         return initial_estimator_memory(self.est, x, motor, self.plant[0], self.plant[3])
 
-    def carry_estimation(self, emem: np.ndarray, previous: "LoopSetup", x: np.ndarray, motor: np.ndarray) -> None:
+    def carry_estimation(self, emem: np.ndarray, previous: LoopSetup, x: np.ndarray, motor: np.ndarray) -> None:
         """Adapt ``emem`` in place when this setup replaces ``previous`` during a flight."""
         if previous.estimation != self.estimation:
             carry_estimator_memory(emem, previous.estimation, self.estimation, self.fresh_estimator_memory(x, motor))

@@ -35,15 +35,19 @@ def standard_step(preset: Preset, channel: str, amplitude: float | None = None,
         raise PresetError(f"must be one of {', '.join(CHANNELS)}, got {channel!r}", "channel")
     rest = {c: resting_value(preset.reference, c) for c in CHANNELS}
     a = EXCITATION_AMPLITUDE[channel] if amplitude is None else float(amplitude)
-    step = {c: 0.0 for c in CHANNELS}
+    step = dict.fromkeys(CHANNELS, 0.0)
     if channel in ("x", "y"):  # a step of the x or y loop: along that axis of the heading frame (Figure 4.3)
         ux, uy = (1.0, 0.0) if channel == "x" else (0.0, 1.0)
         c, s = math.cos(rest["yaw"]), math.sin(rest["yaw"])
         step["x"], step["y"] = a * (c * ux - s * uy), a * (s * ux + c * uy)
     else:
         step[channel] = a
-    signals = {c: Signal("constant", {"value": rest[c]}) if step[c] == 0.0 else
-               Signal("step", {"initial": rest[c], "final": rest[c] + step[c], "time": STEP_AT}) for c in CHANNELS}
+    signals = {
+        c: Signal("constant", {"value": rest[c]})
+        if step[c] == 0.0
+        else Signal("step", {"initial": rest[c], "final": rest[c] + step[c], "time": STEP_AT})
+        for c in CHANNELS
+    }
     sim = replace(preset.simulation, duration=STEP_AT + hold, start="hover", position=(rest["x"], rest["y"], rest["z"]),
                   velocity=(0.0, 0.0, 0.0), attitude=(0.0, 0.0, rest["yaw"]), body_rates=(0.0, 0.0, 0.0),
                   record_every=1)  # fmt: skip

@@ -67,7 +67,7 @@ class Preset:
         """What the controller believes about the vehicle ("_for_controller", sec. 3.1.3)."""
         return controller_vehicle(self.vehicle, self.controller)
 
-    def replace(self, **changes) -> "Preset":
+    def replace(self, **changes) -> Preset:
         """A copy with some parts changed (vehicle, controller, reference, simulation, name...)."""
         return dataclasses.replace(self, **changes)
 
@@ -111,7 +111,9 @@ def build_preset(data, *, source: str | None = None, flyable: bool = True) -> Pr
         raise PresetError(
             f"this preset is written in format version {version}, but this nrotor-lab reads version "
             f"{FORMAT_VERSION}; "
-            + ("upgrade nrotor-lab to load it" if version > FORMAT_VERSION else "set 'version: 1' and check its fields"),
+            + (
+                "upgrade nrotor-lab to load it" if version > FORMAT_VERSION else "set 'version: 1' and check its fields"
+            ),
             "version",
         )
     reject_unknown(data, TOP_LEVEL_KEYS, "")

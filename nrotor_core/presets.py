@@ -26,7 +26,7 @@ events that cannot be applied are errors that name the field path and its line.
 from __future__ import annotations
 
 from .changes import validate
-from .config.vehicle import vehicle_from_dict  # noqa: F401 - re-exported
+from .config.vehicle import vehicle_from_dict
 from .errors import PresetError
 from .preset import FORMAT_VERSION, Preset, build_preset, check_flyable  # noqa: F401 - re-exported
 from .yamlio import MAX_PRESET_BYTES, dump_yaml, line_of, parse_yaml, read_preset_bytes  # noqa: F401

@@ -10,7 +10,16 @@ from __future__ import annotations
 import numpy as np
 
 from .config.reference import (  # noqa: F401 - the section's names, re-exported
-    _ANGLE, _PERIOD, _POSITION, _TIME, CHANNELS, MAX_WAYPOINTS, SIGNAL_TYPES, Reference, Signal, reference_from_dict,
+    _ANGLE,
+    _PERIOD,
+    _POSITION,
+    _TIME,
+    CHANNELS,
+    MAX_WAYPOINTS,
+    SIGNAL_TYPES,
+    Reference,
+    Signal,
+    reference_from_dict,
     signal_from_dict,
 )  # fmt: skip
 from .kernels.reference import reference_at

@@ -16,6 +16,7 @@ reference yaw at each step, so a channel's responses are always its own loop's.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -123,7 +124,7 @@ def history_step_responses(history: dict, *, hold: float | None = None) -> dict:
     # segments of constant reference yaw; within each, x and y in its heading frame
     yaw_edges = np.flatnonzero(np.abs(wrap(np.diff(ref[:, 3]))) > MIN_STEP) + 1
     bounds = [0, *yaw_edges.tolist(), len(t)]
-    for k0, k1 in zip(bounds[:-1], bounds[1:]):
+    for k0, k1 in itertools.pairwise(bounds):
         psi = np.full(k1 - k0, ref[k0, 3])
         p_h = heading_frame(state[k0:k1, 0:2], psi)
         r_h = heading_frame(ref[k0:k1, 0:2], psi)

@@ -50,8 +50,18 @@ from .kernels import closed_loop as kcl
 from .packing import InconsistentPacking, Packed, reset_controller_memory
 from .scenario_player import FiredEvent, PlayState
 
-__all__ = ["CRASH_REASONS", "Crash", "Kick", "LoopRunner", "Pulse", "RECORD_NAMES", "Records", "allocate_records",
-           "crash_from_status", "kick_impulse"]  # fmt: skip
+__all__ = [
+    "CRASH_REASONS",
+    "RECORD_NAMES",
+    "Crash",
+    "Kick",
+    "LoopRunner",
+    "Pulse",
+    "Records",
+    "allocate_records",
+    "crash_from_status",
+    "kick_impulse",
+]  # fmt: skip
 
 #: record arrays, in the kernel's order (the engine's history keys; SimulationResult uses plurals)
 RECORD_NAMES = ("t", "state", "reference", "commands", "thrusts", "internals", "estimate", "body_rates",
@@ -131,7 +141,7 @@ class Records:
 
     def columns(self) -> dict:
         """The valid rows by name (:data:`RECORD_NAMES` and ``saturated``), as views."""
-        out = {name: a[: self.rows] for name, a in zip(RECORD_NAMES, self.arrays)}
+        out = {name: a[: self.rows] for name, a in zip(RECORD_NAMES, self.arrays, strict=False)}
         out["saturated"] = self.saturated[: self.rows]
         return out
 
@@ -158,7 +168,7 @@ class Kick:
     duration: float
 
     @classmethod
-    def from_event(cls, event: Event) -> "Kick":
+    def from_event(cls, event: Event) -> Kick:
         v = event.value
         return cls(tuple(float(f) for f in v["force"]), tuple(float(f) for f in v["torque"]), float(v["duration"]))
 

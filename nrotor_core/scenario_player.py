@@ -26,9 +26,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from .errors import PresetError
 from .changes import apply_event
 from .config.scenario import Event, event_step
+from .errors import PresetError
 
 __all__ = ["FiredEvent", "Plan", "PlayState", "ScenarioStatus", "derive_chain", "scenario_status"]
 

@@ -34,13 +34,26 @@ from .dynamics import STATE_NAMES, euler_angle_replay
 from .estimation import rms_errors
 from .metrics import step_metrics
 from .packing import (  # noqa: F401 - re-exported (the packing boundary used to live here)
-    InconsistentPacking, LoopSetup, Packed, ground_array, initial_internal_state, initial_state, pack,
-    reset_controller_memory, setup_loop,
-)  # fmt: skip
-from .runner import (  # noqa: F401 - re-exported
-    CRASH_REASONS, Crash, LoopRunner, Records, allocate_records, crash_from_status, kick_impulse,
+    InconsistentPacking,
+    LoopSetup,
+    Packed,
+    ground_array,
+    initial_internal_state,
+    initial_state,
+    pack,
+    reset_controller_memory,
+    setup_loop,
 )  # fmt: skip
 from .presets import load_preset
+from .runner import (  # noqa: F401 - re-exported
+    CRASH_REASONS,
+    Crash,
+    LoopRunner,
+    Records,
+    allocate_records,
+    crash_from_status,
+    kick_impulse,
+)  # fmt: skip
 from .scenario_player import Plan, PlayState, derive_chain
 from .userpresets import SHIPPED_DIR
 from .validation import check_number
@@ -199,7 +212,7 @@ def prepare(preset, duration: float | None = None, **overrides) -> Flight:
         sim = replace(sim, duration=check_number(duration, "duration", LIMITS["duration"]))
         overrides["simulation"] = sim
     current = preset.replace(**overrides) if overrides else preset
-    n_steps = int(round(sim.duration / sim.dt))
+    n_steps = round(sim.duration / sim.dt)
     events = tuple(e for e in current.scenario if e.t <= sim.duration)
 
     def packer(p):

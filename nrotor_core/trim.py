@@ -28,8 +28,8 @@ import numpy as np
 from scipy.optimize import linprog, minimize
 
 from .actuators import ACTUATORS, actuation_report, layout_matrix, wrench_matrix
-from .errors import TrimError
 from .config.vehicle import Vehicle
+from .errors import TrimError
 
 
 @dataclass(frozen=True)
@@ -226,7 +226,11 @@ def _infeasible_reason(vehicle, M, lo, hi) -> str:
         if a is not None and (a > 1e-12 or b < -1e-12)
     ]
     detail = "; ".join(bad) if bad else "no thrusts within the limits zero all three torques at once"
-    extra = f" (M_layout of the healthy rotors has rank {report.rank}: {'; '.join(report.missing)})" if report.missing else ""
+    extra = (
+        f" (M_layout of the healthy rotors has rank {report.rank}: {'; '.join(report.missing)})"
+        if report.missing
+        else ""
+    )
     return f"cannot balance the torques at hover: {need} and zero torque, but at that thrust {detail}{extra}"
 
 
@@ -247,7 +251,7 @@ def _sideways_reason(vehicle, lo, hi) -> str:
     A_eq = np.hstack([W[2:], np.zeros((4, 2))])
     b_eq = np.array([vehicle.weight, 0.0, 0.0, 0.0])
     res = linprog(cost, A_ub=A_ub, b_ub=np.zeros(4), A_eq=A_eq, b_eq=b_eq,
-                  bounds=list(zip(lo, hi)) + [(0.0, None)] * 2, method="highs")  # fmt: skip
+                  bounds=list(zip(lo, hi, strict=False)) + [(0.0, None)] * 2, method="highs")  # fmt: skip
     if res.status != 0:
         return ""
     f = res.x[:n]
@@ -281,7 +285,7 @@ def torque_ranges(vehicle: Vehicle) -> dict[str, tuple[float | None, float | Non
         b_eq = np.array([vehicle.weight, 0.0, 0.0])
         ends = []
         for sign in (1.0, -1.0):
-            res = linprog(sign * M[axis], A_eq=A_eq, b_eq=b_eq, bounds=list(zip(lo, hi)), method="highs")
+            res = linprog(sign * M[axis], A_eq=A_eq, b_eq=b_eq, bounds=list(zip(lo, hi, strict=False)), method="highs")
             ends.append(sign * res.fun if res.status == 0 else None)
         out[ACTUATORS[axis]] = (ends[0], ends[1])
     return out
@@ -297,9 +301,10 @@ def _tilted_torque_ranges(vehicle: Vehicle) -> dict:
         A_eq, b_eq = _independent_rows(W[rows], b_eq)
         ends = []
         for sign in (1.0, -1.0):
-            res = linprog(sign * W[axis], A_eq=A_eq, b_eq=b_eq, bounds=list(zip(lo, hi)), method="highs")
-            ok = res.status == 0 and np.max(np.abs(W[rows] @ res.x - np.array(
-                [vehicle.weight if r == 2 else 0.0 for r in rows]))) <= 1e-9 * vehicle.weight * max(1.0, np.max(np.abs(W)))
+            res = linprog(sign * W[axis], A_eq=A_eq, b_eq=b_eq, bounds=list(zip(lo, hi, strict=False)), method="highs")
+            ok = res.status == 0 and np.max(
+                np.abs(W[rows] @ res.x - np.array([vehicle.weight if r == 2 else 0.0 for r in rows]))
+            ) <= 1e-9 * vehicle.weight * max(1.0, np.max(np.abs(W)))
             ends.append(sign * res.fun if ok else None)
         out[ACTUATORS[axis - 2]] = (ends[0], ends[1])
     return out

@@ -104,10 +104,13 @@ def _search_space(preset: Preset, channel: str):
         loop, ch, gains = PID_SEARCH[channel]
         now = c.pid.gains(loop, ch)
         bounds = [tuple(math.log10(v) for v in PID_RANGES[g]) for g in gains]
-        x0 = [min(max(math.log10(max(getattr(now, g), 1e-12)), lo), hi) for g, (lo, hi) in zip(gains, bounds)]
+        x0 = [
+            min(max(math.log10(max(getattr(now, g), 1e-12)), lo), hi)
+            for g, (lo, hi) in zip(gains, bounds, strict=False)
+        ]
 
         def decode(v):
-            values = {g: float(10.0**x) for g, x in zip(gains, v)}
+            values = {g: float(10.0**x) for g, x in zip(gains, v, strict=False)}
             return _pid_candidate(preset, channel, values), {"controller": {"pid": {loop: {ch: values}}}}
 
         return bounds, x0, decode
@@ -161,10 +164,10 @@ def suggest_gains(preset: Preset, channel: str, *, time_budget: float = 8.0, see
     def evaluate(population: np.ndarray) -> np.ndarray:
         vectors = population.T if population.ndim == 2 else population[None, :]
         keys = [tuple(np.round(v, 9)) for v in vectors]
-        todo = [(k, v) for k, v in zip(keys, vectors) if k not in seen]
+        todo = [(k, v) for k, v in zip(keys, vectors, strict=False) if k not in seen]
         if todo:
             flights = [standard_step(decode(v)[0], channel) for _k, v in todo]
-            for (k, _v), run in zip(todo, simulate_batch(flights)):
+            for (k, _v), run in zip(todo, simulate_batch(flights), strict=False):
                 history = {"t": run.t, "state": run.states, "reference": run.references}
                 cuts = history_step_responses(history, hold=EXCITATION_HOLD)[channel]
                 effort = float(np.sqrt(np.mean(((run.commands - hover) / scale) ** 2))) if run.t.size else FAR
@@ -204,5 +207,7 @@ def _message(channel, requirement, response, meets, change) -> str:
     got = f"overshoot {m['overshoot_percent']:.1f} %, settling {settling}"
     if meets:
         return f"{channel}: {got} (asked {asked})"
-    return (f"{channel}: the requirements cannot be met with this vehicle and its limits ({asked}); "
-            f"the closest found: {got}")
+    return (
+        f"{channel}: the requirements cannot be met with this vehicle and its limits ({asked}); "
+        f"the closest found: {got}"
+    )

@@ -112,9 +112,7 @@ def check_inertia(value, path: str = "vehicle.inertia") -> np.ndarray:
     """
     if isinstance(value, np.ndarray):
         value = value.tolist()
-    if isinstance(value, (list, tuple)) and len(value) == 3 and all(
-        not isinstance(v, (list, tuple)) for v in value
-    ):
+    if isinstance(value, (list, tuple)) and len(value) == 3 and all(not isinstance(v, (list, tuple)) for v in value):
         diag = check_vector(value, path, 3, LIMITS["vehicle.inertia.principal"])
         J = np.diag(diag)
     elif isinstance(value, (list, tuple)) and len(value) == 3:

@@ -284,10 +284,9 @@ def line_of(tree, path: str) -> int | None:
     node = tree
     for name, index in _PATH_TOKEN.findall(path or ""):
         key = name if name else int(index)
-        if isinstance(node, LineDict) and key in node:
-            line = node.lines[key]
-            node = node[key]
-        elif isinstance(node, LineList) and isinstance(key, int) and key < len(node):
+        if (isinstance(node, LineDict) and key in node) or (
+            isinstance(node, LineList) and isinstance(key, int) and key < len(node)
+        ):
             line = node.lines[key]
             node = node[key]
         else:

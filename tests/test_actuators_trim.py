@@ -61,7 +61,10 @@ def test_layout_matrix_maps_thrusts_to_total_thrust_and_body_torques(asym_hexa):
     rng = np.random.default_rng(3)
     f = rng.uniform(0, 9, 6)
     cog = np.array([*asym_hexa.cog_offset, 0.0])
-    torque = sum(np.cross(np.array([r.x, r.y, 0.0]) - cog, [0, 0, fi]) + [0, 0, r.c * fi] for r, fi in zip(asym_hexa.rotors, f))
+    torque = sum(
+        np.cross(np.array([r.x, r.y, 0.0]) - cog, [0, 0, fi]) + [0, 0, r.c * fi]
+        for r, fi in zip(asym_hexa.rotors, f, strict=False)
+    )
     np.testing.assert_allclose(nc.layout_matrix(asym_hexa) @ f, np.r_[f.sum(), torque], rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(nc.layout_matrix(asym_hexa), M_by_hand(asym_hexa), atol=1e-15)
 

@@ -129,7 +129,7 @@ def test_body_rates_from_euler_rates_match_eq_2_10():
     att = rng.uniform(-1.0, 1.0, (20, 3))
     rates = rng.normal(size=(20, 3))
     got = nc.body_rates_from_euler_rates(att, rates)
-    want = np.array([nc.euler_rate_matrix(a) @ r for a, r in zip(att, rates)])
+    want = np.array([nc.euler_rate_matrix(a) @ r for a, r in zip(att, rates, strict=False)])
     np.testing.assert_allclose(got, want, atol=1e-12)
 
 
@@ -141,8 +141,10 @@ def test_decimation_keeps_the_last_sample():
 # ------------------------------------------------------------------ the GUI on a real server
 @contextlib.contextmanager
 def running_dashboard(preset_file):
-    with tempfile.TemporaryDirectory(prefix="nrotor-presets-") as user_dir, \
-            serving(nc.load_preset(preset_file), user_dir) as dash:
+    with (
+        tempfile.TemporaryDirectory(prefix="nrotor-presets-") as user_dir,
+        serving(nc.load_preset(preset_file), user_dir) as dash,
+    ):
         yield dash
 
 
@@ -167,7 +169,7 @@ def test_gui_builds_with_ranges_from_the_limits_and_units(preset_file):
                                               "GuiDropdownHandle", "GuiTextHandle"):  # fmt: skip
                 assert label.endswith(")"), f"control without a unit: {label!r}"
         assert len(dash.rotors.eff) == dash.engine.preset.vehicle.n_rotors
-        assert dash.scene.L == pytest.approx(scene.vehicle_scale(dash.engine.preset.vehicle))
+        assert pytest.approx(scene.vehicle_scale(dash.engine.preset.vehicle)) == dash.scene.L
 
 
 def test_panel_actions_reach_the_engine():
@@ -562,7 +564,7 @@ def test_listening_on_every_interface_prints_addresses_other_machines_can_use():
         stop_server(server)
     out = io.StringIO()
     main.announce("127.0.0.1", 8080, "Crazyflie", say=lambda line: print(line, file=out))
-    assert out.getvalue().split() [:3] == ["nrotor-lab:", "open", "http://127.0.0.1:8080/"]
+    assert out.getvalue().split()[:3] == ["nrotor-lab:", "open", "http://127.0.0.1:8080/"]
     assert "WARNING" not in out.getvalue() and "other machines" not in out.getvalue()
     assert main.listen_urls("::", 8080)[0] == ["http://[::1]:8080/"]
     assert all(socket.inet_pton(socket.AF_INET6, u.split("[")[1].split("]")[0]) for u in main.listen_urls("::", 1)[1])

@@ -296,9 +296,8 @@ def test_a_call_request_runs_in_the_worker(gui_engine):
 
 
 def test_pinned_vehicle_edits_coalesce_into_one_pinned_change():
-    from nrotor_core.changes import KeepBelief
-
     from app.state import Unmergeable, deep_merge
+    from nrotor_core.changes import KeepBelief
 
     a = {"vehicle": KeepBelief({"mass": 0.04})}
     b = {"vehicle": KeepBelief({"inertia": {0: 2e-5}})}

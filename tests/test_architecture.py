@@ -86,7 +86,7 @@ def _cycle(graph):
                 stack.pop()
                 path.pop()
             elif colour[child] == 1:
-                return path[path.index(child):] + [child]
+                return path[path.index(child) :] + [child]
             elif colour[child] == 0:
                 colour[child] = 1
                 path.append(child)
@@ -106,7 +106,7 @@ def test_nrotor_core_has_no_import_cycle():
 
 
 def test_every_import_sits_at_the_top_of_its_module():
-    _graph_, late = _graph()
+    _, late = _graph()
     assert late == [], "imports inside functions or branches hide the layering: " + ", ".join(late)
 
 

@@ -261,7 +261,7 @@ def test_eom_text_prints_zero_to_rounding_as_zero(capsys):
     v = nc.load_preset(CRAZYFLIE).vehicle
     rc, out, err = run(capsys, "eom", CRAZYFLIE, "--state", *floats(HOVER_STATE), "--thrusts", *["0.08"] * 4)
     assert rc == 0 and err == ""
-    values = {name: value for name, value in (line.split() for line in out.splitlines() if line.strip().startswith("d("))}
+    values = dict(line.split() for line in out.splitlines() if line.strip().startswith("d("))
     assert len(values) == 12
     for name, value in values.items():
         if name == "d(vz)/dt":
@@ -473,7 +473,7 @@ def test_layout_text_output(capsys):
     assert [int(r[0]) for r in rows] == list(range(1, v.n_rotors + 1))
     # the rotors a failure leaves at a limit are named from 1 too (the same numbers as the JSON)
     data = run_json(capsys, "layout", HEXA)
-    for row, case in zip(rows, data["single_failure"]):
+    for row, case in zip(rows, data["single_failure"], strict=False):
         assert int(row[0]) == case["rotor"]
         named = re.search(r"rotor\(s\) ([\d, ]+) at a thrust limit", row[-1])
         if named:

@@ -375,7 +375,7 @@ def test_batch_equals_simulate_on_each(preset):
     variants = _variants(preset)
     batch = simulate_batch(variants, duration=8.0)
     assert len(batch) == 3
-    for p, b in zip(variants, batch):
+    for p, b in zip(variants, batch, strict=False):
         single = simulate(p, 8.0)
         assert b.preset_name == p.name
         assert_same_result(b, single)
@@ -387,7 +387,7 @@ def test_batch_runs_each_preset_for_its_own_duration_and_crash(preset):
                              reference=HOVER.replace_channel("z", Signal("constant", {"value": -50.0})))  # fmt: skip
     variants = _variants(preset) + [falling]
     batch = simulate_batch(variants)
-    for p, b in zip(variants, batch):
+    for p, b in zip(variants, batch, strict=False):
         assert_same_result(b, simulate(p))
     assert batch[1].t[-1] == pytest.approx(6.0) and batch[0].t[-1] == pytest.approx(10.0)
     assert batch[3].crash is not None and batch[3].crash.code == kcl.CRASH_SPEED
@@ -398,7 +398,7 @@ def test_batch_mixing_waypoints_and_signals_equals_simulate(preset):
         {"waypoints": [{"t": 0, "x": 0, "y": 0, "z": 1}, {"t": 2, "x": 0.5, "y": 0, "z": 1.5}]})  # fmt: skip
     variants = [preset.replace(name="waypoints", reference=waypoints), *_variants(preset)[:2]]
     batch = simulate_batch(variants, duration=5.0)
-    for p, b in zip(variants, batch):
+    for p, b in zip(variants, batch, strict=False):
         assert_same_result(b, simulate(p, 5.0))
 
 
@@ -410,7 +410,7 @@ def test_batch_plays_scenarios_as_simulate_does(preset):
     with_events = nc.preset_from_dict(data)
     variants = [with_events, _variants(preset)[0]]
     batch = simulate_batch(variants, duration=4.0)
-    for p, b in zip(variants, batch):
+    for p, b in zip(variants, batch, strict=False):
         assert_same_result(b, simulate(p, 4.0))
     assert [t for t, _ in batch[0].events] == pytest.approx([0.5, 1.0, 2.0])
     assert np.abs(batch[0].states[:, 0]).max() > 1e-3  # the kick moved it

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 import nrotor_core as nc
+from browser import PRESETS, PW_TIMEOUT, chromium, open_page, serving, tab, wait_until
 from nrotor_core.describe import number_text
 from nrotor_core.userpresets import user_preset_dir
-from browser import PRESETS, PW_TIMEOUT, chromium, open_page, serving, tab, wait_until
 
 
 @pytest.fixture(scope="module")
@@ -82,8 +82,7 @@ def test_moving_a_rotor_updates_the_report_and_flies(dash, page, cf):
     t = nc.trim(moved)
     assert not np.allclose(t.thrusts, v.weight / 4)
     assert f"margin {number_text(t.margin)} N" in report_text(dash)
-    page.get_by_text(re.compile(r"margin " + re.escape(number_text(t.margin)))).first.wait_for(
-        timeout=PW_TIMEOUT)
+    page.get_by_text(re.compile(r"margin " + re.escape(number_text(t.margin)))).first.wait_for(timeout=PW_TIMEOUT)
     # the controller was told (its model has no per-rotor override left) and the 3D vehicle follows
     assert "rotors" not in eng.preset.to_dict()["controller"]["model"]
     assert wait_until(lambda: dash.scene.signature != signature)

@@ -37,8 +37,11 @@ def page(dash):
 
 def type_into(page, label, value):
     lab = page.locator("label").filter(has_text=re.compile("^" + re.escape(label) + "$"))
-    box = lab.first.locator("xpath=ancestor::div[contains(@class,'Flex-root')][1]").locator(
-        "input:not([type='hidden'])").last
+    box = (
+        lab.first.locator("xpath=ancestor::div[contains(@class,'Flex-root')][1]")
+        .locator("input:not([type='hidden'])")
+        .last
+    )
     box.focus()
     box.press("Control+a")
     box.press_sequentially(str(value))
@@ -69,10 +72,14 @@ def test_the_frames_of_figure_2_6_are_drawn_turned_as_eq_2_2(dash, page):
     page.get_by_role("checkbox", name=re.compile("show frames")).first.check()
     assert wait_until(lambda: ex._frames is not None and all(f.visible for f in ex._frames))
     r, p, y = np.radians([30.0, 20.0, 40.0])
-    want = {"I": np.eye(3), "A1": rotation_matrix((0.0, 0.0, y)), "A2": rotation_matrix((0.0, p, y)),
-            "B": rotation_matrix((r, p, y))}  # (I)R(F): each frame's axes in inertial coordinates
+    want = {
+        "I": np.eye(3),
+        "A1": rotation_matrix((0.0, 0.0, y)),
+        "A2": rotation_matrix((0.0, p, y)),
+        "B": rotation_matrix((r, p, y)),
+    }  # (I)R(F): each frame's axes in inertial coordinates
     assert wait_until(lambda: all(np.allclose(quaternion_to_rotation(np.array(f.wxyz)), want[n], atol=1e-9)
-                                  for f, n in zip(ex._frames, ("I", "A1", "A2", "B"))))  # fmt: skip
+                                  for f, n in zip(ex._frames, ("I", "A1", "A2", "B"), strict=False)))  # fmt: skip
 
 
 def test_allocation_on_the_smiley_octo_shows_the_pseudo_inverse_breaking_limits(dash, page):
@@ -104,7 +111,7 @@ def test_the_euler_angle_replay_parts_from_the_flight_at_the_lock(dash, page):
     type_into(page, "replay duration (s)", 3)
     page.get_by_role("button", name="fly and replay").first.click()
     page.get_by_text(re.compile("parts from the flight at t = ")).first.wait_for(timeout=3 * PW_TIMEOUT)
-    t, pitch, replayed, apart = (np.asarray(a, dtype=float) for a in dash.explore.replay_chart.data)
+    _t, pitch, replayed, apart = (np.asarray(a, dtype=float) for a in dash.explore.replay_chart.data)
     k = int(np.flatnonzero(apart > 1.0)[0])  # where the two attitudes part
     assert abs(pitch[k]) > 80.0  # at the lock ...
     assert np.isfinite(pitch).all() and not np.isfinite(replayed[-1])  # ... the flight flies on, the replay stops

@@ -329,8 +329,11 @@ def test_loading_a_demo_after_a_crash_starts_clean(fresh, page):
     tab(page, "Sim")
     page.get_by_text(re.compile(r"running.*simulated t")).first.wait_for(timeout=PW_TIMEOUT)
     # fresh plots: the position chart shows the new flight only, from t = 0 (the old one's began after 1 s)
-    page.wait_for_function(f"""() => {{ const c = ({_CHART})('position');
-        return !!c && c.data[0].length > 10 && c.data[0][0] < 0.5; }}""", timeout=PW_TIMEOUT)
+    page.wait_for_function(
+        f"""() => {{ const c = ({_CHART})('position');
+        return !!c && c.data[0].length > 10 && c.data[0][0] < 0.5; }}""",
+        timeout=PW_TIMEOUT,
+    )
     # the camera is framed on the vehicle again
     fraction, _ = framed_on_screen(dash, page, reports)
     assert 0.15 < fraction < 0.6

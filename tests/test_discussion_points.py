@@ -85,7 +85,7 @@ def test_the_presets_and_dashboard_tabs_it_names_exist():
     for tab in re.findall(r"Dashboard: (\w+)", text):
         assert (ROOT / "app" / "panels" / f"{tab.lower()}.py").is_file(), tab
     # the discussion presets are each in the table or in the section that lists them
-    listed = README[README.index("## Discussion presets"):]
+    listed = README[README.index("## Discussion presets") :]
     for path in sorted((ROOT / "presets" / "discussion").glob("*.yaml")):
         assert f"discussion/{path.name}" in listed, path.name
 
@@ -127,7 +127,7 @@ def test_2_6_2_c_and_4_3_2_slow_motors_break_the_separation(tmp_path):
     assert slow["separation"]["inner"] == pytest.approx(1.0 / tau, rel=1e-12)  # the motors' pole 1/tau
     assert run_json("nrotor simulate presets/discussion/crazyflie_slow_motors.yaml", tmp_path)["crashed"]
     good = run_json("nrotor analyse presets/crazyflie2.yaml", tmp_path)
-    assert good["stable"] and 5.0 <= good["separation_ratio"] and not good["separation_warning"]
+    assert good["stable"] and good["separation_ratio"] >= 5.0 and not good["separation_warning"]
 
 
 def test_2_6_3_b_c_order_matters_and_pitch_90_locks(tmp_path):
@@ -140,7 +140,8 @@ def test_2_6_3_b_c_order_matters_and_pitch_90_locks(tmp_path):
 def test_2_6_3_d_the_flip_s_euler_angles_jump_while_the_attitude_does_not(tmp_path):
     rc, _out, err = run("nrotor simulate presets/demo_crazyflie_flip_gimbal_lock.yaml --out flip.csv", tmp_path)
     assert rc == 0, err
-    rows = list(csv.DictReader(open(tmp_path / "flip.csv")))
+    with open(tmp_path / "flip.csv") as fh:
+        rows = list(csv.DictReader(fh))
     psi = np.array([[float(r["roll"]), float(r["pitch"]), float(r["yaw"])] for r in rows])
     jump = np.abs((np.diff(psi, axis=0) + math.pi) % (2 * math.pi) - math.pi)
     j = int(np.argmax(jump[:, 0]))
@@ -156,7 +157,8 @@ def test_2_6_3_d_the_flip_s_euler_angles_jump_while_the_attitude_does_not(tmp_pa
 def test_2_6_3_e_a_pirouette_wraps_the_yaw_and_locks_nothing(tmp_path):
     rc, _out, err = run("nrotor simulate presets/discussion/crazyflie_pirouette.yaml --out p.csv", tmp_path)
     assert rc == 0, err
-    rows = list(csv.DictReader(open(tmp_path / "p.csv")))
+    with open(tmp_path / "p.csv") as fh:
+        rows = list(csv.DictReader(fh))
     yaw = np.array([float(r["yaw"]) for r in rows])
     pitch = np.array([float(r["pitch"]) for r in rows])
     assert np.sum(np.diff(yaw) < -math.pi) >= 2  # a wrap from +180 to -180 deg per turn
@@ -176,7 +178,7 @@ def test_2_6_4_c_the_euler_rates_accelerate_without_torque(tmp_path):
     command = next(c for c in COMMANDS if c.startswith("nrotor eom") and "0.5 0 0 1 1" in c)
     d = np.array(run_json(command, tmp_path)["state_dot"])
     args = shlex.split(command)
-    state = np.array([float(a) for a in args[args.index("--state") + 1 : args.index("--state") + 13]])
+    np.array([float(a) for a in args[args.index("--state") + 1 : args.index("--state") + 13]])
     f = np.array([float(a) for a in args[args.index("--thrusts") + 1 :]])
     v = nc.load_preset(ROOT / "presets/crazyflie2.yaml").vehicle
     assert np.abs(nc.body_torques(v, f)).max() < 1e-15  # no torque

@@ -143,7 +143,7 @@ def test_body_torques_equal_sum_of_lever_arm_cross_thrust(asym_hexa):
     f = rng.uniform(0.0, 9.0, 6)
     cog = np.array([0.04, -0.03, 0.0])
     expected = np.zeros(3)
-    for r, fi in zip(nc.hexa(0.275, 0.016, 9.0), f):
+    for r, fi in zip(nc.hexa(0.275, 0.016, 9.0), f, strict=False):
         expected += np.cross(np.array([r.x, r.y, 0.0]) - cog, [0.0, 0.0, fi]) + [0.0, 0.0, r.c * fi]
     np.testing.assert_allclose(nc.body_torques(asym_hexa, f), expected, rtol=1e-13, atol=1e-15)
 
@@ -245,7 +245,7 @@ def test_torque_free_tumbling_conserves_angular_momentum_and_energy(case, asym_q
     q, w = traj.quaternions, traj.body_rates
     np.testing.assert_allclose(quat_to_R(q[0]), nc.rotation_matrix(psi0), atol=1e-14)
     np.testing.assert_allclose(w[0], omega0, atol=1e-13)
-    L = np.array([quat_to_R(qk) @ inertia @ wk for qk, wk in zip(q, w)])
+    L = np.array([quat_to_R(qk) @ inertia @ wk for qk, wk in zip(q, w, strict=False)])
     E = 0.5 * np.einsum("ki,ij,kj->k", w, inertia, w)
     assert np.max(np.linalg.norm(L - L[0], axis=1)) < 1e-9 * np.linalg.norm(L[0])
     assert np.max(np.abs(E - E[0])) < 1e-10 * E[0]
@@ -315,7 +315,7 @@ def test_rk4_converges_with_fourth_order(asym_quad):
     ref = euler_reference(veh, x0, f, t_end, 1)[-1]
     errors = []
     for dt in (0.04, 0.02, 0.01):
-        n = int(round(t_end / dt))
+        n = round(t_end / dt)
         errors.append(np.max(np.abs(nc.integrate(veh, x0, np.tile(f, (n, 1)), dt)[-1] - ref)))
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
     assert np.all((ratios > 14.0) & (ratios < 18.0)), (errors, ratios)
@@ -339,7 +339,7 @@ def test_motor_lag_keeps_fourth_order_and_matches_first_order_lag_ode(asym_quad)
     ref = sol.y[:, -1]
     errors = []
     for dt in (0.04, 0.02, 0.01):
-        n = int(round(t_end / dt))
+        n = round(t_end / dt)
         tr = nc.integrate_trajectory(veh, x0, np.tile(u, (n, 1)), dt, motor_thrust0=m0)
         np.testing.assert_allclose(tr.motor_thrusts[-1], ref[12:], rtol=1e-12)
         errors.append(np.max(np.abs(tr.states[-1] - ref[:12])))
@@ -398,7 +398,9 @@ def test_motor_lag_step_response_is_one_minus_exp():
 
 def test_motor_lag_saturates_the_target():
     """Actuator model order: saturation first, then the lag; a step to 2x thrust_max tends to thrust_max."""
-    veh = nc.Vehicle(mass=0.5, inertia=[0.004, 0.005, 0.008], rotors=nc.quad_x(0.2, 0.01, 3.0), motor_time_constant=0.02)
+    veh = nc.Vehicle(
+        mass=0.5, inertia=[0.004, 0.005, 0.008], rotors=nc.quad_x(0.2, 0.01, 3.0), motor_time_constant=0.02
+    )
     dt, n = 1e-3, 100
     tr = nc.integrate_trajectory(veh, state(), np.full((n, 4), 6.0), dt, motor_thrust0=np.zeros(4))
     t = dt * np.arange(n + 1)
@@ -413,7 +415,9 @@ def test_zero_motor_time_constant_follows_the_command_at_once(crazyflie):
     tr = nc.integrate_trajectory(crazyflie, state(p=(0, 0, 1)), np.full((n, 4), s), dt, motor_thrust0=np.zeros(4))
     np.testing.assert_array_equal(tr.motor_thrusts[1:], s)
     t = dt * np.arange(n + 1)
-    np.testing.assert_allclose(tr.states[:, 5], (4 * s / crazyflie.mass - crazyflie.gravity) * t, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(
+        tr.states[:, 5], (4 * s / crazyflie.mass - crazyflie.gravity) * t, rtol=1e-12, atol=1e-14
+    )
 
 
 def test_holding_trim_thrusts_keeps_hover(preset_vehicle):

@@ -251,8 +251,18 @@ def test_history_is_decimated_and_bounded(cf, engines):
     assert 1.0 <= h["t"][-1] - h["t"][0] < 1.2
     last = eng.history(seconds=0.5)
     assert last["t"][0] == pytest.approx(2.49) and last["t"][-1] == h["t"][-1]
-    assert set(h) == {"t", "state", "reference", "commands", "thrusts", "internals", "saturated", "estimate",
-                      "body_rates", "attitude_reference"}
+    assert set(h) == {
+        "t",
+        "state",
+        "reference",
+        "commands",
+        "thrusts",
+        "internals",
+        "saturated",
+        "estimate",
+        "body_rates",
+        "attitude_reference",
+    }
 
 
 # ------------------------------------------------------------------- events

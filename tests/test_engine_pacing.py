@@ -59,7 +59,7 @@ def test_lateness_and_overruns_are_measured_against_each_chunks_own_deadline():
     late = [pacer.chunk_done(clock.now(), pacer.deadline(5 * (j + 1), DT, 1.0)) for j in range(20)]
     assert late == pytest.approx([0.1 - 0.005 * (j + 1) for j in range(20)])
     assert pacer.overruns == sum(1 for x in late if x > 0.005)
-    p50, p99, lmax, n = pacer.lateness()
+    p50, _p99, lmax, n = pacer.lateness()
     assert n == 20 and lmax == pytest.approx(0.095) and p50 == pytest.approx(0.0475)
 
 

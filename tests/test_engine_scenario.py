@@ -294,7 +294,7 @@ def test_threaded_run_with_live_changes(cf, engines):
     assert _wait(lambda: len(eng.scenario_status().fired) == 6)
     assert eng.preset.controller.pid.position["x"].kp == kps[-1]
     assert eng.preset.vehicle.mass == pytest.approx(cf.vehicle.mass + 0.006)
-    for f, e in zip(eng.scenario_status().fired, p.scenario):
+    for f, e in zip(eng.scenario_status().fired, p.scenario, strict=False):
         assert f.t == pytest.approx(e.t, abs=1e-12)  # each at its exact step, in real time too
 
 
@@ -340,7 +340,7 @@ def test_lqr_events_are_packed_before_play_returns_never_in_the_simulation_threa
     engine_thread = eng._worker.thread.ident
     assert engine_thread not in calls and len(calls) == packed_on_play
     assert eng.preset.controller.type == "lqr" and eng.preset.controller.lqr.x.R == 4.0
-    for f, e in zip(eng.scenario_status().fired, p.scenario):
+    for f, e in zip(eng.scenario_status().fired, p.scenario, strict=False):
         assert f.t == pytest.approx(e.t, abs=1e-12)
     c = eng.counters
     print(f"overruns {c.overruns} of {c.chunks} chunks, lateness p99 {c.lateness_p99 * 1e3:.2f} ms, "

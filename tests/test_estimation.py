@@ -103,8 +103,13 @@ def test_noise_off_estimators_follow_steps_in_x_and_yaw(cf, use_accelerometer):
     e = est(sensors=FAST, attitude={"estimator": "complementary", "source": "mocap"},
             position={"estimator": "kalman", "use_accelerometer": use_accelerometer,
                       "process_noise": 0.5 if use_accelerometer else 50.0, "measurement_noise": 1e-4})  # fmt: skip
-    steps = reference_from_dict({"x": {"type": "step", "initial": 0.0, "final": 1.0, "time": 1.0}, "z": 1.0,
-                                 "yaw": {"type": "step", "initial": 0.0, "final": 1.5708, "time": 5.0}})
+    steps = reference_from_dict(
+        {
+            "x": {"type": "step", "initial": 0.0, "final": 1.0, "time": 1.0},
+            "z": 1.0,
+            "yaw": {"type": "step", "initial": 0.0, "final": 1.5708, "time": 5.0},
+        }
+    )
     r = nc.simulate(cf, 8.0, estimation=e, reference=steps)
     assert r.crash is None
     err = max_errors(r)

@@ -241,7 +241,11 @@ def test_preset_error_escapes_path_detail_and_source(hostile):
     check_line(str(err), hostile)
     assert "(line 3)" in str(err)
     # the attributes stay as given: code looks the field up by them
-    assert (err.detail, err.path, err.source) == (f"unknown key '{hostile}'", f"vehicle.{hostile}", f"/tmp/{hostile}.yaml")
+    assert (err.detail, err.path, err.source) == (
+        f"unknown key '{hostile}'",
+        f"vehicle.{hostile}",
+        f"/tmp/{hostile}.yaml",
+    )
     # re-raised with its own parts (as load_preset does), it still reads the same
     again = nc.PresetError(err.detail, err.path, err.line, err.source)
     assert str(again) == str(err)

@@ -35,7 +35,7 @@ def test_the_prediction_is_the_flight_of_the_candidate_configuration(turned):
     change = _pid({"x": {"kp": 6.0}})
     predicted = predict_step(turned, "x", change)
     run = nc.simulate(standard_step(apply_change(turned, change), "x"))
-    k0 = int(round(STEP_AT / turned.simulation.dt))
+    k0 = round(STEP_AT / turned.simulation.dt)
     np.testing.assert_allclose(predicted.t, run.t[k0:] - run.t[k0], atol=1e-12)
     rest, a = predicted.before, predicted.size
     assert a == pytest.approx(0.5)

@@ -45,7 +45,7 @@ def test_the_exclusions_are_shipped_presets():
 def step_reference(preset, channel):
     """Constant hover at the preset's initial position and yaw, with one channel stepped."""
     sim = preset.simulation
-    base = dict(zip(("x", "y", "z"), sim.position), yaw=sim.attitude[2])
+    base = dict(zip(("x", "y", "z"), sim.position, strict=False), yaw=sim.attitude[2])
     ref = Reference()
     for c, v in base.items():
         ref = ref.replace_channel(c, Signal("constant", {"value": v}))

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import subprocess
 import sys
-import re
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +22,8 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+
+import nrotor_core as nc
 from malformed_corpus import (
     BASE,
     DEEP_NESTING_TEXT,
@@ -48,8 +50,6 @@ from malformed_corpus import (
     numbers_in,
     unsafe_tag_text,
 )
-
-import nrotor_core as nc
 from nrotor_core.validation import LIMITS
 
 MASS_LIMIT = LIMITS["vehicle.mass"]

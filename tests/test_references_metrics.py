@@ -50,7 +50,9 @@ def test_sine_is_offset_plus_amplitude_sin_2pi_t_over_T(t):
 
 def test_sine_quarter_periods():
     r = ref_with("x", {"type": "sine", "offset": 1.0, "amplitude": 0.5, "period": 4.0})
-    np.testing.assert_allclose(reference_values(r, [0.0, 1.0, 2.0, 3.0, 4.0])[:, 0], [1.0, 1.5, 1.0, 0.5, 1.0], atol=1e-12)
+    np.testing.assert_allclose(
+        reference_values(r, [0.0, 1.0, 2.0, 3.0, 4.0])[:, 0], [1.0, 1.5, 1.0, 0.5, 1.0], atol=1e-12
+    )
 
 
 def test_sawtooth_rises_from_offset_minus_amplitude_to_offset_plus_amplitude_then_jumps_back():
@@ -217,7 +219,10 @@ def test_second_order_step_metrics(zeta, wn, r0, r1):
     s = np.clip(t - t0, 0.0, None)
     y = r0 + d * second_order_unit(s, zeta, wn)
     m = channel_metrics(t, y, step_ref(t, t0, r0, r1))
-    unit = lambda x: second_order_unit(x, zeta, wn)
+
+    def unit(x):
+        return second_order_unit(x, zeta, wn)
+
     os_expected = 100.0 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2))
     rise_expected = _crossings(lambda x: unit(x) - 0.9, 5.0)[0] - _crossings(lambda x: unit(x) - 0.1, 5.0)[0]
     band = _crossings(lambda x: unit(x) - 1.02, t_end - t0) + _crossings(lambda x: unit(x) - 0.98, t_end - t0)
@@ -444,7 +449,7 @@ def test_steps_sequence_repeats_its_values_after_start():
     r = reference_from_dict({"yaw": {"type": "steps", "values": values, "hold": hold, "start": start}})
     t = np.arange(0.0, 30.0, 0.001)
     v = reference_values(r, t)[:, 3]
-    for tk, vk in zip(t[::97], v[::97]):
+    for tk, vk in zip(t[::97], v[::97], strict=False):
         want = values[-1] if tk < start - 1e-12 else values[int((tk - start) / hold + 1e-9) % len(values)]
         assert vk == want, tk
     np.testing.assert_allclose(_jumps(r, "yaw", t), r.yaw.step_times(t[-1]), atol=1e-9)
@@ -474,12 +479,14 @@ def test_the_repeating_test_of_all_channels_excites_each_in_turn():
         a = EXCITATION_AMPLITUDE[c]
         for cycle in (0.0, 32.0):  # period 8 holds
             t_up, t_down, t_back = cycle + 8 * i, cycle + 8 * i + 4, cycle + 8 * i + 8
-            k = lambda s: int(round(s / 0.001))  # noqa: E731
+            k = lambda s: round(s / 0.001)  # noqa: E731
             assert v[k(t_up) + 1, i] == rest[i] + a and v[k(t_down) + 1, i] == rest[i] - a
             if t_back < 64:
                 assert v[k(t_back) + 1, i] == rest[i]
             others = [j for j in range(4) if j != i]
-            np.testing.assert_array_equal(v[k(t_up) : k(t_back), others], np.tile(rest[others], (k(t_back) - k(t_up), 1)))
+            np.testing.assert_array_equal(
+                v[k(t_up) : k(t_back), others], np.tile(rest[others], (k(t_back) - k(t_up), 1))
+            )
 
 
 @pytest.mark.parametrize("signal, path, word", [

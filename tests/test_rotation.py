@@ -121,7 +121,9 @@ def test_T_dot_matches_finite_difference_along_a_path(g, b, a, dg, db, da, ddg, 
 
     h = 1e-5
     T_dot_fd = (T_at(h) - T_at(-h)) / (2 * h)
-    np.testing.assert_allclose(nc.euler_rate_matrix_dot(psi, psi_dot), T_dot_fd, atol=1e-7 * (1.0 + np.abs(psi_dot).max() ** 2))
+    np.testing.assert_allclose(
+        nc.euler_rate_matrix_dot(psi, psi_dot), T_dot_fd, atol=1e-7 * (1.0 + np.abs(psi_dot).max() ** 2)
+    )
 
 
 @pytest.mark.parametrize("pitch_value", [np.pi / 2, -np.pi / 2])

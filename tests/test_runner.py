@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import nrotor_core as nc
+from nrotor_core import packing
 from nrotor_core.changes import apply_change
 from nrotor_core.config.reference import Reference, Signal
-from nrotor_core import packing
 from nrotor_core.packing import InconsistentPacking, pack, setup_loop
 from nrotor_core.rotation import rotation_matrix
 from nrotor_core.runner import Kick, LoopRunner, Records
@@ -110,7 +110,7 @@ def test_a_kick_response_does_not_depend_on_how_the_steps_are_cut(cf):
         cuts.append(int(min(rng.integers(1, 40), 700 - sum(cuts))))
     many, r2 = fly(p, cuts)
     assert one.rows == many.rows == 700
-    for a, b in zip(one.arrays, many.arrays):
+    for a, b in zip(one.arrays, many.arrays, strict=False):
         np.testing.assert_array_equal(a[: one.rows], b[: many.rows])
     assert [f.index for f in r1.play.fired] == list(range(len(EVENTS)))
     assert r1.play.fired == r2.play.fired
@@ -261,7 +261,9 @@ def test_body_rates_are_the_integrated_ones_through_pitch_90_deg():
     dt = p.simulation.dt
     R = np.array([rotation_matrix(a) for a in r.states[:, 6:9]])
     rel = np.einsum("kji,kjl->kil", R[:-1], R[1:])  # R_k^T R_k+1 (body frame)
-    vee = 0.5 * np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]], axis=1)
+    vee = 0.5 * np.stack(
+        [rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]], axis=1
+    )
     w_mid = 0.5 * (r.body_rates[:-1] + r.body_rates[1:])
     # (a row is recorded after the kick's share of its step: skip the steps of the kick itself)
     (kick,) = p.scenario

@@ -102,7 +102,7 @@ def test_propeller_failure_is_survived(name, kind):
     assert err[hover].max() < bound  # the dip and drift after each failure stay small
     assert err[hover].max() > 1e-3  # ... but they happen: the failure is real
     # the failed rotors produce nothing from their failure on
-    for k, t in zip(rotors, times):
+    for k, t in zip(rotors, times, strict=False):
         assert np.all(r.thrusts[r.t > t + 1e-9, k - 1] == 0.0)
     # the 1 m x step on the remaining rotors, and the end: back near the reference
     after = r.t > hover_end
@@ -169,7 +169,10 @@ def test_rate_drop_crashes_only_after_the_rate_analyse_calls_unstable():
     t, x = r.t, np.abs(r.states[:, 0])
     kicks = [e.t for e in p.scenario if e.kind == "kick"]
     last_stable_kick = max(k for k in kicks if k < t_unstable)
-    assert x[(t > t_unstable - 0.5) & (t < t_unstable)].max() < 0.5 * x[(t > last_stable_kick) & (t < last_stable_kick + 0.5)].max()
+    assert (
+        x[(t > t_unstable - 0.5) & (t < t_unstable)].max()
+        < 0.5 * x[(t > last_stable_kick) & (t < last_stable_kick + 0.5)].max()
+    )
     # at the unstable rate, once the push's own transient (its stable modes) has died out the
     # remaining oscillation grows: the last second before the next change is well above the
     # motion 1.5 to 2.5 s after the push
@@ -250,7 +253,9 @@ def test_flip_through_pitch_90_deg_jumps_the_euler_angles_not_the_motion():
     assert w[j, 1] > 30.0  # still pitching fast through vertical
     # away from pitch 90 deg eq. 2.10 from the recorded Euler rates gives the same body rates
     level = np.abs(s[:, 7]) < math.radians(60.0)
-    w_euler = np.array([np.ravel(body_rates_from_euler_rates(a, b)) for a, b in zip(s[level, 6:9], s[level, 9:12])])
+    w_euler = np.array(
+        [np.ravel(body_rates_from_euler_rates(a, b)) for a, b in zip(s[level, 6:9], s[level, 9:12], strict=False)]
+    )
     np.testing.assert_allclose(w_euler, w[level], rtol=0, atol=1e-9)
     # the Euler pitch rate, by contrast, flips sign there (pitch turns back below 90 deg)
     assert s[j, 10] > 30.0 and s[j + 1, 10] < -30.0

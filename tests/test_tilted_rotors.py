@@ -268,7 +268,7 @@ def test_tilted_torque_ranges_keep_the_sideways_force_zero(tilted):
         # reach it again here: maximise that torque with f_x = f_y = 0, f_z = m g, other torques 0
         rows = [r for r in range(6) if r != 3 + k]
         b = np.array([tilted.weight if r == 2 else 0.0 for r in rows])
-        res = linprog(-W[3 + k], A_eq=W[rows], b_eq=b, bounds=list(zip(tilted.thrust_min, tilted.thrust_max)),
+        res = linprog(-W[3 + k], A_eq=W[rows], b_eq=b, bounds=list(zip(tilted.thrust_min, tilted.thrust_max, strict=False)),
                       method="highs")  # fmt: skip
         assert hi == pytest.approx(-res.fun, rel=1e-7)
 
@@ -396,8 +396,10 @@ def test_a_kick_returns_to_the_held_roll_and_the_same_place():
                                                    "duration": 0.05}}], n_rotors=6)  # fmt: skip
     r = nc.simulate(p.replace(scenario=kick))
     moved = (r.t > 2.0) & (r.t < 3.0)
-    assert np.abs(r.states[moved, 0:3] - [0, 0, 1]).max() > 0.005 and np.abs(r.states[moved, 6]
-                                                                             - math.radians(10)).max() > 1e-3
+    assert (
+        np.abs(r.states[moved, 0:3] - [0, 0, 1]).max() > 0.005
+        and np.abs(r.states[moved, 6] - math.radians(10)).max() > 1e-3
+    )
     end = r.t > 9.0
     np.testing.assert_allclose(r.states[end, 6], math.radians(10.0), atol=math.radians(0.05))
     np.testing.assert_allclose(r.states[end, 0:3], [[0, 0, 1]] * int(end.sum()), atol=0.01)

@@ -57,7 +57,10 @@ def matrix_table(M: np.ndarray, rows: tuple) -> str:
     n = M.shape[1]
     head = "| | " + " | ".join(f"rotor {i + 1}" for i in range(n)) + " |"
     rule = "|---" * (n + 1) + "|"
-    body = [f"| {name} | " + " | ".join(number_text(float(v)) for v in row) + " |" for name, row in zip(rows, M, strict=True)]
+    body = [
+        f"| {name} | " + " | ".join(number_text(float(v)) for v in row) + " |"
+        for name, row in zip(rows, M, strict=True)
+    ]
     return "\n".join([head, rule, *body])
 
 
@@ -82,8 +85,10 @@ def design_report(rotors: list[dict], vehicle_data: dict) -> tuple[str, object |
     lines += ["", "**M_layout** (eq. 2.17):", "", matrix_table(rep.matrix, ACTUATORS), "",
               f"rank {rep.rank} of 4" + (f"; **missing: {plain(', '.join(rep.missing))}**" if rep.missing
                                           else " (f_total, tau_x, tau_y, tau_z independent)")]  # fmt: skip
-    need = ("A layout needs at least 4 rotors for f_total and three torques (rank 4) and 6 "
-            "tilted ones for the whole wrench (rank 6)")
+    need = (
+        "A layout needs at least 4 rotors for f_total and three torques (rank 4) and 6 "
+        "tilted ones for the whole wrench (rank 6)"
+    )
     lines += ["", f"{need}; this one has {n}."]
     try:
         t = trim(v)
@@ -235,7 +240,11 @@ class DesignerPanel:
                                                                            "thrust_max": 1.0, "thrust_min": 0.0}  # fmt: skip
         arm = max((math.hypot(r["x"], r["y"]) for r in self.draft), default=0.1) * NEW_ROTOR_ARM
         angles = sorted(math.atan2(r["y"], r["x"]) for r in self.draft)
-        gaps = [(b - a, a) for a, b in zip(angles, angles[1:] + [angles[0] + 2 * math.pi], strict=True)] if angles else [(0, 0)]
+        gaps = (
+            [(b - a, a) for a, b in zip(angles, angles[1:] + [angles[0] + 2 * math.pi], strict=True)]
+            if angles
+            else [(0, 0)]
+        )
         width, start = max(gaps)
         phi = start + 0.5 * width
         base.update(x=round(arm * math.cos(phi), 6), y=round(arm * math.sin(phi), 6), c=-float(base["c"]))

@@ -64,7 +64,7 @@ def matrix_md(M, rows=None, cols=None) -> str:
     head = "| | " + " | ".join(cols) + " |"
     rule = "|---" * (M.shape[1] + 1) + "|"
     body = ["| " + r + " | " + " | ".join(number_text(_clean(v)) for v in row) + " |"
-            for r, row in zip(rows, M)]  # fmt: skip
+            for r, row in zip(rows, M, strict=False)]  # fmt: skip
     return "\n".join([head, rule, *body])
 
 
@@ -97,7 +97,7 @@ def allocation_md(vehicle, wrench) -> str:
     mname = "M_wrench" if len(r.wrench) == 6 else "M_layout"
     sol = (f"the solutions form a {r.null_dimension}-dimensional set (N - rank = {r.n_rotors} - {r.rank})"
            if r.null_dimension else "at most one solution (no null space)")  # fmt: skip
-    lines = [f"{mname} f = w, w = [" + ", ".join(f"{a} {number_text(float(x))}" for a, x in zip(names, r.wrench))
+    lines = [f"{mname} f = w, w = [" + ", ".join(f"{a} {number_text(float(x))}" for a, x in zip(names, r.wrench, strict=False))
              + "] (N, N m)", "", f"rank {r.rank} of {len(names)}: {sol}", "",
              "within the thrust limits: " + (f"yes (max margin {number_text(r.margin)} N, rotors at it: "
                                               f"{', '.join(map(str, r.limiting_rotors))})" if r.feasible
@@ -134,7 +134,7 @@ def allocation_md(vehicle, wrench) -> str:
     if letters is not None:
         lines += ["", f"Figure 2.8's letters in this preset: a = {number_text(letters['a'])} m, "
                       f"b = {number_text(letters['b'])} m; rotors 3-8 (c, d): "
-                      + ", ".join(f"({number_text(x + 0.0)}, {number_text(y + 0.0)})" for x, y in zip(letters['c'], letters['d']))]  # fmt: skip
+                      + ", ".join(f"({number_text(x + 0.0)}, {number_text(y + 0.0)})" for x, y in zip(letters['c'], letters['d'], strict=False))]  # fmt: skip
     return "\n".join(lines)
 
 
@@ -151,7 +151,7 @@ class ExplorePanel:
         with gui.add_folder("allocation (2.6.5)", expand_by_default=False):
             gui.add_markdown("Thrusts for a wanted actuation on the flying vehicle's layout (hover by default).")
             self.wrench = [gui.add_number(f"{a} ({u})", initial_value=0.0, step=0.001)
-                           for a, u in zip(ACTUATORS, ("N", "N m", "N m", "N m"))]  # fmt: skip
+                           for a, u in zip(ACTUATORS, ("N", "N m", "N m", "N m"), strict=False)]  # fmt: skip
             self.hover = gui.add_button("hover (eq. 4.1)")
             self.allocation_md = gui.add_markdown("")
         with gui.add_folder("Euler-angle equations (2.6.3 f)", expand_by_default=False):
@@ -210,7 +210,7 @@ class ExplorePanel:
                 self._frames.append(f)
         quats = frame_quaternions(math.radians(self.roll.value), math.radians(self.pitch.value),
                                   math.radians(self.yaw.value))  # fmt: skip
-        for f, name in zip(self._frames, FRAMES):
+        for f, name in zip(self._frames, FRAMES, strict=False):
             f.wxyz = quats[name]
             f.visible = True
 
@@ -218,7 +218,7 @@ class ExplorePanel:
     def _set_hover(self, vehicle) -> None:
         w = hover_wrench(vehicle)
         w4 = w[2:] if len(w) == 6 else w
-        for h, x in zip(self.wrench, w4):
+        for h, x in zip(self.wrench, w4, strict=False):
             h.value = float(round(x, 12))
         self._allocation()
 
@@ -287,5 +287,3 @@ def frame_quaternions(roll: float, pitch: float, yaw: float) -> dict:
         euler_to_quaternion(r, p, y, q)
         out[name] = tuple(float(v) for v in q)
     return out
-
-

@@ -48,7 +48,9 @@ class PresetsPanel:
         gui.add_divider()
         self.download = gui.add_button("download YAML", hint="the current configuration as a preset file")
         self.download.on_click(lambda e: self._download(e.client))
-        self.upload = gui.add_upload_button("upload YAML", mime_type="*/*", hint="load a preset file from your computer")
+        self.upload = gui.add_upload_button(
+            "upload YAML", mime_type="*/*", hint="load a preset file from your computer"
+        )
         self.upload.on_upload(lambda e: self._upload(e.target.value, e.client))
         self.message = gui.add_markdown("")
         self.refresh()
@@ -116,7 +118,9 @@ class PresetsPanel:
     def _confirm_overwrite(self, name: str, client) -> None:
         """Ask the browser tab that clicked 'save' (a modal there only)."""
         with client.gui.add_modal(f"Overwrite '{name}'?") as modal:
-            client.gui.add_markdown(f"A saved preset named **{name}** exists. Replace it with the current configuration?")
+            client.gui.add_markdown(
+                f"A saved preset named **{name}** exists. Replace it with the current configuration?"
+            )
             yes = client.gui.add_button("overwrite", color="red")
             no = client.gui.add_button("cancel")
 

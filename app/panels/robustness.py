@@ -92,7 +92,9 @@ class RobustnessPanel:
         self.lo1 = gui.add_number("across from (field unit)", 0.0)
         self.hi1 = gui.add_number("across to (field unit)", 200.0)
         self.n1 = gui.add_number("across values (-)", COURSE["n"], min=VALUES_RANGE[0], max=VALUES_RANGE[1], step=1)
-        self.p2 = gui.add_text("up: field path (-)", COURSE["p2"], hint="a field path, e.g. controller.pid.position.x.kd")
+        self.p2 = gui.add_text(
+            "up: field path (-)", COURSE["p2"], hint="a field path, e.g. controller.pid.position.x.kd"
+        )
         self.lo2 = gui.add_number("up from (field unit)", 0.0)
         self.hi2 = gui.add_number("up to (field unit)", 60.0)
         self.n2 = gui.add_number("up values (-)", COURSE["n"], min=VALUES_RANGE[0], max=VALUES_RANGE[1], step=1)

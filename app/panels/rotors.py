@@ -66,6 +66,7 @@ class RotorsPanel:
                              hint="produced thrust and drag torque per unit command", read=efficiency,
                              write=lambda v, _view, i=i: Call(("efficiency", i),
                                                               lambda v=float(v): eng.set_rotor_efficiency(i, v)))  # fmt: skip
+
                 def failed(view, path=path):
                     e = view.at(path)
                     return e if e is KEEP else (e or 0.0) <= 0.0

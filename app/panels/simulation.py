@@ -145,7 +145,9 @@ class SimulationPanel:
         else:
             force, torque = (0.0, 0.0, 0.0), tuple(float(x) for x in v.inertia @ np.array([s * TWIST_RAD_S2, 0, 0]))
         eng = self.ctx.engine
-        self.ctx.submitter.call(("kick", object()), lambda: eng.kick(force=force, torque=torque, duration=KICK_DURATION_S))
+        self.ctx.submitter.call(
+            ("kick", object()), lambda: eng.kick(force=force, torque=torque, duration=KICK_DURATION_S)
+        )
 
     def tick(self, snap, counters, now: float | None = None) -> None:
         """Status line, a few times a second; ``now``: wall seconds (default ``time.monotonic()``)."""

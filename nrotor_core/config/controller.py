@@ -65,7 +65,13 @@ class PIDGains:
     integral_limit: float = 1.0e6
 
     def to_dict(self) -> dict:
-        return {"kp": self.kp, "ki": self.ki, "kd": self.kd, "filter": self.filter, "integral_limit": self.integral_limit}
+        return {
+            "kp": self.kp,
+            "ki": self.ki,
+            "kd": self.kd,
+            "filter": self.filter,
+            "integral_limit": self.integral_limit,
+        }
 
 
 PID_GROUPS = {"position": ("x", "y", "z"), "attitude": ("roll", "pitch", "yaw"), "rate": ("roll", "pitch", "yaw")}
@@ -80,17 +86,23 @@ PID_UNITS = {
 class PIDConfig:
     """Gains of every loop and channel, ``groups[group][channel] -> PIDGains``."""
 
-    position: dict = field(default_factory=lambda: {
-        "x": PIDGains(10.0, 0.5, 5.0), "y": PIDGains(10.0, 0.5, 5.0), "z": PIDGains(64.0, 24.0, 12.0)})
-    attitude: dict = field(default_factory=lambda: {
-        "roll": PIDGains(10.0, 10.0), "pitch": PIDGains(10.0, 10.0), "yaw": PIDGains(6.0, 4.0)})
+    position: dict = field(
+        default_factory=lambda: {
+            "x": PIDGains(10.0, 0.5, 5.0),
+            "y": PIDGains(10.0, 0.5, 5.0),
+            "z": PIDGains(64.0, 24.0, 12.0),
+        }
+    )
+    attitude: dict = field(
+        default_factory=lambda: {"roll": PIDGains(10.0, 10.0), "pitch": PIDGains(10.0, 10.0), "yaw": PIDGains(6.0, 4.0)}
+    )
     rate: dict = field(default_factory=lambda: {
         "roll": PIDGains(80.0), "pitch": PIDGains(80.0), "yaw": PIDGains(60.0)})  # fmt: skip
 
     def gains(self, group: str, channel: str) -> PIDGains:
         return getattr(self, group)[channel]
 
-    def with_gain(self, group: str, channel: str, **changes) -> "PIDConfig":
+    def with_gain(self, group: str, channel: str, **changes) -> PIDConfig:
         groups = {g: dict(getattr(self, g)) for g in PID_GROUPS}
         groups[group][channel] = replace(groups[group][channel], **changes)
         return PIDConfig(**groups)
@@ -212,7 +224,7 @@ def decimation(rate, dt: float) -> int:
     """Plant steps per controller update for ``rate`` (``"continuous"``: 1)."""
     if rate == CONTINUOUS:
         return 1
-    return max(1, int(round(1.0 / (float(rate) * dt))))
+    return max(1, round(1.0 / (float(rate) * dt)))
 
 
 # ------------------------------------------------------------------ parsing
@@ -328,4 +340,3 @@ def controller_vehicle(true_vehicle, config: ControllerConfig, path="controller.
 def rate_hz(rate, dt: float) -> float:
     """The rate actually realised for ``rate`` with plant step ``dt`` [Hz]."""
     return 1.0 / (decimation(rate, dt) * dt)
-

@@ -172,10 +172,10 @@ class Reference:
 
     def to_dict(self) -> dict:
         if self.waypoints:
-            return {"waypoints": [dict(zip(("t", "x", "y", "z", "yaw"), w)) for w in self.waypoints]}
+            return {"waypoints": [dict(zip(("t", "x", "y", "z", "yaw"), w, strict=False)) for w in self.waypoints]}
         return {c: getattr(self, c).to_dict() for c in CHANNELS}
 
-    def replace_channel(self, channel: str, signal: Signal) -> "Reference":
+    def replace_channel(self, channel: str, signal: Signal) -> Reference:
         """A copy with one channel changed (waypoints are dropped)."""
         kw = {c: getattr(self, c) for c in CHANNELS}
         kw[channel] = signal
@@ -239,7 +239,8 @@ def resting_value(reference: Reference, channel: str) -> float:
     s = getattr(reference, channel)
     p = s.params
     return {"constant": lambda: p["value"], "step": lambda: p["final"], "steps": lambda: p["initial"]}.get(
-        s.type, lambda: p["offset"])()
+        s.type, lambda: p["offset"]
+    )()
 
 
 def excitation(reference: Reference, channel: str = "all", amplitude: float | None = None,

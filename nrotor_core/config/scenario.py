@@ -31,8 +31,17 @@ from ..describe import describe_change
 from ..errors import PresetError
 from ..validation import Limit, check_number, check_vector, reject_unknown
 
-ACTIONS = ("rotor_efficiency", "fail_rotor", "repair_rotor", "add_mass", "controller", "vehicle", "reference",
-           "estimation", "kick")
+ACTIONS = (
+    "rotor_efficiency",
+    "fail_rotor",
+    "repair_rotor",
+    "add_mass",
+    "controller",
+    "vehicle",
+    "reference",
+    "estimation",
+    "kick",
+)
 MAX_EVENTS = 1000
 _TIME = Limit(0.0, 1.0e6, "s")
 

@@ -17,7 +17,14 @@ import numpy as np
 
 from ..errors import PresetError
 from ..validation import (
-    LIMITS, MAX_ROTORS, Limit, check_inertia, check_number, check_vector, describe_value, reject_unknown,
+    LIMITS,
+    MAX_ROTORS,
+    Limit,
+    check_inertia,
+    check_number,
+    check_vector,
+    describe_value,
+    reject_unknown,
 )  # fmt: skip
 
 VEHICLE_KEYS = ("mass", "gravity", "inertia", "cog_offset", "body_drag", "motor_time_constant", "rotors")
@@ -104,7 +111,7 @@ class Rotor:
     efficiency: float = 1.0
     direction: tuple[float, float, float] = UP
 
-    def validated(self, path: str = "rotor") -> "Rotor":
+    def validated(self, path: str = "rotor") -> Rotor:
         values = {
             name: check_number(getattr(self, name), f"{path}.{name}", LIMITS[f"rotor.{name}"])
             for name in ("x", "y", "c", "thrust_min", "thrust_max", "efficiency")
@@ -191,7 +198,9 @@ class Vehicle:
         set_(
             self,
             "motor_time_constant",
-            check_number(self.motor_time_constant, "vehicle.motor_time_constant", LIMITS["vehicle.motor_time_constant"]),
+            check_number(
+                self.motor_time_constant, "vehicle.motor_time_constant", LIMITS["vehicle.motor_time_constant"]
+            ),
         )
         rotors = self.rotors
         if isinstance(rotors, Rotor) or not hasattr(rotors, "__len__") or len(rotors) < 1:
@@ -270,9 +279,7 @@ class Vehicle:
         rotor along +z, written as exactly those numbers).
         """
         if self._arrays is None:
-            body = np.array(
-                [self.mass, self.gravity, *self.body_drag, self.motor_time_constant], dtype=float
-            )
+            body = np.array([self.mass, self.gravity, *self.body_drag, self.motor_time_constant], dtype=float)
             arms = self.lever_arms
             rotors = np.column_stack(
                 [arms[:, 0], arms[:, 1], self.torque_ratios, self.thrust_min, self.thrust_max, self.efficiency,
@@ -286,11 +293,11 @@ class Vehicle:
         return self._arrays
 
     # --------------------------------------------------------------- changes
-    def replace(self, **changes) -> "Vehicle":
+    def replace(self, **changes) -> Vehicle:
         """A validated copy with some fields changed (``rotors`` must then be a full list)."""
         return dataclasses.replace(self, **changes)
 
-    def with_rotor(self, index: int, **changes) -> "Vehicle":
+    def with_rotor(self, index: int, **changes) -> Vehicle:
         """A copy with rotor ``index`` changed, e.g. ``with_rotor(2, efficiency=0.0)``.
 
         ``index`` is a Python index into :attr:`rotors`, from 0 (``with_rotor(2)`` changes

@@ -4,11 +4,20 @@ The ``controller:`` section itself (data and checks) is :mod:`nrotor_core.config
 its names are re-exported here.
 """
 
-from .allocation import allocate, allocation_arrays, torque_authority
 from ..config.controller import (
-    CONTINUOUS, ControllerConfig, Limits, LQRConfig, LQRWeights, PIDConfig, PIDGains,
-    controller_from_dict, controller_vehicle, decimation, rate_hz,
+    CONTINUOUS,
+    ControllerConfig,
+    Limits,
+    LQRConfig,
+    LQRWeights,
+    PIDConfig,
+    PIDGains,
+    controller_from_dict,
+    controller_vehicle,
+    decimation,
+    rate_hz,
 )  # fmt: skip
+from .allocation import allocate, allocation_arrays, torque_authority
 from .lqr import channel_gain, channel_models, design_gains, discretise
 from .pack import ControllerArrays, controller_arrays
 

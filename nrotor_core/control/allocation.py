@@ -31,9 +31,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..actuators import actuation_report, layout_matrix, wrench_matrix
+from ..config.vehicle import Vehicle
 from ..kernels import control as kc
 from ..trim import trim
-from ..config.vehicle import Vehicle
 
 
 def allocation_arrays(vehicle_c: Vehicle) -> np.ndarray:

@@ -34,9 +34,9 @@ import control
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
+from ..config.controller import LQR_CHANNELS, LQR_RATE_AXES, LQRConfig
 from ..kernels import control as kc
 from ..linearisation import inner_model, outer_model
-from ..config.controller import LQR_CHANNELS, LQR_RATE_AXES, LQRConfig
 
 #: the BLAS libraries NumPy and SciPy loaded: the designs are small (at most 4 x 4), and
 #: OpenBLAS's threads cost more to wake (and then spin on a core the Numba kernels need) than

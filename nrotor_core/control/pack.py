@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kernels import control as kc
-from ..config.vehicle import Vehicle
-from .allocation import allocation_arrays, side_force_authority, torque_authority, wrench_mode
 from ..config.controller import CONTINUOUS, PID_GROUPS, ControllerConfig, decimation
+from ..config.vehicle import Vehicle
+from ..kernels import control as kc
+from .allocation import allocation_arrays, side_force_authority, torque_authority, wrench_mode
 from .lqr import design_gains
 
 

@@ -195,7 +195,17 @@ from ..runner import Kick
 from ..scenario_player import ScenarioStatus, scenario_status
 from ..validation import Limit, check_number, check_vector
 from .commands import (
-    ApplyKick, Change, Command, Configuration, Pause, Raise, ResetCounters, Resume, SetSpeed, Step, Ticket,
+    ApplyKick,
+    Change,
+    Command,
+    Configuration,
+    Pause,
+    Raise,
+    ResetCounters,
+    Resume,
+    SetSpeed,
+    Step,
+    Ticket,
 )
 from .configurator import Configurator, revalidate
 from .pacing import Clock, SystemClock

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..runner import RECORD_NAMES, Records, allocate_records
 
-__all__ = ["HISTORY_KEYS", "HistoryRing", "ROWS_PER_CHUNK"]
+__all__ = ["HISTORY_KEYS", "ROWS_PER_CHUNK", "HistoryRing"]
 
 #: most rows one chunk writes into the history (chunks are shortened to fit)
 ROWS_PER_CHUNK = 256
@@ -33,7 +33,7 @@ class HistoryRing:
         self.keep = keep
         self.cap = keep + ROWS_PER_CHUNK + 16
         arrays = allocate_records(self.cap, n_rotors)
-        self.arrays = dict(zip(RECORD_NAMES, arrays))
+        self.arrays = dict(zip(RECORD_NAMES, arrays, strict=False))
         self.arrays["saturated"] = np.zeros((self.cap, n_rotors), dtype=bool)
         self._targets = tuple(self.arrays[name] for name in HISTORY_KEYS)  # in the order of Records
         self.count = 0  # rows ever written; published after the rows
@@ -45,7 +45,7 @@ class HistoryRing:
         cap = self.cap
         i0 = self.count % cap
         first = min(rows, cap - i0)
-        for a, src in zip(self._targets, (*records.arrays, records.saturated)):
+        for a, src in zip(self._targets, (*records.arrays, records.saturated), strict=False):
             a[i0 : i0 + first] = src[:first]
             if first < rows:
                 a[: rows - first] = src[first:rows]

@@ -13,6 +13,7 @@ the history ring's rows.
 from __future__ import annotations
 
 import collections
+import contextlib
 import logging
 import math
 import os
@@ -24,8 +25,20 @@ from ..packing import Packed
 from ..runner import LoopRunner, Records
 from ..scenario_player import PlayState
 from .commands import (
-    ApplyKick, Continue, Inbox, Install, Pause, Play, Raise, Reset, ResetCounters, Resume, SetSpeed, Step,
-    StopScenario, Ticket,
+    ApplyKick,
+    Continue,
+    Inbox,
+    Install,
+    Pause,
+    Play,
+    Raise,
+    Reset,
+    ResetCounters,
+    Resume,
+    SetSpeed,
+    Step,
+    StopScenario,
+    Ticket,
 )
 from .history import ROWS_PER_CHUNK, HistoryRing
 from .pacing import Clock, Pacer
@@ -127,10 +140,8 @@ class Simulation:
             raise
         finally:
             self.thread_ident = None
-            try:
+            with contextlib.suppress(Exception):  # the state was reported by fail already
                 self.publish()
-            except Exception:  # noqa: BLE001, S110 - the state was reported by fail already
-                pass
 
     def _loop(self, inbox: Inbox) -> None:
         clock, pacer, runner = self.clock, self.pacer, self.runner

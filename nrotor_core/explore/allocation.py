@@ -38,7 +38,13 @@ import numpy as np
 from scipy.optimize import linprog, lsq_linear, minimize
 
 from ..actuators import (
-    ACTUATORS, WRENCH, actuation_report, arm_length, layout_matrix, scaled_layout_matrix, wrench_matrix,
+    ACTUATORS,
+    WRENCH,
+    actuation_report,
+    arm_length,
+    layout_matrix,
+    scaled_layout_matrix,
+    wrench_matrix,
 )  # fmt: skip
 from ..config.vehicle import Vehicle
 from ..errors import PresetError, TrimError

@@ -43,6 +43,7 @@ from . import estimation as ke
 from .plant import INLINE, JIT, N_X, quaternion_to_euler, rk4_step, state_from_internal
 from .reference import reference_at
 
+
 @intrinsic
 def _borrow(typingctx, arr):
     """The same array without a reference-count owner, so passing it on costs no atomics.
@@ -209,7 +210,12 @@ def closed_loop(
     x, motor, cmd, mem, emem = _borrow(x), _borrow(motor), _borrow(cmd), _borrow(mem), _borrow(emem)
     body, J, J_inv, rotors = _borrow(body), _borrow(J), _borrow(J_inv), _borrow(rotors)
     cs, pid, lqr, Jc, alloc = _borrow(cs), _borrow(pid), _borrow(lqr), _borrow(Jc), _borrow(alloc)
-    ref_signals, ref_waypoints, ground, est = _borrow(ref_signals), _borrow(ref_waypoints), _borrow(ground), _borrow(est)
+    ref_signals, ref_waypoints, ground, est = (
+        _borrow(ref_signals),
+        _borrow(ref_waypoints),
+        _borrow(ground),
+        _borrow(est),
+    )
     rec_t, rec_state, rec_ref, rec_est = _borrow(rec_t), _borrow(rec_state), _borrow(rec_ref), _borrow(rec_est)
     rec_cmd, rec_thrust, rec_aux, status = _borrow(rec_cmd), _borrow(rec_thrust), _borrow(rec_aux), _borrow(status)
     rec_rates, rec_att = _borrow(rec_rates), _borrow(rec_att)

@@ -43,7 +43,7 @@ from numba import njit
 #: every kernel: njit is nopython mode; nogil lets the UI thread run meanwhile; cached on disk.
 #: error_model="numpy" drops the ZeroDivisionError branches (every divisor here is validated or
 #: floored), which lets Numba remove reference counting in the fused step loop.
-JIT = dict(nogil=True, cache=True, error_model="numpy")
+JIT = {"nogil": True, "cache": True, "error_model": "numpy"}
 #: small helpers of the step loop, inlined into it (about 2x faster, bit-identical results)
 INLINE = dict(JIT, inline="always")
 

@@ -6,7 +6,6 @@ from numba import njit
 
 from .plant import INLINE, JIT
 
-
 #: added to the period count of a periodic signal, so that t = k * period computed as a
 #: product of plant steps (k dt) counts as period k however the division rounds
 _EDGE = 1e-9
@@ -32,7 +31,7 @@ def _signal(row, t):
     # steps: start, hold, n, initial, values
     if t < row[1] - _EDGE * row[2]:
         return row[4]
-    k = int(math.floor((t - row[1]) / row[2] + _EDGE)) % int(row[3])
+    k = math.floor((t - row[1]) / row[2] + _EDGE) % int(row[3])
     return row[5 + k]
 
 
