@@ -1,4 +1,5 @@
-"""The Robustness tab's work, in a child process at low priority: sweeps and cell previews.
+"""Work kept off the dashboard's process, in a child at low priority: the Robustness tab's
+sweeps and cell previews, and the Tuning tab's gain suggestion.
 
 A sweep of a hundred flights holds the GIL for its set-ups (validation, trim, designs)
 and keeps both cores busy with its kernels. In the dashboard's process it would delay the
@@ -16,6 +17,9 @@ Jobs and answers are plain data over one pipe:
 * ``("preview", preset_data, change, channel)`` -> ``("preview", current, candidate)``: the
   standard step response of ``channel`` (:func:`nrotor_core.prediction.predict_step`)
   before and after ``change``, each ``(t, y)`` lists or None (crashed), or ``("error", text)``.
+* ``("suggest", preset_data, channel, budget)`` -> ``("progress", flights, best)`` ... then
+  ``("suggestion", Suggestion)`` (:func:`nrotor_core.tuning.suggest_gains`; its batches fly on
+  this process's threads, ``processes=False``) or ``("error", text)``.
 """
 
 from __future__ import annotations
@@ -64,6 +68,19 @@ def _preview(conn, preset_data, change, channel) -> None:  # pragma: no cover - 
         conn.send(("error", str(err)))
 
 
+def _suggest(conn, preset_data, channel, budget) -> None:  # pragma: no cover - runs in the child process
+    import nrotor_core as nc
+    from nrotor_core.tuning import suggest_gains
+
+    try:
+        s = suggest_gains(nc.preset_from_dict(preset_data), channel, time_budget=budget, processes=False,
+                          progress=lambda flights, best: conn.send(("progress", flights, best)))  # fmt: skip
+    except nc.NRotorError as err:
+        conn.send(("error", str(err)))
+        return
+    conn.send(("suggestion", s))
+
+
 def _lowest_priority() -> None:  # pragma: no cover - runs in the child process
     with contextlib.suppress(OSError):  # (the parent has set it already, before the imports)
         os.setpriority(os.PRIO_PROCESS, 0, NICE)
@@ -83,6 +100,8 @@ def serve(fd: int) -> None:  # pragma: no cover - runs in the child process
                 _sweep(conn, *job[1:])
             elif job[0] == "preview":
                 _preview(conn, *job[1:])
+            elif job[0] == "suggest":
+                _suggest(conn, *job[1:])
             # ("stop",) after a sweep ended: nothing to stop
         except (EOFError, OSError):
             return  # the parent has gone
@@ -164,6 +183,20 @@ class SweepProcess:
         if answer[0] != "preview":
             raise ValueError(answer[1])
         return answer[1], answer[2]
+
+    def suggest(self, preset_data: dict, channel: str, budget: float, progress=None):
+        """The :class:`nrotor_core.tuning.Suggestion` for ``channel``; ``progress(flights, best)``
+        after each generation. Raises ValueError with the child's message when it was refused."""
+        self._send(("suggest", preset_data, channel, float(budget)))
+        while True:
+            answer = self._recv()
+            if answer[0] == "progress":
+                if progress is not None:
+                    progress(answer[1], answer[2])
+            elif answer[0] == "suggestion":
+                return answer[1]
+            else:
+                raise ValueError(answer[1])
 
     def stop(self) -> None:
         """Stop the running sweep after its running flights (nothing if none runs)."""

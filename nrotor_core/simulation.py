@@ -495,7 +495,10 @@ def serve_setups(fd_in: int, fd_out: int) -> None:
         cf = load_preset(SHIPPED_DIR / "crazyflie2.yaml")
         for kind in ("pid", "lqr"):
             fly(prepare(cf.replace(controller=replace(cf.controller, type=kind)), 0.01))
-    tx.send("ready")
+    try:
+        tx.send("ready")
+    except OSError:  # the parent went while the kernels loaded
+        return
     while True:
         try:
             function, args = rx.recv()

@@ -138,11 +138,13 @@ def _score(response: StepResponse | None, crashed: bool, requirement, effort: fl
 
 
 def suggest_gains(preset: Preset, channel: str, *, time_budget: float = 8.0, seed: int = 0,
-                  popsize: int = 10, progress: Callable[[int, float], None] | None = None) -> Suggestion:  # fmt: skip
+                  popsize: int = 10, progress: Callable[[int, float], None] | None = None,
+                  processes: bool | None = None) -> Suggestion:  # fmt: skip
     """Search gains of ``channel`` (x, y, z or yaw) meeting ``preset.requirements[channel]``.
 
     ``time_budget`` [s] bounds the search (it stops at the end of the generation that passes
-    it); ``progress(flights, best_violation)`` is called after each generation. PID or LQR as
+    it); ``progress(flights, best_violation)`` is called after each generation; ``processes`` is
+    :func:`~nrotor_core.simulation.simulate_batch`'s (False: set-ups in this process). PID or LQR as
     the preset's controller is. The standard step is the repeating test's (+-0.5 m, 45 deg,
     held :data:`~nrotor_core.config.reference.EXCITATION_HOLD` s).
 
@@ -167,7 +169,7 @@ def suggest_gains(preset: Preset, channel: str, *, time_budget: float = 8.0, see
         todo = [(k, v) for k, v in zip(keys, vectors, strict=False) if k not in seen]
         if todo:
             flights = [standard_step(decode(v)[0], channel) for _k, v in todo]
-            for (k, _v), run in zip(todo, simulate_batch(flights), strict=False):
+            for (k, _v), run in zip(todo, simulate_batch(flights, processes=processes), strict=False):
                 history = {"t": run.t, "state": run.states, "reference": run.references}
                 cuts = history_step_responses(history, hold=EXCITATION_HOLD)[channel]
                 effort = float(np.sqrt(np.mean(((run.commands - hover) / scale) ** 2))) if run.t.size else FAR

@@ -6,6 +6,7 @@ Reference tab's repeating test; the panel on a real server and Engine with no cl
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 import threading
 from pathlib import Path
@@ -237,6 +238,9 @@ def test_a_suggestion_is_shown_and_applied_only_when_confirmed(dash, monkeypatch
     s = panel.suggestion
     assert s.channel == "z"
     assert dash.engine.preset.controller.pid.position["z"] == before  # shown, not applied
+    # searched in a child process at the lowest priority: the live engine keeps the cores it asks for
+    assert panel._child.alive and panel._child.pid != os.getpid()
+    assert os.getpriority(os.PRIO_PROCESS, panel._child.pid) == 19
     panel._apply_suggestion()
     assert dash.submitter.flush()
     gains = s.change["controller"]["pid"]["position"]["z"]

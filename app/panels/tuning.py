@@ -15,7 +15,7 @@ the suggestion. What is shown is computed in :mod:`app.tuning` (no viser there):
 * the requirements (overshoot %, 2 % settling s per channel: the preset's ``requirements:``,
   bound like every control so that a saved preset keeps them) are drawn as lines, each trace
   marked pass or fail; 'Suggest gains' searches the channel's gains
-  (:func:`nrotor_core.tuning.suggest_gains`, in a background worker), shows the result as a
+  (:func:`nrotor_core.tuning.suggest_gains`, in a niced child process: :mod:`app.robustness_job`), shows the result as a
   ghost with its metrics and applies it only when 'Apply suggestion' is pressed.
 """
 
@@ -37,9 +37,9 @@ from nrotor_core.describe import describe_change
 from nrotor_core.errors import NRotorError
 from nrotor_core.prediction import predict_step
 from nrotor_core.responses import StepResponse
-from nrotor_core.tuning import suggest_gains
 
 from ..context import plain
+from ..robustness_job import SweepProcess
 from ..tuning import (
     CHANNEL_LABELS,
     PINS,
@@ -103,6 +103,7 @@ class TuningPanel:
         self.tracker = ResponseTracker(self.window)
         self.ghosts: dict = {}  # channel -> Ghost
         self.suggestion = None  # the nrotor_core.tuning.Suggestion shown, until applied or replaced
+        self._child = None  # the niced process the suggestions are searched in (made on first use)
         self._suggestion_key = None
         self._lock = threading.RLock()
         self._shown_series = None
@@ -270,9 +271,13 @@ class TuningPanel:
                                        f"in {time.perf_counter() - t0:.1f} s, requirement {plain(state)} ...")  # fmt: skip
 
         try:
-            s = suggest_gains(preset, channel, time_budget=SUGGEST_BUDGET_S, progress=progress)
+            # in a niced child process (app.robustness_job): the search's batches use every core,
+            # and the live engine must get one whenever it asks
+            if self._child is None or not self._child.alive:
+                self._child = SweepProcess()
+            s = self._child.suggest(preset.to_dict(), channel, SUGGEST_BUDGET_S, progress)
             key = config_key(apply_change(preset, s.change).to_dict())
-        except NRotorError as err:
+        except (NRotorError, ValueError, EOFError) as err:
             self.suggest_md.content = f"**No suggestion**: {plain(err)}"
             self.suggest_button.disabled = False
             return
@@ -368,3 +373,5 @@ class TuningPanel:
     def stop(self) -> None:
         self.predictor.stop()
         self.suggester.stop()
+        if self._child is not None:
+            self._child.close()
