@@ -45,6 +45,9 @@ class Context:
     engine: object
     submitter: object
     shipped_dir: Path
+    #: where this dashboard's user saves presets (None: :func:`nrotor_core.userpresets.user_preset_dir`;
+    #: a classroom gives each student a folder of their own)
+    user_dir: Path | None = None
     #: callables(preset) run whenever the configuration changes, for what is not a bound control
     #: (texts, tables); :class:`app.bindings.Follower` runs them, so does :meth:`sync_all`
     syncers: list = field(default_factory=list)

@@ -135,13 +135,15 @@ class Dashboard:
         The presets offered in the Presets and Vehicle tabs.
     """
 
-    def __init__(self, server, engine, shipped_dir=SHIPPED_DIR, layout: Layout | None = None, exercise=None):
+    def __init__(self, server, engine, shipped_dir=SHIPPED_DIR, layout: Layout | None = None, exercise=None,
+                 user_dir=None):  # fmt: skip
         self.server = server
         self.engine = engine
         self.exercise_session = exercise  # an ExerciseSession flying a student's file (nrotor-lab --eom/--controller)
         self.exercise = None
         self.submitter = Submitter(engine, self._on_error)
-        self.ctx = Context(server=server, engine=engine, submitter=self.submitter, shipped_dir=Path(shipped_dir))
+        self.ctx = Context(server=server, engine=engine, submitter=self.submitter, shipped_dir=Path(shipped_dir),
+                           user_dir=None if user_dir is None else Path(user_dir))  # fmt: skip
         self._stop = threading.Event()
         self._render_thread = None
         self.frame_times: list = []  # wall seconds per render iteration (benchmark)

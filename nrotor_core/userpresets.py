@@ -77,11 +77,13 @@ def _entries(folder: Path, user: bool) -> list[PresetEntry]:
             if p.is_file() and not p.name.startswith(".")]  # fmt: skip
 
 
-def list_presets(shipped_dir=SHIPPED_DIR) -> list[PresetEntry]:
-    """Shipped presets (sorted by name), then the user's; a user file named like a shipped one is left out."""
+def list_presets(shipped_dir=SHIPPED_DIR, user_dir=None) -> list[PresetEntry]:
+    """Shipped presets (sorted by name), then the user's (in ``user_dir``, default
+    :func:`user_preset_dir`); a user file named like a shipped one is left out."""
     shipped = _entries(Path(shipped_dir), user=False)
     taken = {e.name.lower() for e in shipped}
-    user = [e for e in _entries(user_preset_dir(), user=True) if e.name.lower() not in taken]
+    user = [e for e in _entries(Path(user_dir) if user_dir is not None else user_preset_dir(), user=True)
+            if e.name.lower() not in taken]  # fmt: skip
     return shipped + user
 
 
@@ -133,8 +135,9 @@ def resolve_preset(arg, shipped_dir=SHIPPED_DIR) -> Path:
                       source=text)  # fmt: skip
 
 
-def save_user_preset(preset, name: str, overwrite: bool = False, *, shipped_dir=SHIPPED_DIR) -> Path:
-    """Write ``preset`` as the user preset ``name``; returns its path.
+def save_user_preset(preset, name: str, overwrite: bool = False, *, shipped_dir=SHIPPED_DIR, user_dir=None) -> Path:
+    """Write ``preset`` as the user preset ``name`` (in ``user_dir``, default
+    :func:`user_preset_dir`); returns its path.
 
     The file is written to a temporary file in the same folder, flushed to disk
     (``fsync``) and then moved into place, so a crash never leaves half a preset.
@@ -149,7 +152,7 @@ def save_user_preset(preset, name: str, overwrite: bool = False, *, shipped_dir=
     shipped = {e.name.lower() for e in _entries(Path(shipped_dir), user=False)}
     if name.lower() in shipped:
         raise PresetError(f"'{name}' is a shipped preset and cannot be overwritten; choose another name")
-    folder = user_preset_dir()
+    folder = Path(user_dir) if user_dir is not None else user_preset_dir()
     try:
         if Path(shipped_dir).resolve() == folder.resolve():
             raise PresetError(f"the user preset folder {folder} is the shipped presets' folder; set NROTOR_PRESET_DIR")

@@ -16,6 +16,7 @@ from urllib.parse import parse_qs, quote, urlsplit
 import pytest
 
 import nrotor_core as nc
+from nrotor_core.userpresets import list_presets
 from servers import PRESETS, TIMEOUT, RawTab, wait_until
 
 KP = ("position", "x", "kp")
@@ -101,6 +102,20 @@ def test_two_names_two_sessions_and_a_gain_reaches_only_its_own(room):
         status, location, _ = get(room, "/?name=%20Alice%20")
         assert status == 303 and str(alice.port) in location and alice.key in location
         assert room.pool.get("ALICE") is alice
+
+
+def saved_names(session) -> list[str]:
+    """The saved presets a student's Presets tab lists."""
+    ctx = session.dashboard.ctx
+    return [e.name for e in list_presets(ctx.shipped_dir, ctx.user_dir) if e.user]
+
+
+def test_a_preset_a_student_saves_is_listed_in_that_student_s_presets_only(room):
+    with student_tab(room, "alice") as (alice, _ta), student_tab(room, "bob") as (bob, _tb):
+        alice.dashboard.presets._save("alices tuning", None)
+        assert "alices tuning" in saved_names(alice)
+        assert "alices tuning" not in saved_names(bob)  # bob neither sees nor can overwrite it
+        assert (room.pool.folder / "alice" / "alices tuning.yaml").is_file()
 
 
 def test_a_tab_closing_pauses_and_a_reconnect_returns_to_the_session(room):

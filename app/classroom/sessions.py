@@ -86,7 +86,7 @@ class StudentSession:
     """One student's engine, viser server and dashboard (see the module notes)."""
 
     def __init__(self, name: str, preset, *, host: str, port: int, shipped_dir=SHIPPED_DIR,
-                 history_seconds: float = 30.0, on_tabs=None):  # fmt: skip
+                 history_seconds: float = 30.0, on_tabs=None, user_dir=None):  # fmt: skip
         from nrotor_core.engine import Engine
 
         from ..server import Dashboard, make_server, stop_server
@@ -109,7 +109,8 @@ class StudentSession:
         try:
             self.server = make_server(host, port)
             install_gate(self.server, self._allowed, on_upload_refused=self._upload_refused)
-            self.dashboard = Dashboard(self.server, self.engine, shipped_dir)
+            # the student's Presets tab saves to and lists the student's own folder only
+            self.dashboard = Dashboard(self.server, self.engine, shipped_dir, user_dir=user_dir)
             self.dashboard.start()
         except BaseException:
             self.engine.stop()
@@ -263,7 +264,7 @@ class SessionPool:
             try:
                 session = StudentSession(name, self._start_preset(name), host=self.host, port=self.first_port,
                                          shipped_dir=self.shipped_dir, history_seconds=self.history_seconds,
-                                         on_tabs=self._tabs_changed)  # fmt: skip
+                                         on_tabs=self._tabs_changed, user_dir=self.folder / name)  # fmt: skip
             except Exception as err:
                 log.exception("the session of %s could not start", name)
                 self.failed[name] = f"{type(err).__name__}: {err}"

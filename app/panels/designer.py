@@ -281,7 +281,7 @@ class DesignerPanel:
             tree["controller"]["model"].pop("efficiency", None)
             tree["name"] = name
             preset = nc.preset_from_dict(tree)
-            path = save_user_preset(preset, name, shipped_dir=self.ctx.shipped_dir)
+            path = save_user_preset(preset, name, shipped_dir=self.ctx.shipped_dir, user_dir=self.ctx.user_dir)
         except NRotorError as err:
             self._say(f"**Not saved:** {plain(err)}")
             return

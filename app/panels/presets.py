@@ -44,7 +44,7 @@ class PresetsPanel:
         self.name = gui.add_text("save as (name)", initial_value="", hint="letters, digits, space, _ . - (1-64)")
         self.save = gui.add_button("save")
         self.save.on_click(lambda e: self._save(self.name.value, e.client))
-        gui.add_markdown(f"Saved presets go to `{user_preset_dir()}`.")
+        gui.add_markdown(f"Saved presets go to `{ctx.user_dir or user_preset_dir()}`.")
         gui.add_divider()
         self.download = gui.add_button("download YAML", hint="the current configuration as a preset file")
         self.download.on_click(lambda e: self._download(e.client))
@@ -57,7 +57,7 @@ class PresetsPanel:
 
     # ------------------------------------------------------------ list
     def refresh(self, select: str | None = None) -> None:
-        entries = list_presets(self.ctx.shipped_dir)
+        entries = list_presets(self.ctx.shipped_dir, self.ctx.user_dir)
         self.entries = {e.label: e for e in entries}
         options = tuple(self.entries) or ("-",)
         current = select or self.choice.value
@@ -105,7 +105,8 @@ class PresetsPanel:
             check_name(name)
             preset = self.ctx.engine.preset
             preset = preset.replace(name=name, source=None)
-            path = save_user_preset(preset, name, overwrite=overwrite, shipped_dir=self.ctx.shipped_dir)
+            path = save_user_preset(preset, name, overwrite=overwrite, shipped_dir=self.ctx.shipped_dir,
+                                    user_dir=self.ctx.user_dir)  # fmt: skip
         except nc.PresetError as err:
             if "already exists" in str(err) and not overwrite and client is not None:
                 self._confirm_overwrite(name, client)
