@@ -50,6 +50,9 @@ DEFAULT_FOV = math.radians(75.0)
 SAME_OFFSET = 0.01
 #: how many of a tab's earlier offsets are recognised in its late reports
 OLD_OFFSETS = 8
+#: a reported look-at within this fraction of the camera's distance is the one sent (a wheel zoom
+#: that dollies towards the cursor moves it a little; a tab looking elsewhere is off by far more)
+SAME_LOOK = 0.05
 #: a report is the user's only after the server has sent this tab nothing for this long [s]
 SETTLE_S = 0.5
 #: a framed tab whose canvas aspect changes by more than this fraction is framed again
@@ -177,7 +180,9 @@ class TabCamera:
                     self._framing = (extent, fov, aspect)  # follow() sends it
             at_rest = self._clock() - self._sent_at >= SETTLE_S
             sent = self._sent
-            if sent is not None and np.linalg.norm(look - sent[0]) > 1e-3 * max(float(np.linalg.norm(offset)), 1e-9):
+            if sent is not None and np.linalg.norm(look - sent[0]) > SAME_LOOK * max(
+                float(np.linalg.norm(offset)), 1e-9
+            ):
                 self._strayed = at_rest  # on its way (the easing), or at rest looking elsewhere: sent again
                 return
             if self.offset is not None and _same(offset, self.offset):
@@ -189,6 +194,9 @@ class TabCamera:
             self._retire(self.offset)
             self.offset = offset  # the user orbited or zoomed
             self._framing = None
+            # the tab already shows it: following sends nothing until the vehicle moves (sending it back
+            # would fight the rest of the user's gesture, whose later reports then never came to rest)
+            self._sent = (look if sent is None else sent[0], offset.copy())
 
     def _retire(self, offset) -> None:
         """Remember ``offset`` as one this tab had (late reports of it are not the user's)."""

@@ -516,6 +516,9 @@ def test_while_the_camera_eases_its_reports_are_not_the_users():
     now[0] += camera.SETTLE_S + 0.1
     cam.on_report(report([0.0, -0.3, 0.1], at=(0.2, 0.0, 1.0)))  # at rest where it was sent: the user's orbit
     np.testing.assert_allclose(cam.offset, [0.0, -0.3, 0.1])
+    assert not cam.follow([0.2, 0.0, 1.0], tolerance=1e-4)  # the tab shows it already: not sent back mid-gesture
+    cam.on_report(report([0.0, -0.4, 0.1], at=(0.2, 0.0, 1.0)))  # the gesture goes on: still the user's
+    np.testing.assert_allclose(cam.offset, [0.0, -0.4, 0.1])
 
 
 def test_a_framed_camera_is_framed_again_when_the_canvas_changes_shape():

@@ -236,6 +236,16 @@ def camera_reports(view) -> dict:
     return seen
 
 
+def ask_for_a_report(page) -> None:
+    """Make the tab report the camera it shows now: viser's page reports its camera when it changes
+    and when its canvas is resized, so the window grows by a pixel and shrinks back (an aspect change
+    far below what re-frames a camera). A paused vehicle moves no camera, so without this the last
+    report could be one made while the camera was still easing."""
+    size = page.viewport_size
+    page.set_viewport_size({"width": size["width"] + 1, "height": size["height"]})
+    page.set_viewport_size(size)
+
+
 def framed_on_screen(dash, page, reports):
     """``(fraction, rect)``: the vehicle's drawn diameter as a fraction of the tab's narrower
     canvas side, seen from the camera the tab last reported, once that camera is framed on it.
@@ -247,6 +257,7 @@ def framed_on_screen(dash, page, reports):
 
     def framed():  # the tab shows a camera near the framing distance (framed when the tab's canvas
         # may still have had another aspect), looking at the vehicle
+        ask_for_a_report(page)
         m = reports.get("last")
         if m is None:
             return False
