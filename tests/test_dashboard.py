@@ -12,6 +12,7 @@ measured by benchmarks/bench_dashboard.py.
 
 from __future__ import annotations
 
+import html
 import os
 import re
 from pathlib import Path
@@ -263,7 +264,8 @@ def test_save_then_reload_round_trips(fresh, page):
     # saving again asks first (a modal in this tab), then overwrites
     button(page, "save")
     page.get_by_role("button", name="overwrite").click(timeout=PW_TIMEOUT)
-    assert wait_until(lambda: "Saved 'round trip'" in dash.presets.message.content)
+    # (the message is escaped Markdown: what the page shows is its unescaped text)
+    assert wait_until(lambda: "Saved 'round trip'" in html.unescape(dash.presets.message.content))
     # change the gain, then load the saved preset back
     set_gain_on_server(dash, 12.0)
     choose(page, "preset (-)", "round trip (saved)")
