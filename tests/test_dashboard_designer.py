@@ -118,6 +118,9 @@ def test_a_design_is_drawn_from_the_top_and_saved_as_a_preset(dash, page):
     want = sorted((r["x"], r["y"]) for r in d.draft)
     np.testing.assert_allclose(np.column_stack([x, ys]), want)
     assert np.isfinite(sel).sum() == 1  # the new rotor is the selected one
+    # 'fly each edit': the flight restarts with five rotors, and the 3D vehicle has five
+    assert wait_until(lambda: dash.engine.preset.vehicle.n_rotors == 5)
+    assert wait_until(lambda: dash.scene.colours is not None and len(dash.scene.colours) == 5)
     name = "my five rotor design"
     type_text = row(page, "save design as (name)").locator("input").first
     type_text.fill(name)

@@ -14,10 +14,11 @@ core's functions on the draft, never a flight):
   (``single_failure_report``);
 * how many rotors a layout needs (4 for f_total and three torques, 6 for the whole wrench).
 
-With 'fly each edit' on, an edit that keeps the rotor count is sent to the engine at once
-(the true vehicle's rotors replaced, the controller's per-rotor beliefs dropped so it knows
-the new layout) and the 3D vehicle follows; adding or removing a rotor waits for 'fly this
-design' (a new rotor count restarts the flight). A design the validation refuses (rank < 4,
+With 'fly each edit' on (the default), every edit flies at once and the 3D vehicle follows: an
+edit that keeps the rotor count is sent to the engine in flight (the true vehicle's rotors
+replaced, the controller's per-rotor beliefs dropped so it knows the new layout); adding or
+removing a rotor restarts the flight with the new count. With it off, 'fly this design' flies
+the draft. A design the validation refuses (rank < 4,
 no trim) is not flown: the report says why and the vehicle flies on as before. 'save design'
 writes the current configuration with the draft's rotors as a preset (the Presets tab lists it).
 """
@@ -161,7 +162,7 @@ class DesignerPanel:
             self.add = gui.add_button("add rotor")
             self.remove = gui.add_button("remove this rotor")
             self.live = gui.add_checkbox("fly each edit (-)", initial_value=True,
-                                         hint="edits that keep the rotor count fly at once")  # fmt: skip
+                                         hint="every edit flies at once (a new rotor count restarts the flight)")  # fmt: skip
             self.fly = gui.add_button("fly this design")
             self.restart = gui.add_button("start again from the flying vehicle")
             self.save_name = gui.add_text("save design as (name)", initial_value="",
@@ -251,6 +252,8 @@ class DesignerPanel:
         self.draft.append(base)
         self._set_options(len(self.draft) - 1)
         self._redraw("Added: 'fly this design' restarts the flight with it.")
+        if self.live.value:  # a new rotor count: the flight restarts with it
+            self._fly(restart_ok=True)
 
     def _remove(self) -> None:
         if len(self.draft) <= 1:
@@ -259,6 +262,8 @@ class DesignerPanel:
         del self.draft[self.selected]
         self._set_options(self.selected)
         self._redraw("Removed: 'fly this design' restarts the flight without it.")
+        if self.live.value:
+            self._fly(restart_ok=True)
 
     # ------------------------------------------------------------ showing and flying
     def _redraw(self, note: str) -> None:
