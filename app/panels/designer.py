@@ -32,7 +32,6 @@ import numpy as np
 import viser
 
 from nrotor_core.actuators import ACTUATORS, WRENCH, actuation_report
-from nrotor_core.changes import Replace
 from nrotor_core.config.vehicle import tilt_direction, vehicle_from_dict
 from nrotor_core.describe import number_text
 from nrotor_core.errors import NRotorError
@@ -40,6 +39,7 @@ from nrotor_core.trim import single_failure_report, torque_ranges, trim
 from nrotor_core.userpresets import check_name, save_user_preset
 
 from ..context import plain
+from .vehicle import fly_rotors
 
 #: a new rotor's place: this far beyond the farthest one, at the next free angle [fraction of the arm]
 NEW_ROTOR_ARM = 1.0
@@ -299,7 +299,6 @@ class DesignerPanel:
     def _fly(self, *, restart_ok: bool) -> None:
         """Send the draft's rotors to the engine (in flight when the count is the same; a restart
         when ``restart_ok`` and it is not); a refusal is said, and nothing else changes."""
-        import nrotor_core as nc
 
         eng = self.ctx.engine
         rotors = copy.deepcopy(self.draft)
@@ -312,17 +311,8 @@ class DesignerPanel:
                 raise
 
         def send():
-            cfg = eng.configuration
-            if len(rotors) == cfg.preset.vehicle.n_rotors:
-                change = eng.submit({"vehicle": {"rotors": Replace(rotors)},
-                                     "controller": {"model": {"rotors": None, "efficiency": None}}})  # fmt: skip
-            elif restart_ok:
-                tree = cfg.preset.to_dict()
-                tree["vehicle"]["rotors"] = rotors
-                tree["controller"]["model"].pop("rotors", None)
-                tree["controller"]["model"].pop("efficiency", None)
-                change = eng.load_preset(nc.preset_from_dict(tree))
-            else:
+            change = fly_rotors(eng, rotors, restart=restart_ok)
+            if change is None:
                 return None
             ok = change.wait(2.0) if hasattr(change, "wait") else True
             error = getattr(change, "error", None)

@@ -45,6 +45,24 @@ def inertia_element(view, i: int) -> tuple:
     return (i, i) if isinstance(J[0], list) else (i,)
 
 
+def fly_rotors(engine, rotors: list[dict], *, restart: bool = True):
+    """Fly ``rotors`` (rotor dicts of the preset format) as the true vehicle's, the controller told
+    (its per-rotor beliefs dropped): in flight when the count is the flying one's, else, if
+    ``restart``, by ``Engine.load_preset`` (a change may not change the number of rotors), which
+    restarts the flight. Returns the engine's Change, or None when nothing was sent."""
+    cfg = engine.configuration
+    if len(rotors) == cfg.preset.vehicle.n_rotors:
+        return engine.submit({"vehicle": {"rotors": Replace(rotors)},
+                              "controller": {"model": {"rotors": None, "efficiency": None}}})  # fmt: skip
+    if not restart:
+        return None
+    tree = cfg.preset.to_dict()
+    tree["vehicle"]["rotors"] = rotors
+    tree["controller"]["model"].pop("rotors", None)
+    tree["controller"]["model"].pop("efficiency", None)
+    return engine.load_preset(nc.preset_from_dict(tree))
+
+
 class VehiclePanel:
     def __init__(self, ctx):
         self.ctx = ctx
@@ -118,19 +136,13 @@ class VehiclePanel:
 
         def run():
             rotors = nc.load_preset(path).vehicle.to_dict()["rotors"]
-            cfg = eng.configuration
-            if len(rotors) == cfg.preset.vehicle.n_rotors:
-                change = eng.submit({"vehicle": {"rotors": Replace(rotors)},
-                                     "controller": {"model": {"rotors": None, "efficiency": None}}})  # fmt: skip
+            same = len(rotors) == eng.configuration.preset.vehicle.n_rotors
+            change = fly_rotors(eng, rotors)
+            if same:
                 change.wait(2.0)
                 self.ctx.notify("Vehicle", f"now flying the rotor layout of {path.stem}")
-                return change
-            tree = cfg.preset.to_dict()
-            tree["vehicle"]["rotors"] = rotors
-            tree["controller"]["model"].pop("rotors", None)
-            tree["controller"]["model"].pop("efficiency", None)
-            change = eng.load_preset(nc.preset_from_dict(tree))
-            self.ctx.notify("Vehicle", f"{len(rotors)} rotors from {path.stem}: the flight restarted")
+            else:
+                self.ctx.notify("Vehicle", f"{len(rotors)} rotors from {path.stem}: the flight restarted")
             return change
 
         self.ctx.submitter.call("layout", run, what="rotor layout not applied")
