@@ -116,6 +116,7 @@ class Submitter:
         self._stopping = False
         self._outcomes: OrderedDict = OrderedDict()  # seq -> (ok, version or None)
         self._done_through = 0  # every request up to this sequence number has an outcome
+        self._last_handed = None  # the newest Change/Ticket handed to the engine (flush)
         #: seconds from the first GUI event of a batch to the engine applying it
         self.latencies: deque = deque(maxlen=500)
         self.last_latency: tuple[float, float] | None = None  # (first event, applied), perf_counter
@@ -169,7 +170,9 @@ class Submitter:
             return (True, None) if seq <= self._done_through else None
 
     def flush(self, timeout: float = 5.0) -> bool:
-        """Wait until every request so far has been handed to the engine (tests, shutdown)."""
+        """Wait until every request so far has been handed to the engine and the sim thread has
+        taken the last of them (the engine applies them in order, so all are in force), or
+        ``timeout`` s (tests, shutdown); True if so."""
         deadline = time.monotonic() + timeout
         with self._cond:
             while self._items or self._busy:
@@ -177,7 +180,12 @@ class Submitter:
                 if left <= 0:
                     return False
                 self._cond.wait(left)
-        return True
+            last = self._last_handed
+        if last is None:
+            return True
+        # the worker waits only APPLY_WAIT_S for each; a slow sim thread may still be behind
+        last.wait(max(0.0, deadline - time.monotonic()))
+        return bool(last.done)
 
     def stop(self) -> None:
         with self._cond:
@@ -234,6 +242,9 @@ class Submitter:
                 result = self._engine.submit(item.change)
                 self.changes_out += 1
             wait = getattr(result, "wait", None)  # a Change/Ticket: wait until the sim thread has it
+            if wait is not None and hasattr(result, "done"):
+                with self._cond:
+                    self._last_handed = result
             if wait is not None:
                 wait(self.APPLY_WAIT_S)
             version = getattr(result, "version", None)
