@@ -275,6 +275,31 @@ def test_a_failing_call_pauses_the_engine_with_the_file_and_the_fix_resumes_it(t
         assert session.engine.status == "running" and session.error is None
 
 
+def test_a_failed_call_rewinds_the_students_memory_with_the_flight(tmp_path, cf):
+    """The flight pauses at the boundary its last chunk started from; the memory (here a count of
+    the calls, one at every even plant step at 500 Hz on the 1 kHz plant) goes back there too,
+    so the flight resumes as if the failed chunk had never flown."""
+    bad = HOVER.replace('    memory["n"] = memory.get("n", 0.0) + 1.0\n',
+                        '    memory["n"] = memory.get("n", 0.0) + 1.0\n    if t > 0.05:\n        raise ValueError("x")\n')
+    path = _write(tmp_path / "c.py", bad)
+    session = _session("controller", path, cf)
+    dt = cf.simulation.dt
+    every = round(1.0 / (500.0 * dt))
+    calls = lambda k: -(-k // every)  # noqa: E731 - calls at k = 0, every, 2 every, ... below k
+    for _ in range(10):  # chunks of 7 steps: the one that fails starts after the first calls
+        if session.engine.step(7) < 7:
+            break
+    assert session.error is not None
+    k_paused = round(session.engine.snapshot().t / dt)
+    assert round(0.05 / dt) - 7 < k_paused <= round(0.05 / dt)
+    assert session.runner.memory["controller"]["n"] == calls(k_paused)
+    _write(path, HOVER)
+    assert session.reload()
+    session.engine.step(100)
+    k_end = round(session.engine.snapshot().t / dt)
+    assert k_end == k_paused + 100 and session.runner.memory["controller"]["n"] == calls(k_end)
+
+
 def test_an_exception_names_the_line_it_was_raised_at(tmp_path, cf):
     text = HOVER.replace('    memory["n"]', '    x = 1 / 0\n    memory["n"]')
     session = _session("controller", _write(tmp_path / "c.py", text), cf)

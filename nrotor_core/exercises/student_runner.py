@@ -26,6 +26,7 @@ boundary and pauses.
 
 from __future__ import annotations
 
+import copy
 import math
 import threading
 import types
@@ -55,6 +56,11 @@ __all__ = ["ResidualRing", "StudentRunner", "controller_steps", "warm_up"]
 THRUSTS_WHAT = "{n} thrust commands [N], one per rotor"
 OUTER_WHAT = "4 numbers [f_total, omega_ref_x, omega_ref_y, omega_ref_z] (sec. 4.3.2)"
 EOM_WHAT = "12 numbers [p_dot, p_ddot, psi_dot, psi_ddot] (eq. 2.15)"
+
+
+def _copied(memory):
+    """A copy of one function's memory: a plain dict (whatever it holds) or a Numba typed dict."""
+    return copy.deepcopy(memory) if isinstance(memory, dict) else memory.copy()
 
 
 def controller_steps(rate_hz: float, dt: float) -> int:
@@ -115,6 +121,7 @@ class StudentRunner(LoopRunner):
         self.source = source
         self.residuals = ResidualRing()
         self._prepared = None
+        self._memory_backup = None  # (memory, outer output) at the boundary the last kernel call started from
         self.flown_how = None  # "compiled" / "Python" of the code flown last
         super().__init__(packed)
 
@@ -126,8 +133,32 @@ class StudentRunner(LoopRunner):
         """A new flight: the student's memory empty, the outer loop's output forgotten."""
         self.memory: dict = {}
         self.outer_output = None
+        self._memory_backup = None
         self.residuals.clear()
         self._prepared = None
+
+    # ------------------------------------------------------------------ rewinding the student's memory
+    def _keep_memory(self) -> None:
+        """Copy the student's memory at the boundary a kernel call starts from: a call that fails,
+        a crash replayed to its last finite step, or the probe of that step's row go back to it."""
+        self._memory_backup = ({name: _copied(mem) for name, mem in self.memory.items()},
+                               None if self.outer_output is None else self.outer_output.copy())  # fmt: skip
+
+    def _restore_memory(self) -> None:
+        if self._memory_backup is not None:
+            memory, outer = self._memory_backup
+            self.memory = {name: _copied(mem) for name, mem in memory.items()}
+            self.outer_output = None if outer is None else outer.copy()
+
+    def restore(self, records=None) -> None:
+        """Back to the last kernel call's starting boundary, the student's memory with it (a
+        failed call must not leave its integrators half-updated for the flight that resumes)."""
+        super().restore(records)
+        self._restore_memory()
+
+    def _rewind_to_finite(self, k_good: int, records) -> None:
+        super()._rewind_to_finite(k_good, records)
+        self._restore_memory()  # the probe of the last row ran the controller once more on copies
 
     # ------------------------------------------------------------------ what flies
     def _prepare(self) -> dict:
@@ -184,6 +215,7 @@ class StudentRunner(LoopRunner):
     # ------------------------------------------------------------------ the kernel
     def _kernel(self, x, motor, cmd, mem, emem, k0, m, records, every, status) -> int:
         roles = self._prepare()
+        self._keep_memory()
         try:
             return self._fly(roles.get("controller"), roles.get("eom"), x, motor, cmd, mem, emem, k0, m, records,
                              every, status)  # fmt: skip
