@@ -14,6 +14,11 @@ which flies the standard steps (+0.5 m in x, y and z, +45 deg in yaw, each from 
 held for 4 s) and a hover with the true vehicle 20 % heavier than ``params.mass``, and reports
 rise time, overshoot, settling time and steady-state error against the preset's requirements.
 
+Then fly it: ``nrotor-lab [PRESET] --controller THIS_FILE`` flies your controller on the lab's
+vehicle in the dashboard, with the same plots, scenarios, mismatch and damage as the built-in
+controllers, and PARAMS as sliders (the Exercise tab). Saving the file reloads it within a second,
+the flight kept; a failure pauses the flight with its line until you save a fix.
+
 The arguments
 -------------
 t : float

@@ -13,6 +13,11 @@ relative. When a component disagrees it shows the worst one with its state, and 
 is one of the common mistakes (a transposed rotation matrix, T(psi) where T^-1(psi) belongs, a
 missing omega x J omega, ...) it says which.
 
+Once it passes, fly it: ``nrotor-lab [PRESET] --eom THIS_FILE`` makes your function the
+simulated ("_true") vehicle of the dashboard, flown by the lab's stabilising controller, with a
+chart of your derivative minus the reference's along the flight (the Exercise tab). Saving the
+file reloads it within a second; a failure pauses the flight with its line until you save a fix.
+
 Run ``python3 THIS_FILE`` to evaluate your function once at hover on the vehicle below.
 
 Conventions (the script's; keep them, the check and the lab's plant use them)

@@ -22,6 +22,12 @@ g = 3.71 m/s^2) to 1e-9 relative, and a common mistake is named when your block 
     rotation(full_state, thrusts, params)    psi_ddot, eq. 2.14 (eq. 2.15b)
     state_derivative(full_state, thrusts, params)   all of eq. 2.15: already put together
 
+Once it passes, fly it: ``nrotor-lab [PRESET] --eom THIS_FILE`` makes your blocks (put
+together by ``state_derivative``) the simulated ("_true") vehicle of the dashboard, flown by the
+lab's stabilising controller, with a chart of your derivative minus the reference's along the
+flight (the Exercise tab). Saving the file reloads it within a second; a failure pauses the
+flight with its line until you save a fix.
+
 Conventions (the script's; keep them)
 -------------------------------------
 * Frames (sec. 2.1): z^(I) points up, against gravity; the body frame B sits at the CoG with
