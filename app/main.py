@@ -265,7 +265,9 @@ def main(argv=None) -> int:
 
             engine = Engine(preset, history_seconds=30.0)
             engine.start()
-        dashboard = Dashboard(server, engine, SHIPPED_DIR, layout=layout, exercise=session)
+        # the Exercise tab flies files of this computer: offered only where no one else's browser can reach it
+        dashboard = Dashboard(server, engine, SHIPPED_DIR, layout=layout, exercise=session,
+                              own_code=args.host in LOOPBACK)  # fmt: skip
         dashboard.start()
         ready.set()
         print(f"nrotor-lab: ready in {time.perf_counter() - t_start:.1f} s, flying {preset.name}")

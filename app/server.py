@@ -136,10 +136,11 @@ class Dashboard:
     """
 
     def __init__(self, server, engine, shipped_dir=SHIPPED_DIR, layout: Layout | None = None, exercise=None,
-                 user_dir=None):  # fmt: skip
+                 user_dir=None, own_code: bool = True):  # fmt: skip
         self.server = server
         self.engine = engine
         self.exercise_session = exercise  # an ExerciseSession flying a student's file (nrotor-lab --eom/--controller)
+        self.own_code = own_code  # the Exercise tab may fly a file of this computer (not for remote classroom tabs)
         self.exercise = None
         self.submitter = Submitter(engine, self._on_error)
         self.ctx = Context(server=server, engine=engine, submitter=self.submitter, shipped_dir=Path(shipped_dir),
@@ -180,13 +181,16 @@ class Dashboard:
         self.error_md = gui.add_markdown("", visible=False)
         tabs = gui.add_tab_group()
         if self.exercise_session is not None:
-            with tabs.add_tab("Exercise", viser.Icon.SCHOOL):
-                self.exercise = ExercisePanel(ctx, self.exercise_session)
+            with tabs.add_tab("Exercise", viser.Icon.SCHOOL) as tab:
+                self.exercise = ExercisePanel(ctx, self.exercise_session, container=tab)
         kind = self.exercise_session.kind if self.exercise is not None else None
         # the built-in controller's gains are hidden where they do not fly as shown: the EOM exercise's
         # stabilising controller is a black box (sec. 3.1.2), and a student's controller replaces it
         hidden = kind is not None
+        self.code_notes = []  # shown while a file loaded in the Exercise tab flies (_on_code)
         with tabs.add_tab("Controller", viser.Icon.ADJUSTMENTS):
+            if kind is None:
+                self.code_notes.append(gui.add_markdown("", visible=False))
             if kind == "eom":
                 gui.add_markdown("The lab's stabilising controller flies your equations of motion; its design and "
                                  "gains are not shown (sec. 3.1.2).")  # fmt: skip
@@ -200,6 +204,7 @@ class Dashboard:
                     self.tuning = TuningPanel(ctx, self.layout.plot_panel)
         if not hidden:
             with tabs.add_tab("Tuning", viser.Icon.ADJUSTMENTS_HORIZONTAL):
+                self.code_notes.append(gui.add_markdown("", visible=False))
                 self.tuning = TuningPanel(ctx, self.layout.plot_panel)
         with tabs.add_tab("Estimation", viser.Icon.GHOST):
             self.estimation = EstimationPanel(ctx)
@@ -222,6 +227,9 @@ class Dashboard:
             self.robustness = RobustnessPanel(ctx)
         with tabs.add_tab("Presets", viser.Icon.FILE):
             self.presets = PresetsPanel(ctx)
+        if self.exercise is None and self.own_code:
+            with tabs.add_tab("Exercise", viser.Icon.SCHOOL) as tab:
+                self.exercise = ExercisePanel(ctx, container=tab, on_session=self._on_code)
         self.simulation.frame_camera.on_click(lambda e: self._frame_camera(e.client))
         self.plots = LivePlots(gui, self.layout.plot_tab, preset.vehicle.n_rotors, self.layout.estimation_tab,
                                estimating=not preset.estimation.ideal)  # fmt: skip
@@ -229,6 +237,20 @@ class Dashboard:
         # every control shows the engine's configuration whenever its version changes (app/bindings.py)
         self.follower = Follower(self.engine, ctx.bindings, ctx.syncers, self._stop)
         self.follower.start()
+
+    #: what the Controller and Tuning tabs say while a file from the Exercise tab flies
+    CODE_NOTES = {
+        "controller": "**Your controller file flies** (Exercise tab): the built-in gains below do not fly "
+                      "until *back to the lab's loop*.",
+        "eom": "**Your equations of motion are the vehicle** (Exercise tab): this controller flies them.",
+    }  # fmt: skip
+
+    def _on_code(self, session) -> None:
+        """A file from the Exercise tab flies (``session``), or the lab's loop again (None)."""
+        text = "" if session is None else self.CODE_NOTES[session.kind]
+        for note in self.code_notes:
+            note.content = text
+            note.visible = bool(text)
 
     def _set_header(self, preset) -> None:
         from .context import header_text

@@ -270,7 +270,7 @@ def test_estimation_panel_reaches_the_engine_and_syncs_to_a_preset():
         assert wait_until(lambda: len(charts.position.data) == 10 and len(charts.attitude.data) == 8)
         assert len(charts.position.series) == 10 and len(charts.attitude.series) == 8
         assert "estimate dotted" in charts.position.title
-        assert "ideal" not in charts.errors["position"].title
+        assert wait_until(lambda: "ideal" not in charts.errors["position"].title)  # (set after the series)
         assert wait_until(lambda: np.isfinite(charts.errors["position"].data[1]).all()
                           and len(charts.errors["position"].data[0]) > 2)  # fmt: skip
         assert wait_until(lambda: "RMS estimation error over the last" in est.rms_md.content)

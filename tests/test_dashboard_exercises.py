@@ -219,3 +219,46 @@ def test_with_eom_the_residual_is_charted_and_the_controller_is_a_black_box(cf, 
         visible(pg, "its design and gains are not shown")
         assert not pg.get_by_text("PID gains", exact=True).first.is_visible()
         pg.context.close()
+
+
+def test_a_file_named_in_the_exercise_tab_flies_until_back_to_the_labs_loop(cf, browser, student, tmp_path):
+    """Plain ``nrotor-lab`` (no file on its command line): the student names the file in the
+    Exercise tab; a path that names no file is refused with the flight untouched."""
+    from servers import serving
+
+    from nrotor_core.exercises.student_runner import StudentRunner
+    from nrotor_core.runner import LoopRunner
+
+    with serving(cf, tmp_path / "presets") as dash:
+        engine = dash.engine
+        pg = open_page(browser, dash, toast=False)
+        tab(pg, "Exercise")
+        box = row(pg, "file (path)").locator("input").first
+        box.fill(str(tmp_path / "not_written_yet.py"))
+        pg.get_by_role("button", name="fly this file").first.click()
+        visible(pg, "Not flown")
+        visible(pg, "no file")
+        assert type(engine._sim.runner) is LoopRunner and flying(engine)
+
+        box.fill(str(student))
+        pg.get_by_role("button", name="fly this file").first.click()
+        visible(pg, "Flying your controller")
+        row(pg, "kp_z (1/s^2)").locator(".mantine-Slider-thumb").first.wait_for(timeout=PW_TIMEOUT)
+        assert wait_until(lambda: type(engine._sim.runner) is StudentRunner)
+        assert flying(engine)
+        snap = engine.snapshot
+        assert wait_until(lambda: abs(snap().state[2] - snap().reference[2]) < 0.05)
+        student.write_text(controller_text(offset=0.5))  # hot reload works as with --controller
+        visible(pg, r"version 2 \(single\)")
+        assert wait_until(lambda: abs(snap().state[2] - snap().reference[2] - 0.5) < 0.05)
+        tab(pg, "Controller")
+        visible(pg, "Your controller file flies")
+
+        tab(pg, "Exercise")
+        pg.get_by_role("button", name="back to the lab's loop").first.click()
+        visible(pg, "The lab's built-in loop flies again")
+        assert wait_until(lambda: type(engine._sim.runner) is LoopRunner) and flying(engine)
+        pg.get_by_text("Flying your controller").first.wait_for(state="hidden", timeout=PW_TIMEOUT)
+        tab(pg, "Controller")
+        pg.get_by_text("Your controller file flies").first.wait_for(state="hidden", timeout=PW_TIMEOUT)
+        pg.context.close()

@@ -419,3 +419,28 @@ def test_a_students_controller_flies_the_students_own_equations_of_motion(tmp_pa
     assert len(r) == n and np.max(np.abs(r)) < 1e-9
     with pytest.raises(ExerciseError, match="goes with a controller file"):
         ExerciseSession("eom", ctl, cf, eom=ctl)
+
+
+def test_a_session_borrows_a_running_engine_and_gives_it_back(tmp_path, cf):
+    """The dashboard's engine flies the student's file from the initial state (engine=), and its
+    own loop again after stop(); the engine runs on throughout."""
+    from nrotor_core.runner import LoopRunner
+
+    path = _write(tmp_path / "c.py", HOVER)
+    engine = Engine(cf)
+    with engine:
+        engine.start()
+        assert wait_until(lambda: engine.snapshot().t > 0.3)
+        session = ExerciseSession("controller", path, engine=engine, compile=False)
+        session.start()
+        assert session.runner is not None and engine._sim.runner is session.runner
+        assert engine.snapshot().t < 0.3  # restarted
+        assert wait_until(lambda: session.runner.memory.get("controller", {}).get("n", 0.0) > 50.0)
+        kinds = [e.kind for e in engine.events]
+        assert "code" in kinds and engine.status == "running"
+        session.stop()
+        assert type(engine._sim.runner) is LoopRunner and engine.alive
+        t0 = engine.snapshot().t
+        assert wait_until(lambda: engine.snapshot().t > t0 + 0.2) and engine.status == "running"
+    with pytest.raises(ExerciseError, match="engine options"):
+        ExerciseSession("controller", path, engine=engine, record_hz=100.0)

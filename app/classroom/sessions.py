@@ -110,7 +110,7 @@ class StudentSession:
             self.server = make_server(host, port)
             install_gate(self.server, self._allowed, on_upload_refused=self._upload_refused)
             # the student's Presets tab saves to and lists the student's own folder only
-            self.dashboard = Dashboard(self.server, self.engine, shipped_dir, user_dir=user_dir)
+            self.dashboard = Dashboard(self.server, self.engine, shipped_dir, user_dir=user_dir, own_code=False)
             self.dashboard.start()
         except BaseException:
             self.engine.stop()

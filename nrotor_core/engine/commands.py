@@ -13,6 +13,7 @@ import collections
 import threading
 import time
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from ..packing import Packed
@@ -21,7 +22,7 @@ from ..runner import Kick
 from ..scenario_player import Plan
 
 __all__ = ["ApplyKick", "Change", "Command", "Configuration", "Continue", "Inbox", "Install", "Pause", "Play",
-           "Raise", "Reset", "ResetCounters", "Resume", "SetSpeed", "Step", "StopScenario", "Ticket"]  # fmt: skip
+           "Raise", "Reset", "ResetCounters", "Resume", "SetSpeed", "Step", "StopScenario", "Ticket", "UseRunner"]  # fmt: skip
 
 
 class Ticket:
@@ -173,6 +174,14 @@ class Continue(Command):
 @dataclass(eq=False)
 class StopScenario(Command):
     pass
+
+
+@dataclass(eq=False)
+class UseRunner(Command):
+    """Fly from now on with ``factory(packed)``'s runner (the flight restarts: a reset follows)."""
+
+    factory: Callable
+    event: tuple
 
 
 @dataclass(eq=False)

@@ -191,7 +191,7 @@ import numpy as np
 
 from ..errors import PresetError
 from ..presets import Preset, preset_from_dict
-from ..runner import Kick
+from ..runner import Kick, LoopRunner
 from ..scenario_player import ScenarioStatus, scenario_status
 from ..validation import Limit, check_number, check_vector
 from .commands import (
@@ -206,6 +206,7 @@ from .commands import (
     SetSpeed,
     Step,
     Ticket,
+    UseRunner,
 )
 from .configurator import Configurator, revalidate
 from .pacing import Clock, SystemClock
@@ -341,6 +342,16 @@ class Engine:
         if start is not None and start not in ("hover", "ground"):
             raise PresetError(f"must be 'hover' or 'ground', got {start!r}", "simulation.start")
         self._service(self._configurator.reset(start), timeout)
+
+    def fly_with(self, runner_factory=None, what: str = "the built-in loop", timeout: float | None = 5.0) -> None:
+        """Fly from now on with the runner ``runner_factory(packed)`` makes (as the constructor's
+        ``runner_factory``; None: the built-in :class:`~nrotor_core.runner.LoopRunner`), the flight
+        restarted from the configuration's initial state as by :meth:`reset`; ``what`` names the
+        runner in the event log. A student's file loaded from the dashboard flies this way
+        (:class:`~nrotor_core.exercises.session.ExerciseSession` with ``engine=``)."""
+        factory = runner_factory or LoopRunner
+        self._call(UseRunner, timeout, factory, ("code", f"flying {what} from the initial state"))
+        self.reset(timeout=timeout)
 
     def set_speed(self, speed: float, timeout: float | None = 5.0) -> None:
         """Simulated seconds per wall second, 0.1 .. 10."""

@@ -39,6 +39,7 @@ from .commands import (
     Step,
     StopScenario,
     Ticket,
+    UseRunner,
 )
 from .history import ROWS_PER_CHUNK, HistoryRing
 from .pacing import Clock, Pacer
@@ -93,7 +94,7 @@ class Simulation:
             Pause: self._pause, Resume: self._resume, Step: self._step, Reset: self._reset,
             SetSpeed: self._speed, ResetCounters: self._reset_counters, ApplyKick: self._kick,
             Install: self._install, Play: self._play, Continue: self._continue,
-            StopScenario: self._stop_scenario, Raise: self._raise,
+            StopScenario: self._stop_scenario, Raise: self._raise, UseRunner: self._use_runner,
         }  # fmt: skip
         self.publish()
 
@@ -144,7 +145,7 @@ class Simulation:
                 self.publish()
 
     def _loop(self, inbox: Inbox) -> None:
-        clock, pacer, runner = self.clock, self.pacer, self.runner
+        clock, pacer = self.clock, self.pacer
         while not self.stop_flag:
             try:
                 inbox.wake.clear()
@@ -154,6 +155,7 @@ class Simulation:
                 if self.halt or self.mode != "running":
                     clock.wait(inbox.wake, 0.5)
                     continue
+                runner = self.runner  # (a command may have replaced it: UseRunner)
                 p = runner.packed
                 n = self.chunk_steps(p, self.chunk_seconds * self.speed)
                 if self.due_now:  # a change or kick came in: run the steps already due (at least one) now
@@ -324,6 +326,14 @@ class Simulation:
             self.runner.play = PlayState(st.plan, False, st.n, st.fired)
             self.add_event("scenario", f"scenario stopped after {st.n} of {len(st.plan.events)} events")
         return st.n
+
+    def _use_runner(self, cmd: UseRunner):
+        old = self.runner
+        runner = cmd.factory(old.packed)
+        runner.play = old.play  # (the reset that follows replays an armed scenario from its start)
+        self.runner = runner
+        self._reset_state(old.packed, *cmd.event)
+        return True
 
     def _reset(self, _cmd):
         self._reset_state(self.runner.packed, "reset", "reset to the initial state")

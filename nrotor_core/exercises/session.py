@@ -36,6 +36,8 @@ log = logging.getLogger("nrotor_core.exercises")
 POLL_S = 0.1
 #: the status of one file (the name the dashboard reads)
 ExerciseStatus = FileStatus
+#: what each kind of file is, in the event log
+TITLES = {"eom": "your equations of motion", "controller": "your controller"}
 
 
 class ExerciseSession:
@@ -43,10 +45,15 @@ class ExerciseSession:
 
     ``eom`` (with ``kind="controller"``): a second file, the student's equations of motion, as
     the vehicle the controller flies. ``engine_options`` go to :class:`~nrotor_core.engine.Engine`;
-    ``compile=False`` keeps the code in plain Python (tests, benchmarks)."""
+    ``compile=False`` keeps the code in plain Python (tests, benchmarks).
 
-    def __init__(self, kind: str, path, preset, *, eom=None, compile: bool = True, poll_s: float = POLL_S,
-                 **engine_options):  # fmt: skip
+    ``engine``: an engine already running (the dashboard's, a file loaded from the page) that the
+    session borrows instead of making its own: :meth:`start` makes it fly the student's code from
+    the initial state of its configuration (``preset`` is then ignored), :meth:`stop` gives it back
+    to its built-in loop, again from the initial state, and leaves it running."""
+
+    def __init__(self, kind: str, path, preset=None, *, eom=None, compile: bool = True, poll_s: float = POLL_S,
+                 engine=None, **engine_options):  # fmt: skip
         if kind not in KINDS:
             raise ExerciseError(f"the exercise kind must be one of {', '.join(KINDS)}, got {kind!r:.20}")
         if eom is not None and kind != "controller":
@@ -56,8 +63,12 @@ class ExerciseSession:
         self.poll_s = poll_s
         self._stop = threading.Event()
         self._watcher: threading.Thread | None = None
-        self._preset0 = preset
+        if engine is not None and engine_options:
+            raise ExerciseError(f"engine options ({', '.join(engine_options)}) go with a session that makes its "
+                                "own engine, not with engine=")  # fmt: skip
+        self._preset0 = engine.preset if engine is not None else preset
         self.engine = None
+        self.borrowed = engine is not None  # the engine is someone else's (see the class notes)
         self.runner: StudentRunner | None = None
         self.paused_by_fault = False
         self.files = [WatchedFile(kind, path, compile=compile, preset=self._preset_now)]
@@ -65,7 +76,8 @@ class ExerciseSession:
             self.files.append(WatchedFile("eom", eom, compile=compile, preset=self._preset_now))
         for f in self.files:
             f.load()
-        self.engine = Engine(preset, runner_factory=self._make_runner, **engine_options)
+        self.engine = engine if engine is not None else Engine(preset, runner_factory=self._make_runner,
+                                                               **engine_options)  # fmt: skip
 
     def _preset_now(self):
         return self.engine.preset if self.engine is not None else self._preset0
@@ -120,18 +132,39 @@ class ExerciseSession:
 
     # ------------------------------------------------------------ lifecycle
     def start(self, paused: bool = False) -> None:
-        """Start the engine (paused while a file has an error) and the file watcher."""
+        """Start the engine (paused while a file has an error) and the file watcher; a borrowed
+        engine flies the student's code from its configuration's initial state."""
         broken = any(f.code is None for f in self.files)
-        self.engine.start(paused=paused or broken)
+        if self.borrowed:
+            if paused or broken:
+                self.engine.pause()
+            self.engine.fly_with(self._make_runner, f"{TITLES[self.kind]} ({self.path.name})")
+            if not (paused or broken) and self.engine.status == "paused":
+                self.engine.resume()
+        else:
+            self.engine.start(paused=paused or broken)
         self.paused_by_fault = broken
         self._stop.clear()
         self._watcher = threading.Thread(target=self._watch, name="nrotor-exercise-watcher", daemon=True)
         self._watcher.start()
 
-    def stop(self, timeout: float = 2.0) -> bool:
+    def stop_watching(self, timeout: float = 2.0) -> None:
+        """Stop the file watcher only (the engine flies on with the code loaded last)."""
         self._stop.set()
         if self._watcher is not None:
             self._watcher.join(timeout)
+
+    def stop(self, timeout: float = 2.0) -> bool:
+        """Stop watching the file(s); stop the engine, or give a borrowed one back to its built-in
+        loop (from the initial state, running). True once done."""
+        self.stop_watching(timeout)
+        if self.borrowed:
+            if self.runner is not None:
+                self.engine.fly_with(None, timeout=timeout)
+                self.runner = None
+                if self.engine.status == "paused":
+                    self.engine.resume()
+            return True
         return self.engine.stop(timeout)
 
     def __enter__(self):
