@@ -24,6 +24,7 @@ import logging
 import threading
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import viser
@@ -239,7 +240,7 @@ class Dashboard:
         self.follower.start()
 
     #: what the Controller and Tuning tabs say while a file from the Exercise tab flies
-    CODE_NOTES = {
+    CODE_NOTES: ClassVar[dict] = {
         "controller": "**Your controller file flies** (Exercise tab): the built-in gains below do not fly "
                       "until *back to the lab's loop*.",
         "eom": "**Your equations of motion are the vehicle** (Exercise tab): this controller flies them.",

@@ -224,10 +224,9 @@ def test_with_eom_the_residual_is_charted_and_the_controller_is_a_black_box(cf, 
 def test_a_file_named_in_the_exercise_tab_flies_until_back_to_the_labs_loop(cf, browser, student, tmp_path):
     """Plain ``nrotor-lab`` (no file on its command line): the student names the file in the
     Exercise tab; a path that names no file is refused with the flight untouched."""
-    from servers import serving
-
     from nrotor_core.exercises.student_runner import StudentRunner
     from nrotor_core.runner import LoopRunner
+    from servers import serving
 
     with serving(cf, tmp_path / "presets") as dash:
         engine = dash.engine

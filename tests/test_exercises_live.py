@@ -279,8 +279,10 @@ def test_a_failed_call_rewinds_the_students_memory_with_the_flight(tmp_path, cf)
     """The flight pauses at the boundary its last chunk started from; the memory (here a count of
     the calls, one at every even plant step at 500 Hz on the 1 kHz plant) goes back there too,
     so the flight resumes as if the failed chunk had never flown."""
-    bad = HOVER.replace('    memory["n"] = memory.get("n", 0.0) + 1.0\n',
-                        '    memory["n"] = memory.get("n", 0.0) + 1.0\n    if t > 0.05:\n        raise ValueError("x")\n')
+    bad = HOVER.replace(
+        '    memory["n"] = memory.get("n", 0.0) + 1.0\n',
+        '    memory["n"] = memory.get("n", 0.0) + 1.0\n    if t > 0.05:\n        raise ValueError("x")\n',
+    )
     path = _write(tmp_path / "c.py", bad)
     session = _session("controller", path, cf)
     dt = cf.simulation.dt
