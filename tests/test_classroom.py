@@ -374,6 +374,55 @@ def test_the_classroom_command_checks_its_options(capsys):
     assert "--instructor-token must have at least 8 characters" in capsys.readouterr().out
 
 
+def test_the_upload_guard_counts_the_bytes_really_sent_not_the_declared_size():
+    import msgspec
+
+    from app.classroom.gate import UploadGuard
+
+    def start(uid, size, parts, name="p.yaml"):
+        return msgspec.msgpack.encode({"type": "FileTransferStartUpload", "source_component_uuid": "b",
+                                       "transfer_uuid": uid, "filename": name, "mime_type": "x",
+                                       "part_count": parts, "size_bytes": size})  # fmt: skip
+
+    def part(uid, i, n):
+        return msgspec.msgpack.encode({"type": "FileTransferPart", "source_component_uuid": "b",
+                                       "transfer_uuid": uid, "part_index": i, "content": b"x" * n})  # fmt: skip
+
+    g = UploadGuard(limit=1000, max_open=2)
+    assert g.check(b"some other message") is None
+    assert g.check(start("a", 300, 3)) is None  # an honest upload: three parts of 100 bytes
+    assert [g.check(part("a", i, 100)) for i in range(3)] == [None, None, None] and not g.open
+    assert g.check(start("big", 2000, 2, "huge.yaml")) == ("refuse", "huge.yaml", 2000)  # declared too large
+    assert g.check(part("big", 0, 10)) == ("drop", "", 0)  # a part of an upload refused at its start
+    assert g.check(part("never", 0, 10)) == ("drop", "", 0)  # ... or never started
+    # declared small, sent large: the parts are counted, and the tab is closed when they pass the declared size
+    assert g.check(start("liar", 100, 50, "liar.yaml")) is None
+    assert g.check(part("liar", 0, 60)) is None
+    assert g.check(part("liar", 0, 60)) == ("drop", "", 0)  # a part sent twice is not buffered twice
+    assert g.check(part("liar", 1, 60)) == ("close", "liar.yaml", 120)
+    # at most two unfinished at once, whatever each declares
+    assert g.check(start("u1", 500, 5)) is None and g.check(start("u2", 500, 5)) is None
+    assert g.check(start("u3", 10, 1, "third.yaml")) == ("refuse", "third.yaml", 10)
+    assert g.check(part("u1", 7, 1)) == ("drop", "", 0)  # an index past the part count
+
+
+def test_an_upload_that_sends_more_than_it_declared_closes_its_tab(room):
+    import uuid
+
+    with student_tab(room, "carol") as (carol, tab):
+        button = carol.dashboard.presets.upload
+        uid = str(uuid.uuid4())
+        tab.send("FileTransferStartUpload", source_component_uuid=button._impl.uuid, transfer_uuid=uid,
+                 filename="small.yaml", mime_type="application/x-yaml", part_count=4, size_bytes=100)  # fmt: skip
+        assert wait_until(lambda: carol.server.gui._current_file_upload_states)  # viser buffers it
+        for i in range(2):
+            tab.send("FileTransferPart", source_component_uuid=button._impl.uuid, transfer_uuid=uid, part_index=i,
+                     content=b"x" * 200_000)  # fmt: skip
+        assert tab.closed.wait(10.0), "the tab stays open"
+        assert wait_until(lambda: not carol.server.gui._current_file_upload_states), "viser still holds its parts"
+        assert wait_until(lambda: tab.client_id not in carol.server.get_clients())
+
+
 def test_an_upload_over_the_preset_limit_is_dropped_at_its_start(room):
     import uuid
 

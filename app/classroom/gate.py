@@ -14,7 +14,12 @@ never receives the page's state, no ``on_client_connect`` runs for it, and nothi
 read. An accepted connection's receiver is throttled (:class:`Throttle`): a tab sending more
 than its share waits (its messages stay in order), a single message larger than
 ``max_message_bytes`` closes it, and an upload declaring more than ``max_upload_bytes`` (a
-preset file's limit) is dropped at its start message, so viser never buffers its parts.
+preset file's limit) is dropped at its start message, so viser never buffers its parts. The
+declared size is not trusted beyond that (:class:`UploadGuard`): the gate counts the bytes each
+upload really sends, drops parts of uploads it never saw start (or saw twice), lets at most
+:data:`MAX_OPEN_UPLOADS` be unfinished at once, and closes a tab whose upload sends more than it
+declared (viser then drops that tab's buffers). So viser holds at most ``MAX_OPEN_UPLOADS x
+max_upload_bytes`` of one tab's uploads, whatever the tab sends.
 
 These are viser internals (``_websock_server``, ``_client_connect_cb``, ``_live_connections``);
 ``tests/test_classroom.py`` checks them against the installed viser.
@@ -106,22 +111,77 @@ def install_gate(server, check: Callable[[str], bool], limits: Limits | None = N
     ws._client_connect_cb.insert(0, gate)
 
 
-#: the one message type whose content the gate reads (an upload's start, with its declared size)
-_UPLOAD_START = b"FileTransferStartUpload"
+#: the message types whose content the gate reads: an upload's start and its parts
+_UPLOAD = b"FileTransfer"
+#: uploads one tab may have unfinished at once (a browser sends one file at a time)
+MAX_OPEN_UPLOADS = 2
+#: close code for an upload that sends more than it declared (RFC 6455: message too big)
+TOO_BIG = 1009
 
 
-def _oversized_upload(raw: bytes, limit: int) -> tuple[str, int] | None:
-    """``(filename, size)`` if ``raw`` starts an upload larger than ``limit`` bytes, else None."""
-    if _UPLOAD_START not in raw:
+class UploadGuard:
+    """One tab's uploads as the gate sees them: the bytes really sent, not the sizes declared.
+
+    :meth:`check` judges each message the tab sends: ``None`` lets it through; ``("refuse",
+    filename, bytes)`` drops it (an upload too large or one too many at once: the tab is told);
+    ``("close", filename, bytes)``: the upload sends more than it declared, the tab is closed;
+    ``("drop", "", 0)`` drops it silently (a part of an upload that never started, or a part
+    sent twice)."""
+
+    def __init__(self, limit: int, max_open: int = MAX_OPEN_UPLOADS):
+        self.limit = int(limit)
+        self.max_open = int(max_open)
+        #: transfer uuid -> [filename, declared bytes, part count, bytes received, part indices seen]
+        self.open: dict[str, list] = {}
+
+    def check(self, raw: bytes):
+        if _UPLOAD not in raw:
+            return None
+        try:
+            msg = msgspec.msgpack.decode(raw)
+        except msgspec.DecodeError:
+            return None  # (viser refuses it too)
+        if not isinstance(msg, dict):
+            return None
+        kind = msg.get("type")
+        if kind == "FileTransferStartUpload":
+            return self._start(msg)
+        if kind == "FileTransferPart":
+            return self._part(msg)
         return None
-    try:
-        msg = msgspec.msgpack.decode(raw)
-    except msgspec.DecodeError:
+
+    def _start(self, msg: dict):
+        name, size, parts = str(msg.get("filename", ""))[:200], msg.get("size_bytes"), msg.get("part_count")
+        if not (isinstance(size, int) and isinstance(parts, int)) or size < 0 or parts < 0:
+            return ("drop", "", 0)
+        if size > self.limit:
+            return ("refuse", name, size)
+        if len(self.open) >= self.max_open:
+            return ("refuse", name, size)
+        uid = msg.get("transfer_uuid")
+        if not isinstance(uid, str) or uid in self.open:
+            return ("drop", "", 0)
+        if parts > 0:  # (an empty file has no parts: viser finishes it at its start)
+            self.open[uid] = [name, size, parts, 0, set()]
         return None
-    if not isinstance(msg, dict) or msg.get("type") != "FileTransferStartUpload":
+
+    def _part(self, msg: dict):
+        entry = self.open.get(msg.get("transfer_uuid"))
+        index, content = msg.get("part_index"), msg.get("content")
+        if entry is None or not isinstance(index, int) or not isinstance(content, bytes):
+            return ("drop", "", 0)
+        name, size, parts, got, seen = entry
+        if index in seen or not 0 <= index < parts:
+            return ("drop", "", 0)
+        got += len(content)
+        if got > size:
+            del self.open[msg["transfer_uuid"]]
+            return ("close", name, got)
+        seen.add(index)
+        entry[3] = got
+        if len(seen) == parts:
+            del self.open[msg["transfer_uuid"]]  # complete: viser hands it over and frees it
         return None
-    size = msg.get("size_bytes")
-    return (str(msg.get("filename", "")), int(size)) if isinstance(size, int) and size > limit else None
 
 
 def _throttle(connection, limits: Limits, refused_upload) -> None:
@@ -132,19 +192,27 @@ def _throttle(connection, limits: Limits, refused_upload) -> None:
     if hasattr(connection, "protocol"):  # websockets >= 13 reads this before the message is buffered
         connection.protocol.max_message_size = limits.max_message_bytes
 
+    uploads = UploadGuard(limits.max_upload_bytes)
+
     async def paced_recv(*args, **kwargs):
         while True:
             raw = await recv(*args, **kwargs)
             size = len(raw)
             if size > limits.max_message_bytes:  # (the protocol refuses it first where it reads the limit)
-                await connection.close(1009, "message too big")
+                await connection.close(TOO_BIG, "message too big")
                 return await recv(*args, **kwargs)  # raises ConnectionClosed: viser's teardown runs
             wait = max(messages.delay(1.0), data.delay(size))
             if wait > 0:
                 await asyncio.sleep(wait)
-            big = _oversized_upload(raw, limits.max_upload_bytes)
-            if big is None:
+            verdict = uploads.check(raw)
+            if verdict is None:
                 return raw
-            refused_upload(*big)  # dropped: viser ignores the parts of a transfer it never saw start
+            action, name, amount = verdict
+            if action == "refuse":
+                refused_upload(name, amount)  # dropped: viser ignores the parts of a transfer it never saw start
+            elif action == "close":
+                log.warning("classroom: a tab's upload %r sent more than it declared: the tab is closed", name)
+                await connection.close(TOO_BIG, "upload larger than declared")
+                return await recv(*args, **kwargs)
 
     connection.recv = paced_recv

@@ -138,9 +138,13 @@ class StudentSession:
 
         self.uploads_refused += 1
         client = self.server.get_clients().get(client_id)
-        if client is not None:
-            client.add_notification("Upload refused", f"{filename} has {size / 2**20:.1f} MiB; a preset file may have "
-                                    f"at most {MAX_PRESET_BYTES / 2**20:.0f} MiB.", color="red", with_close_button=True)  # fmt: skip
+        if client is None:
+            return
+        if size > MAX_PRESET_BYTES:
+            why = f"{filename} has {size / 2**20:.1f} MiB; a preset file may have at most {MAX_PRESET_BYTES / 2**20:.0f} MiB."
+        else:
+            why = f"{filename}: this tab's other uploads have not finished yet; try again once they have."
+        client.add_notification("Upload refused", why, color="red", with_close_button=True)
 
     def url(self, host: str) -> str:
         """The page for a browser that reached this server as ``host`` (its Host header, port dropped)."""
