@@ -161,3 +161,24 @@ def test_a_10_by_10_map_marks_the_current_gains_and_the_engine_keeps_real_time(d
     visible(page, re.escape("controller.pid.position.x.kp = 20, controller.pid.position.x.kd = 10"))
     assert eng.status == "running"
     dash.submitter.flush()
+
+
+def test_loading_another_preset_drops_the_map_of_the_one_before(dash, page):
+    """The map flown on one configuration is not shown over another: a preset load clears it
+    (and its cells), and says to run the sweep again."""
+    panel = dash.robustness
+    if panel.result is None:  # (the module's first test drew one; alone, a 2 x 2 map does)
+        panel.n1.value = panel.n2.value = 2
+        panel.request_run()
+        assert wait_until(lambda: panel.drawn > 0, timeout=SWEEP_TIMEOUT), panel.status.content
+    tab(page, "Robustness")
+    page.locator("img").last.wait_for(timeout=PW_TIMEOUT)
+    tab(page, "Presets")
+    choose(page, "preset (-)", "crazyflie2_plus")
+    page.get_by_role("button", name="load", exact=True).first.click()
+    assert wait_until(lambda: "plus" in dash.engine.preset.name and panel.result is None)
+    tab(page, "Robustness")
+    visible(page, "The map was of the configuration before")
+    visible(page, "Run sweep to map this one")
+    assert not panel.image.visible and panel.cell1.disabled and panel.apply_button.disabled
+    assert panel.grid() is None

@@ -124,6 +124,7 @@ class RobustnessPanel:
         self.current = None  # (f1, f2): the current configuration in cell units
         self.rtf = None  # the engine's real-time factor over the last sweep
         self.drawn = 0  # maps drawn (tests)
+        self.loads = 0  # presets loaded since the tab was built (a sweep flown before one is dropped)
         self._lock = threading.Lock()
         self._jobs: queue.Queue = queue.Queue()
         self._thread = threading.Thread(target=self._work, name="nrotor-lab-robustness", daemon=True)
@@ -216,6 +217,26 @@ class RobustnessPanel:
         r, (i1, i2) = self.result, self.selected
         self.ctx.notify("Robustness", f"applied {r['p1']} = {r['g1'][i1]:.4g}, {r['p2']} = {r['g2'][i2]:.4g}")
 
+    def on_preset_loaded(self, preset) -> None:
+        """Another preset flies: the map (of the configuration before) is dropped, a sweep still
+        flying on it is stopped; the controls keep their fields and ranges for the next run."""
+        with self._lock:
+            self.loads += 1
+            had = self.result is not None
+            self.result, self.selected, self.current = None, None, None
+        self._stop_sweep()
+        self._clear_map()
+        if had:
+            self.status.content = (f"The map was of the configuration before **{plain(preset.name)}** was loaded: "
+                                   "Run sweep to map this one.")  # fmt: skip
+
+    def _clear_map(self) -> None:
+        self.image.visible = self.axes_md.visible = self.preview_plot.visible = False
+        self.cell1.options, self.cell2.options = (NO_CELL,), (NO_CELL,)
+        self.cell1.value = self.cell2.value = NO_CELL
+        self.cell1.disabled = self.cell2.disabled = self.apply_button.disabled = True
+        self.cell_md.content = ""
+
     # ------------------------------------------------------------ the worker thread
     def _work(self) -> None:
         while True:
@@ -250,6 +271,7 @@ class RobustnessPanel:
         self.status.content = f"Flying {n} flights of {spec['test']} (starting the sweep process) ..."
         self.progress.value, self.progress.visible = 0.0, True
         engine = self.ctx.engine
+        loads = self.loads
         data = engine.preset.to_dict()
         snap0 = engine.snapshot()
 
@@ -262,6 +284,9 @@ class RobustnessPanel:
                                                              spec["test"], progress)  # fmt: skip
         except ValueError as err:
             self.status.content = f"**Not run**: {plain(err)}"
+            return
+        if self.loads != loads:  # a preset was loaded meanwhile: this map is not of what flies
+            self.status.content = "The sweep was stopped: another preset was loaded. Run sweep to map it."
             return
         snap1 = engine.snapshot()
         wall = snap1.wall - snap0.wall
