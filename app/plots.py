@@ -9,10 +9,11 @@ all from one history read, computing each distinct window's arrays once.
 Every update re-sends all arrays (uPlot in viser has no append), so the history is
 decimated to at most :data:`MAX_POINTS` per series, sent as float32 (:func:`send_data`:
 viser's ``data`` setter casts to float64, twice the bytes for digits no chart shows) and
-updated at the render loop's plot rate (``PLOT_HZ = 20`` asked of a 30 Hz loop: every second
-frame, 15 Hz); a chart whose history has not moved is not re-sent. Measured with all charts
-live: 0.83 MB/s per tab at 240 float64 points (before issue 13), see benchmarks/README.md
-for after. Each tab's stream is encoded separately anyway.
+updated at the render loop's plot rate (``PLOT_HZ = 16``: the 30 Hz loop's ticks are scheduled
+from their due times, so the charts are redrawn 16 times a second, over the 15 the issue asks
+and within its 300 kB/s per tab); a chart whose history has not moved is not re-sent. Measured
+with all charts live: 0.83 MB/s per tab at 240 float64 points (before issue 13), see
+benchmarks/README.md for after. Each tab's stream is encoded separately anyway.
 
 A chart is never removed while the dashboard runs: a new rotor count (the thrust chart) or
 estimation switched on or off (the position and attitude charts) re-configures the same
@@ -44,8 +45,8 @@ from nrotor_core.rotation import body_rates_from_euler_rates
 
 from .viser_threads import connection_closed
 
-#: points per series of the live charts (a 300 px wide chart: about 2 px per segment)
-MAX_POINTS = 140
+#: points per series of the live charts (a 300 px wide chart: about 2.3 px per segment)
+MAX_POINTS = 130
 #: the error charts: every ERROR_EVERY-th update, at most ERROR_POINTS per series
 ERROR_EVERY = 4
 ERROR_POINTS = 120

@@ -58,7 +58,7 @@ log = logging.getLogger("nrotor-lab")
 
 #: render loop rates [Hz]
 POSE_HZ = 30.0
-PLOT_HZ = 20.0
+PLOT_HZ = 16.0  # (app/plots.py: >= 15 redraws a second within 300 kB/s per tab)
 TRAIL_HZ = 10.0
 STATUS_HZ = 4.0
 CAMERA_HZ = 15.0
@@ -167,6 +167,7 @@ class Dashboard:
         self.analysis.listeners.append(self.controller.show_analysis)  # the summaries under the gains
         self.presets.loaded.append(lambda _preset: self._fresh_start.set())
         self.presets.loaded.append(lambda _preset: self.designer.start_from(self.engine.preset))
+        self.presets.loaded.append(self.robustness.on_preset_loaded)
         self._set_initial_camera(preset.simulation.position)
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
