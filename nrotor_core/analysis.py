@@ -45,8 +45,10 @@ Sec. 4.3.2 asks for 5-10; below 5 warns.
 
 from __future__ import annotations
 
+import collections
 import itertools
 import math
+import threading
 from dataclasses import dataclass, field
 
 import control
@@ -583,14 +585,39 @@ MARGIN_POINTS = 150
 MARGIN_OMEGA_MIN = 1e-3  # rad/s
 
 
+#: margins of the loops analysed last, by their matrices (:func:`_margins`)
+MARGIN_CACHE_SIZE = 64
+_margin_cache: collections.OrderedDict = collections.OrderedDict()
+_margin_lock = threading.Lock()
+
+
 def _margins(Phi, Gam, H, h):
     """``(gain margin, phase margin [deg], omega, L)`` of the loop ``xi' = Phi xi + Gam v``,
     ``y = H xi`` closed by ``v = y``: the return ratio ``L = -H (z I - Phi)^-1 Gam`` at
     ``z = exp(j omega h)``, ``omega`` [rad/s] up to Nyquist.
 
     Of the open loop only the states the input reaches and the output sees are kept
-    (:func:`_structural_part`: the rest add nothing but cost).
+    (:func:`_structural_part`: the rest add nothing but cost). The result of the same matrices
+    is remembered (:data:`MARGIN_CACHE_SIZE`, its arrays read-only): a gain change alters one
+    channel's loop, and the live analysis after it needs the margins of that one only.
     """
+    key = (Phi.shape, Phi.tobytes(), Gam.tobytes(), H.tobytes(), float(h))
+    with _margin_lock:
+        got = _margin_cache.get(key)
+        if got is not None:
+            _margin_cache.move_to_end(key)
+            return got
+    got = _compute_margins(Phi, Gam, H, h)
+    for a in got[2:]:
+        a.setflags(write=False)
+    with _margin_lock:
+        _margin_cache[key] = got
+        while len(_margin_cache) > MARGIN_CACHE_SIZE:
+            _margin_cache.popitem(last=False)
+    return got
+
+
+def _compute_margins(Phi, Gam, H, h):
     omega = np.logspace(np.log10(MARGIN_OMEGA_MIN), np.log10(np.pi / h), MARGIN_POINTS)
     keep = _structural_part(Phi, Gam, H)
     if keep.size == 0:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -203,3 +205,23 @@ def test_the_margins_frequency_response_is_python_controls():
     omega = np.logspace(-2, np.log10(np.pi / 0.01), 50)
     want = control.frequency_response(control.ss(A, B, C, np.zeros((1, 1)), 0.01), omega).complex.ravel()
     np.testing.assert_allclose(_frequency_response(A, B, C, omega, 0.01), want, rtol=1e-12)
+
+
+def test_remembered_margins_are_those_computed_afresh_for_each_channel():
+    """The margins cache (analysis._margins) gives every channel of a changed configuration the
+    margins a fresh computation gives it: the changed x channel's new ones, the others' own."""
+    from nrotor_core import analysis as an
+    from nrotor_core.changes import apply_change
+
+    p = nc.load_preset(Path(__file__).resolve().parent.parent / "presets" / "crazyflie2.yaml")
+    q = apply_change(p, {"controller": {"pid": {"position": {"x": {"kp": 14.0}}}}})
+    nc.analyse(p)  # remembered: every channel of p
+    warm = nc.analyse(q)
+    an._margin_cache.clear()
+    fresh = nc.analyse(q)
+    for name, ch in fresh.channels.items():
+        got = warm.channels[name]
+        assert (got.gain_margin, got.phase_margin_deg) == (ch.gain_margin, ch.phase_margin_deg), name
+        np.testing.assert_array_equal(got.loop_response, ch.loop_response)
+    x0 = nc.analyse(p).channels["x"]
+    assert fresh.channels["x"].phase_margin_deg != x0.phase_margin_deg  # (the change moves the x loop's margin)
