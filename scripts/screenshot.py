@@ -1,7 +1,13 @@
-"""Regenerate the README's screenshot: the dashboard flying the Crazyflie preset.
+"""Regenerate the README's screenshots: the dashboard flying the Crazyflie preset, and the
+Step responses overlay of "Tune a loop".
 
     python3 scripts/screenshot.py            # writes static/dashboard.png
     python3 scripts/screenshot.py --at 6.5 --out /tmp/shot.png
+    python3 scripts/screenshot.py --overlay  # writes static/tune-a-loop.png
+
+``--overlay``: the repeating test of x (a step every 2 s), flown at 4x; the x loop's kp lowered
+three times (each configuration's step joins the overlay, the newest bold), then, with the
+engine paused, a stiffer kp typed into its box (not applied): its predicted step is drawn dashed.
 
 Starts the real server in this process (loopback, a free port) with a real Engine on
 presets/crazyflie2.yaml, opens it in headless Debian Chromium through playwright
@@ -31,7 +37,10 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "static" / "dashboard.png"))
     ap.add_argument("--at", type=float, default=5.6, help="simulated time of the picture [s]")
     ap.add_argument("--chromium", default="/usr/bin/chromium")
+    ap.add_argument("--overlay", action="store_true", help="the Step responses overlay (static/tune-a-loop.png)")
     args = ap.parse_args(argv)
+    if args.overlay and args.out == ap.get_default("out"):
+        args.out = str(ROOT / "static" / "tune-a-loop.png")
 
     from playwright.sync_api import sync_playwright
 
@@ -62,14 +71,19 @@ def main(argv=None) -> int:
             time.sleep(1.0)
             engine.start()  # fly from t = 0 now that the page is up
             dashboard.start()
-            while engine.snapshot().t < args.at:
-                time.sleep(0.02)
-            engine.pause()
+            if args.overlay:
+                overlay(page, engine, dashboard)
+            else:
+                while engine.snapshot().t < args.at:
+                    time.sleep(0.02)
+                engine.pause()
             # the software-WebGL warning may come late: no notification belongs in the picture
             page.add_style_tag(content=".mantine-Notification-root { display: none !important; }")
             time.sleep(1.5)  # plots and scene catch up with the paused state
             Path(args.out).parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=args.out)
+            if args.overlay:
+                panels_only(page, args.out)
             ctx.close()
     finally:
         dashboard.stop()
@@ -77,6 +91,68 @@ def main(argv=None) -> int:
         stop_server(server)
     print(f"wrote {args.out} (Crazyflie at t = {engine.snapshot().t:.2f} s)")
     return 0
+
+
+def panels_only(page, path) -> None:
+    """Keep the plot panel (left) and the control panel (right) side by side, without the 3D view."""
+    from PIL import Image
+
+    boxes = page.evaluate("""() => [...document.querySelectorAll('.mantine-Paper-root')]
+        .map(e => e.getBoundingClientRect()).filter(r => r.height > 400)
+        .map(r => [Math.round(r.left), Math.round(r.right)])""")  # fmt: skip
+    img = Image.open(path)
+    w, h = img.size
+    left = min((b for b in boxes if b[0] <= 5), default=[0, 345], key=lambda b: b[1])
+    right = max((b for b in boxes if b[1] >= w - 5), default=[w - 325, w], key=lambda b: b[0])
+    parts = [img.crop((0, 0, left[1], h)), img.crop((right[0], 0, w, h))]
+    out = Image.new("RGB", (sum(p.size[0] for p in parts) + 8, h), "white")
+    out.paste(parts[0], (0, 0))
+    out.paste(parts[1], (parts[0].size[0] + 8, 0))
+    out.save(path, optimize=True)
+
+
+def _wait(predicate, timeout=60.0):
+    end = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > end:
+            raise TimeoutError("the dashboard did not get there in time")
+        time.sleep(0.05)
+
+
+def overlay(page, engine, dashboard) -> None:
+    """The overlay of the x steps of four configurations and a dashed ghost (see the module notes)."""
+    import re
+
+    def tab(name):
+        page.get_by_role("tab", name=name, exact=True).first.click()
+
+    def row(label):
+        lab = page.locator("label").filter(has_text=re.compile("^" + re.escape(label) + "$")).first
+        return lab.locator("xpath=ancestor::div[contains(@class,'Flex-root')][1]")
+
+    tab("Reference")
+    box = row("step every (s)").locator("input:not([type='hidden'])").first
+    box.fill("2")
+    box.press("Enter")
+    _wait(lambda: float(dashboard.reference.excite_hold.value) == 2.0)
+    page.get_by_role("button", name="excite x", exact=True).click()
+    _wait(lambda: engine.preset.reference.x.type == "square")
+    engine.set_speed(4.0)
+    tab("Step responses")
+    traces = dashboard.tuning.overlays["x"].traces
+    _wait(lambda: len(traces) >= 1)
+    kp = engine.preset.controller.pid.position["x"].kp
+    for factor in (0.75, 0.55, 0.4):  # softer and softer: a slower step each time
+        n = len(traces)
+        dashboard.submitter.patch({"controller": {"pid": {"position": {"x": {"kp": kp * factor}}}}})
+        _wait(lambda n=n: len(traces) > n)
+    engine.pause()
+    tab("Controller")
+    box = row("pos x kp (1/s²)").locator("input:not([type='hidden'])").last
+    box.focus()
+    box.press("Control+a")
+    box.press_sequentially(f"{kp * 1.5:g}")  # typed, not applied (no Enter): flown ahead as a ghost
+    time.sleep(2.5)  # the ghost flown ahead and drawn
 
 
 if __name__ == "__main__":

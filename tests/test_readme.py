@@ -74,3 +74,11 @@ def test_each_readme_command_runs_and_its_json_is_strict(command, tmp_path):
             _strict_json(out.stdout)
         else:
             assert out.stdout.strip()
+
+
+def test_every_picture_the_readme_shows_is_a_png_in_the_repository():
+    pictures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", README)
+    assert "static/tune-a-loop.png" in pictures  # the overlay of "Tune a loop"
+    for rel in pictures:
+        data = (ROOT / rel).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n", rel
