@@ -39,6 +39,7 @@ from nrotor_core.prediction import predict_step
 from nrotor_core.responses import StepResponse
 
 from ..context import plain
+from ..plots import send_data
 from ..robustness_job import SweepProcess
 from ..tuning import (
     CHANNEL_LABELS,
@@ -359,7 +360,7 @@ class TuningPanel:
                     self._shown_series = spec
                 if self.chart.title != title:
                     self.chart.title = title
-                self.chart.data = data
+                send_data(self.chart, data)  # float32 as built (the setter would send float64: twice the bytes)
             status = (f"Requirement for {CHANNEL_LABELS[c]}: overshoot ≤ {req.overshoot:g} %, 2 % settling ≤ "
                       f"{req.settling:g} s (lines on the chart). Latest: "
                       + ("none yet" if latest is None else verdict(latest, req)) + ".")  # fmt: skip
