@@ -10,8 +10,8 @@ Chromium tab showing the plot panel's **Step responses** chart:
   p_x': the last key (app/typed_entry.py sends what is typed as a candidate, flown ahead and
   not applied; where it does not, the event is Enter, which applies it). Both
   times are taken in the page on its own clock: the key's ``keydown`` (for the typed value,
-  which the page's typed-entry script takes before the document sees it, the moment just before
-  the key is pressed) and the first animation
+  whose keys the page's typed-entry script keeps from the document, the input event by which
+  that script hands the key's text to the server) and the first animation
   frame at which the chart's predicted series holds new numbers (viser's E2E test points give
   the uPlot instance). Target 150 ms at p95.
 * **suggestion time per channel** (x, y, z, yaw; PID and LQR): 'Suggest gains' until the
@@ -66,6 +66,11 @@ WATCH = """() => {
         return n ? sum.toFixed(9) + ':' + n : null;
     };
     document.addEventListener('keydown', () => { window.__ghost.key = performance.now(); }, true);
+    // a typed number: app/typed_entry.py keeps the box's keys from the document, and at the key's
+    // input event writes the candidate into its hidden text input: that input event is the key's time
+    document.addEventListener('input', (e) => {
+        if (e.target instanceof HTMLInputElement && e.target.type === 'text') window.__ghost.key = performance.now();
+    }, true);
     let last = null;
     const loop = () => {
         const c = chart();
@@ -246,9 +251,6 @@ def main(argv=None) -> int:
                         text = f"{1.2 + 0.5 * (i % 2) + 0.01 * (i // 2 % 10):.2f}{1 + i % 9}"
                         box.fill(text[:-1])
                         time.sleep(0.3)  # (the candidate of the text so far is flown meanwhile)
-                        # app/typed_entry.py takes a number box's keys before the document sees them
-                        # (stopImmediatePropagation): the key's time is taken in the page just before it
-                        box.evaluate("() => { window.__ghost.key = performance.now(); }")
                         box.press(text[-1])  # the last key: its candidate is flown ahead, not applied
                         lat = wait_latency(page, 1.5)
                         box.press("Enter")  # applied now

@@ -222,7 +222,8 @@ def test_a_previewed_gain_is_flown_ahead_and_drawn_without_being_applied(dash):
     panel._preview({"controller": {"pid": {"position": {"x": {"kp": -1.0}}}}}, None)  # refused by validation
     assert panel.predictor.wait_idle(20)
     assert panel.ghosts["x"].error and "kp" in panel.ghosts["x"].error
-    assert "not flown" in panel.status_md.content.replace("&#58;", ":")
+    # (the verdict line follows the chart by TEXT_AFTER_S, so that the page draws the chart first)
+    assert wait_until(lambda: "not flown" in panel.status_md.content.replace("&#58;", ":"))
 
 
 def test_a_suggestion_is_shown_and_applied_only_when_confirmed(dash, monkeypatch):

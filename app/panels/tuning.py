@@ -108,6 +108,8 @@ class TuningPanel:
         self._suggestion_key = None
         self._lock = threading.RLock()
         self._shown_series = None
+        self._text = ("", "")  # (verdict line, table) drawn next (_text_soon)
+        self._text_timer = None
         self._preset_name = ctx.preset.name
         self._requirements = ctx.preset.requirements
         #: (GUI event, chart data sent) perf_counter pairs of the last predictions (benchmark)
@@ -365,13 +367,35 @@ class TuningPanel:
                       f"{req.settling:g} s (lines on the chart). Latest: "
                       + ("none yet" if latest is None else verdict(latest, req)) + ".")  # fmt: skip
             status_md = plain(status) + "".join(f"\n\n{plain(n)}" for n in notes)
-            if self.status_md.content != status_md:
-                self.status_md.content = status_md
-            table = table_markdown(rows, req, plain)
-            if self.table_md.content != table:
-                self.table_md.content = table
+            self._text_soon(status_md, table_markdown(rows, req, plain))
+
+    #: the verdict line and the table follow the chart after this long [s]: a page renders the
+    #: chart's new data in the next frame, and a markdown table re-rendered in the same batch
+    #: would hold that frame back (measured in benchmarks/bench_tuning.py)
+    TEXT_AFTER_S = 0.06
+
+    def _text_soon(self, status_md: str, table: str) -> None:
+        with self._lock:
+            self._text = (status_md, table)
+            if self._text_timer is not None:
+                return
+            timer = self._text_timer = threading.Timer(self.TEXT_AFTER_S, self._set_text)
+        timer.daemon = True
+        timer.start()
+
+    def _set_text(self) -> None:
+        with self._lock:
+            (status_md, table), self._text_timer = self._text, None
+        if self.status_md.content != status_md:
+            self.status_md.content = status_md
+        if self.table_md.content != table:
+            self.table_md.content = table
 
     def stop(self) -> None:
+        with self._lock:
+            timer, self._text_timer = self._text_timer, None
+        if timer is not None:
+            timer.cancel()
         self.predictor.stop()
         self.suggester.stop()
         if self._child is not None:
