@@ -29,7 +29,7 @@ import numpy as np
 import viser
 
 from nrotor_core.exercises.loader import ExerciseError
-from nrotor_core.exercises.session import ExerciseSession
+from nrotor_core.exercises.session import TITLES, ExerciseSession
 
 from ..context import plain
 from ..plots import placeholder
@@ -44,7 +44,6 @@ RESIDUAL_POINTS = 600
 #: the residual components charted: (column of the 12-state derivative, label, colour)
 RESIDUAL_SERIES = ((3, "x_ddot (m/s^2)", "#d62728"), (4, "y_ddot", "#2ca02c"), (5, "z_ddot", "#1f77b4"),
                    (9, "roll_ddot (rad/s^2)", "#ff7f0e"), (10, "pitch_ddot", "#9467bd"), (11, "yaw_ddot", "#8c564b"))  # fmt: skip
-TITLES = {"eom": "your equations of motion", "controller": "your controller"}
 #: the file kinds the tab offers to fly, as its dropdown shows them
 KIND_LABELS = {"controller": "a controller", "eom": "equations of motion"}
 
@@ -166,9 +165,9 @@ class ExercisePanel:
         changed, when a path names no file here."""
         files = [("file", path)] + ([("equations of motion", eom)] if eom else [])
         checked = [_existing_file(what, p) for what, p in files]
-        with self._lock:
-            self._end_session()
+        with self._lock:  # (made first: a session that cannot be made leaves the one flying as it is)
             session = ExerciseSession(kind, checked[0], eom=checked[1] if eom else None, engine=self.ctx.engine)
+            self._end_session()
             session.start()
             self.session = session
             self._attach(session)
