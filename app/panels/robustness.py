@@ -224,8 +224,10 @@ class RobustnessPanel:
             self.loads += 1
             had = self.result is not None
             self.result, self.selected, self.current = None, None, None
-        self._stop_sweep()
+        # (after the map is dropped: a drawing in flight checks for it under the lock, and what
+        # it drew before is cleared here; not under the lock, as the cell dropdowns call back)
         self._clear_map()
+        self._stop_sweep()
         if had:
             self.status.content = (f"The map was of the configuration before **{plain(preset.name)}** was loaded: "
                                    "Run sweep to map this one.")  # fmt: skip
@@ -328,10 +330,13 @@ class RobustnessPanel:
                 return np.full(len(keep), np.nan)
             return np.interp(t[keep], np.asarray(resp[0]), np.asarray(resp[1]))
 
-        self.preview_plot.data = (t[keep], on(now), on(ghost))
-        self.preview_plot.title = f"Standard {channel} step (normalised): now, and dashed with the cell's values" + (
-            " (the cell crashes)" if ghost is None else "")  # fmt: skip
-        self.preview_plot.visible = True
+        with self._lock:
+            if self.selected != cell or self.result is not r:
+                return  # another cell was chosen, or a preset load dropped the map, meanwhile
+            self.preview_plot.data = (t[keep], on(now), on(ghost))
+            self.preview_plot.title = (f"Standard {channel} step (normalised): now, and dashed with the cell's values"
+                                       + (" (the cell crashes)" if ghost is None else ""))  # fmt: skip
+            self.preview_plot.visible = True
 
     # ------------------------------------------------------------ drawing
     def _current_cell(self, preset, result):
@@ -367,11 +372,16 @@ class RobustnessPanel:
         metric = self.metric.value
         label, yes_no = METRIC_CHOICES[metric]
         values, crashed = metric_grid(r["columns"], metric, len(r["g1"]), len(r["g2"]))
-        self.image.image = render(values, crashed, yes_no=yes_no, current=current, selected=selected)
-        self.image.visible = True
-        self.axes_md.content = self._axes_text(r, label, yes_no, values, current)
-        self.axes_md.visible = True
-        self.drawn += 1
+        picture = render(values, crashed, yes_no=yes_no, current=current, selected=selected)
+        text = self._axes_text(r, label, yes_no, values, current)
+        with self._lock:  # (a preset load may have dropped this map while it was drawn)
+            if self.result is not r:
+                return
+            self.image.image = picture
+            self.image.visible = True
+            self.axes_md.content = text
+            self.axes_md.visible = True
+            self.drawn += 1
 
     def _axes_text(self, r, label, yes_no, values, current) -> str:
         g1, g2 = r["g1"], r["g2"]
