@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import nrotor_core as nc
-from app.camera import framing_distance, project
+from app.camera import SAME_LOOK, framing_distance, project
 from app.plots import WINDOWS
 from app.scene import vehicle_extent
 from app.viser_threads import is_thread_safe
@@ -263,8 +263,11 @@ def framed_on_screen(dash, page, reports):
             return False
         want = framing_distance(extent, m.fov, m.image_width / m.image_height)
         p = dash.engine.snapshot().state[:3]
-        return (0.75 * want < np.linalg.norm(np.subtract(m.position, m.look_at)) < 1.33 * want
-                and np.linalg.norm(np.subtract(m.look_at, p)) < 0.2 * extent)  # fmt: skip
+        distance = np.linalg.norm(np.subtract(m.position, m.look_at))
+        # looking at the vehicle: within a fifth of its size, or within what app/camera.py takes for
+        # the look-at it sent (SAME_LOOK of the distance: a tab at rest there is not sent it again)
+        near = max(0.2 * extent, 1.25 * SAME_LOOK * distance)
+        return 0.75 * want < distance < 1.33 * want and np.linalg.norm(np.subtract(m.look_at, p)) < near
 
     def why():
         m = reports.get("last")
