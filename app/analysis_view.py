@@ -288,6 +288,14 @@ def number(x, spec=".3g", unit="") -> str:
     return f"{x:{spec}}{unit}"
 
 
+def margin_note(gain_db: float | None) -> str:
+    """What a negative gain margin means, for a student reading it: a stable loop whose phase
+    crosses -180 deg where ``|L| > 1`` goes unstable when its gain is *lowered* by that much."""
+    if gain_db is None or not np.isfinite(gain_db) or gain_db >= 0.0:
+        return ""
+    return f" (a gain {-gain_db:.3g} dB lower destabilises)"
+
+
 def time_text(seconds: float | None) -> str:
     if seconds is None:
         return "–"
@@ -301,7 +309,7 @@ def summary_line(name: str, ch, in_z: bool) -> str:
     s = pole_summary(ch, in_z)
     verdict = "stable" if ch.stable else "**UNSTABLE**"
     return (f"{channel_label(name)}: {verdict} · poles ζ ≥ {number(s.damping, '.2f')}, fastest τ "
-            f"{time_text(s.fastest_s)} · GM {number(ch.gain_margin_db, '.3g', ' dB')} · "
+            f"{time_text(s.fastest_s)} · GM {number(ch.gain_margin_db, '.3g', ' dB')}{margin_note(ch.gain_margin_db)} · "
             f"PM {number(ch.phase_margin_deg, '.3g', '°')}")  # fmt: skip
 
 

@@ -169,3 +169,18 @@ def test_the_summary_line_has_the_margins_python_control_reads_off_the_loop_resp
         assert line.startswith(av.channel_label(name) + ": stable")
         assert f"PM {m.phase_deg:.3g}°" in line
         assert (f"GM {m.gain_db:.3g} dB" in line) if m.gain_db is not None else ("GM –" in line)
+
+
+def test_a_negative_gain_margin_says_a_lower_gain_destabilises():
+    """L = 2 / (s - 1): stable in closed loop (the pole at -1), its phase crosses -180 deg at
+    omega = 0 where |L| = 2, so python-control's gain margin is 1/2 (-6 dB): half the gain puts
+    the closed-loop pole at s = 0, less makes it unstable. The note says so; a positive margin
+    needs no note."""
+    L = control.tf([2.0], [1.0, -1.0])
+    gm = control.stability_margins(L)[0]
+    db = 20.0 * np.log10(gm)
+    assert db < 0.0 and "lower destabilises" in av.margin_note(db) and f"{-db:.3g} dB" in av.margin_note(db)
+    for factor, stable in ((0.9, False), (1.1, True)):  # the gain scaled around the margin
+        poles = control.poles(control.feedback(factor * gm * L, 1))
+        assert (np.max(np.real(poles)) < 0) == stable
+    assert av.margin_note(6.0) == "" and av.margin_note(None) == ""

@@ -237,7 +237,7 @@ class AnalysisPanel:
                 self.poles.title = f"{label}: pole map, {plane}; previous configuration faded"
                 _show(self.poles, data, fixed_scales(x_range, y_range), self._axis_sizes, "poles")
             gm = "no phase crossover" if m.w_phase is None else (
-                f"gain margin {m.gain_db:.3g} dB at {m.w_phase:.3g} rad/s")  # fmt: skip
+                f"gain margin {m.gain_db:.3g} dB at {m.w_phase:.3g} rad/s{av.margin_note(m.gain_db)}")  # fmt: skip
             pm = "no gain crossover" if m.w_gain is None else f"phase margin {m.phase_deg:.3g}° at {m.w_gain:.3g} rad/s"
             w_range = (10.0 ** math.floor(math.log10(float(mag[0][0])) + 1e-9), float(mag[0][-1]))
             with self._atomic():
