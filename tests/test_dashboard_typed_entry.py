@@ -91,7 +91,8 @@ def test_typing_25_applies_25_only_and_only_on_enter(dash, page):
     assert page.locator("label", has_text="typed candidate").first.is_hidden()  # the channel is not shown
     b.press("Enter")
     assert wait_until(lambda: kp(dash) == 25.0), kp(dash)
-    assert received == [25.0]
+    # (the test's own callback is a plain one: viser runs it in its thread pool, maybe after the apply)
+    assert wait_until(lambda: received == [25.0]), received
     # leaving the box applies too
     b.press("Control+a")
     b.press_sequentially("30")
@@ -99,14 +100,14 @@ def test_typing_25_applies_25_only_and_only_on_enter(dash, page):
     assert received == [25.0] and kp(dash) == 25.0
     b.blur()
     assert wait_until(lambda: kp(dash) == 30.0), kp(dash)
-    assert received == [25.0, 30.0]
+    assert wait_until(lambda: received == [25.0, 30.0]), received
     # a number with decimals over an integer (react-number-format once misread it as one key's edit)
     b.click()
     b.press("Control+a")
     b.press_sequentially("7.25")
     b.press("Enter")
     assert wait_until(lambda: kp(dash) == 7.25), kp(dash)
-    assert received == [25.0, 30.0, 7.25]
+    assert wait_until(lambda: received == [25.0, 30.0, 7.25]), received
 
 
 def test_a_slider_drag_still_applies_continuously(dash, page):
