@@ -236,7 +236,7 @@ def test_a_file_named_in_the_exercise_tab_flies_until_back_to_the_labs_loop(cf, 
         box.fill(str(tmp_path / "not_written_yet.py"))
         pg.get_by_role("button", name="fly this file").first.click()
         visible(pg, "Not flown")
-        visible(pg, "no file")
+        visible(pg, "no such file")
         assert type(engine._sim.runner) is LoopRunner and flying(engine)
 
         box.fill(str(student))

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
-from nrotor_core.exercises.loader import ExerciseError
+from nrotor_core.exercises.loader import ExerciseError, read_source
 from nrotor_core.exercises.session import TITLES, ExerciseSession
 
 from ..context import plain
@@ -323,15 +323,15 @@ class ExercisePanel:
 
 
 def _existing_file(what: str, path) -> Path:
-    """``path`` (text from the page) as a file that exists here; ExerciseError naming ``what`` if not."""
+    """``path`` (text from the page) as a readable student file here (:func:`read_source`'s
+    checks); ExerciseError naming ``what`` if it is none."""
     text = str(path).strip()
     if not text:
         raise ExerciseError(f"{what}: type the path of your .py file (e.g. my_controller.py)")
     p = Path(text).expanduser()
-    if not p.is_absolute():
-        p = Path.cwd() / p
-    if not p.exists():
-        raise ExerciseError(f"{what}: no file {p} on this computer")
-    if not p.is_file():
-        raise ExerciseError(f"{what}: {p} is not a regular file (a folder, a pipe or a device?)")
+    p = p if p.is_absolute() else Path.cwd() / p
+    try:
+        read_source(p)
+    except ExerciseError as err:
+        raise ExerciseError(f"{what}: {err}") from None
     return p

@@ -64,6 +64,22 @@ def source_name(module: types.ModuleType) -> str:
     return getattr(module, "__file__", None) or module.__name__
 
 
+def read_source(path: Path) -> bytes:
+    """The bytes of the student's file ``path``; ExerciseError if it is missing, not a regular
+    file, larger than :data:`MAX_SOURCE_BYTES` or unreadable (a file named in the dashboard is
+    checked so before it replaces what flies)."""
+    try:
+        if not path.exists():
+            raise ExerciseError("no such file", path)
+        if not path.is_file():
+            raise ExerciseError("is not a regular file (a folder, a pipe or a device?)", path)
+        if path.stat().st_size > MAX_SOURCE_BYTES:
+            raise ExerciseError(f"is larger than {MAX_SOURCE_BYTES // 1000} kB: is it really a Python file?", path)
+        return path.read_bytes()
+    except OSError as err:
+        raise ExerciseError(f"cannot be read: {err.strerror or err}", path) from None
+
+
 def load_exercise(source) -> types.ModuleType:
     """The student's file ``source`` (a path) as a new module object; a module is returned as is.
 
@@ -83,16 +99,7 @@ def load_exercise(source) -> types.ModuleType:
     if not isinstance(source, (str, Path)) or not str(source):
         raise ExerciseError(f"the exercise must be a file path or a module, got {type(source).__name__}")
     path = Path(source)
-    try:
-        if not path.exists():
-            raise ExerciseError("no such file", path)
-        if not path.is_file():
-            raise ExerciseError("is not a regular file (a folder, a pipe or a device?)", path)
-        if path.stat().st_size > MAX_SOURCE_BYTES:
-            raise ExerciseError(f"is larger than {MAX_SOURCE_BYTES // 1000} kB: is it really a Python file?", path)
-        raw = path.read_bytes()
-    except OSError as err:
-        raise ExerciseError(f"cannot be read: {err.strerror or err}", path) from None
+    raw = read_source(path)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as err:
