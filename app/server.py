@@ -134,6 +134,14 @@ class Dashboard:
         An object with the interface of :class:`nrotor_core.engine.Engine`, started.
     shipped_dir : path
         The presets offered in the Presets and Vehicle tabs.
+    exercise : ExerciseSession or None
+        A student's file flying for the life of the server (``nrotor-lab --eom/--controller``):
+        the Exercise tab shows it, the built-in gains are hidden.
+    user_dir : path or None
+        Where the Presets tab saves and lists user presets (a classroom student's own folder).
+    own_code : bool, default True
+        Without ``exercise``: an Exercise tab that flies a file of this computer named in the
+        page (False where other people's browsers reach the server).
     """
 
     def __init__(self, server, engine, shipped_dir=SHIPPED_DIR, layout: Layout | None = None, exercise=None,
