@@ -166,37 +166,33 @@ class SweepProcess:
         """``(columns, complete)`` of the sweep; ``progress(done, total)`` as it goes.
         Raises ValueError with the child's message when the sweep was refused."""
         self._send(("sweep", preset_data, vary, test))
+        answer = self._answer("table", progress)
+        return answer[1], answer[2]
+
+    def _answer(self, kind: str, progress=None) -> tuple:
+        """The child's next answer of ``kind``, handing each ``("progress", a, b)`` before it to
+        ``progress(a, b)``; ValueError with the child's message when it refused."""
         while True:
             answer = self._recv()
             if answer[0] == "progress":
                 if progress is not None:
                     progress(answer[1], answer[2])
-            elif answer[0] == "table":
-                return answer[1], answer[2]
+            elif answer[0] == kind:
+                return answer
             else:
                 raise ValueError(answer[1])
 
     def preview(self, preset_data: dict, change: dict, channel: str):
         """``(current, candidate)`` step responses of ``channel``, each ``(t, y)`` or None."""
         self._send(("preview", preset_data, change, channel))
-        answer = self._recv()
-        if answer[0] != "preview":
-            raise ValueError(answer[1])
+        answer = self._answer("preview")
         return answer[1], answer[2]
 
     def suggest(self, preset_data: dict, channel: str, budget: float, progress=None):
         """The :class:`nrotor_core.tuning.Suggestion` for ``channel``; ``progress(flights, best)``
         after each generation. Raises ValueError with the child's message when it was refused."""
         self._send(("suggest", preset_data, channel, float(budget)))
-        while True:
-            answer = self._recv()
-            if answer[0] == "progress":
-                if progress is not None:
-                    progress(answer[1], answer[2])
-            elif answer[0] == "suggestion":
-                return answer[1]
-            else:
-                raise ValueError(answer[1])
+        return self._answer("suggestion", progress)[1]
 
     def stop(self) -> None:
         """Stop the running sweep after its running flights (nothing if none runs)."""
