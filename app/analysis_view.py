@@ -225,7 +225,12 @@ def response(ch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def margins(ch) -> Margins:
-    """The margins and crossover frequencies (see :class:`Margins`)."""
+    """The margins and crossover frequencies (see :class:`Margins`): those ``nc.analyse`` read
+    off the loop response (``ch.crossovers``), else python-control's ``stability_margins`` of it."""
+    if getattr(ch, "crossovers", None) is not None:
+        gm, pm, (wpc, wgc) = ch.gain_margin, ch.phase_margin_deg, ch.crossovers
+        gain_db = 20.0 * math.log10(gm) if gm is not None and gm > 0 else None
+        return Margins(gain_db, pm, wpc if gain_db is not None else None, wgc if pm is not None else None)
     omega, mag_db, phase = response(ch)
     if omega.size == 0 or not np.any(np.abs(ch.loop_response) > 0):
         return Margins(None, None, None, None)

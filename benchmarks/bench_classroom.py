@@ -1,16 +1,20 @@
 """Load test of classroom mode (issue 17); a measurement, not a test. Loopback only, bounded.
 
-One classroom in this process (``app.classroom.run.Classroom``, the Crazyflie as the class
-preset). First one real headless Chromium tab joins through the lobby (``?name=``) and stays;
-then scripted students join one at a time, each through the lobby's redirect and viser's
-websocket as the browser speaks it (``tests/servers.py`` ``RawTab``: it reports a camera, so
-it gets its own live plots and trail) and each moving a gain slider as a student drags it
-(``--edits-per-s`` GUI updates per second, a random walk of ``pos x kp``). After each join the
-flights settle, every engine's counters are zeroed and, over ``--seconds``, the bench reads:
+One classroom as ``nrotor-lab --classroom`` runs it (``app.classroom.run.Classroom``, the
+Crazyflie as the class preset, every student's session in a process of its own; ``--threads``:
+all in this process, as before). First one real headless Chromium tab joins through the lobby
+(``?name=``) and stays; then scripted students join one at a time, each through the lobby's
+redirect and viser's websocket as the browser speaks it (``tests/servers.py`` ``RawTab``: it
+reports a camera, so it gets its own live plots and trail) and each moving a gain slider as a
+student drags it: ``--edits-per-s`` GUI updates per second on average, at random moments of its
+own (a Poisson process per student; ``--in-step``: every student at the same moment), a random
+walk of ``pos x kp``. After each join the flights settle, every engine's counters are zeroed
+and, over ``--seconds``, the bench reads:
 
 * the worst real-time factor and the worst p99 lateness over all engines (``Engine.counters``);
-* the server's CPU (this process: every engine, dashboard, viser loop; the browser is another
-  process) per wall second, and per student above the empty classroom's;
+* the server's CPU (the classroom's process and every session's process: engines, dashboards,
+  viser loops; the browser is not counted) per wall second, and per student above the empty
+  classroom's;
 * the bytes per second each scripted tab receives.
 
 It stops at the first step that breaks real time (RTF < 0.99 or p99 >= 5 ms), at
@@ -73,37 +77,61 @@ def raw_student(room, name: str):
 
 
 class Students(threading.Thread):
-    """Every scripted student drags its gain: ``rate`` GUI updates per second each."""
+    """Every scripted student drags its gain: ``rate`` GUI updates per second each, at random
+    moments of its own (``in_step``: all at once, every ``1 / rate`` s)."""
 
-    def __init__(self, rate: float):
+    def __init__(self, rate: float, in_step: bool = False):
         super().__init__(daemon=True)
         self.rate = rate
-        self.tabs: list = []  # (tab, handle, value)
+        self.in_step = in_step
+        self.tabs: list = []  # [tab, control uuid, value, next edit due (monotonic)]
         self.stop = threading.Event()
         self.edits = 0
 
+    def add(self, tab, uuid: str, value: float) -> None:
+        self.tabs.append([tab, uuid, value, time.monotonic() + random.expovariate(self.rate)])
+
     def run(self):
+        if self.rate <= 0:
+            return
         rng = random.Random(1)
-        while not self.stop.wait(1.0 / self.rate):
-            for i, (tab, handle, value) in enumerate(list(self.tabs)):
-                value = min(14.0, max(6.0, value + rng.uniform(-0.2, 0.2)))
-                self.tabs[i] = (tab, handle, value)
+        while not self.stop.is_set():
+            if self.in_step:
+                due = list(self.tabs)
+                self.stop.wait(1.0 / self.rate)
+            else:
+                now = time.monotonic()
+                nxt = min((t[3] for t in self.tabs), default=now + 0.05)
+                if nxt > now:
+                    self.stop.wait(min(0.05, nxt - now))
+                    continue
+                due = [t for t in self.tabs if t[3] <= now]
+            for t in due:
+                t[2] = min(14.0, max(6.0, t[2] + rng.uniform(-0.2, 0.2)))
+                t[3] += rng.expovariate(self.rate)
                 with contextlib.suppress(Exception):
-                    tab.edit(handle, round(value, 3))
+                    t[0].send("GuiUpdateMessage", uuid=t[1], updates={"value": round(t[2], 3)})
                     self.edits += 1
+
+
+def cpu_now(room) -> float:
+    """CPU seconds of the classroom's process and its sessions' processes, read now."""
+    for s in room.pool.all():
+        s.observe()
+    return room.pool.cpu_seconds()
 
 
 def measure(room, students: Students, seconds: float) -> dict:
     sessions = room.pool.all()
     for s in sessions:
-        s.engine.reset_counters()
-    b0 = [t.bytes for t, _, _ in students.tabs]
-    c0, w0 = time.process_time(), time.perf_counter()
+        s.reset_counters()
+    b0 = [t[0].bytes for t in students.tabs]
+    c0, w0 = cpu_now(room), time.perf_counter()
     time.sleep(seconds)
-    cpu = (time.process_time() - c0) / (time.perf_counter() - w0)
     wall = time.perf_counter() - w0
-    counters = [s.engine.counters for s in sessions if s.engine.status == "running"]
-    rates = [(t.bytes - b) / wall for (t, _, _), b in zip(students.tabs, b0, strict=False)]
+    cpu = (cpu_now(room) - c0) / wall
+    counters = [c for c in (s.fresh_counters() for s in sessions) if c.rtf > 0]  # (0: not running)
+    rates = [(t[0].bytes - b) / wall for t, b in zip(students.tabs, b0, strict=False)]
     return {
         "n": len(sessions),
         "flying": len(counters),
@@ -127,6 +155,8 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--budget", type=float, default=270.0, help="stop adding students after this long [s]")
     ap.add_argument("--no-browser", action="store_true", help="scripted students only")
+    ap.add_argument("--threads", action="store_true", help="every session in this process (no process each)")
+    ap.add_argument("--in-step", action="store_true", help="every scripted student edits at the same moment")
     args = ap.parse_args(argv)
     from app.classroom.capacity import HEADROOM, MAX_P99_S, MIN_RTF
     from app.classroom.run import Classroom
@@ -139,13 +169,16 @@ def main(argv=None) -> int:
         prepare_kernels(preset)
     tmp = tempfile.mkdtemp(prefix="nrotor-classroom-bench-")
     os.environ["NROTOR_PRESET_DIR"] = tmp
-    room = Classroom(preset, port=0, check_realtime=False, folder=Path(tmp) / "class")
+    room = Classroom(preset, port=0, check_realtime=False, folder=Path(tmp) / "class", processes=not args.threads)
     room.start()
-    c0, w0 = time.process_time(), time.perf_counter()
+    time.sleep(5.0 if not args.threads else 0.5)  # the first warm session process starts
+    c0, w0 = cpu_now(room), time.perf_counter()
     time.sleep(2.0)
-    empty = (time.process_time() - c0) / (time.perf_counter() - w0)
+    empty = (cpu_now(room) - c0) / (time.perf_counter() - w0)
+    print(f"sessions: {'all in this process' if args.threads else 'a process each'}; edits: "
+          f"{args.edits_per_s:g}/s per student, {'all at once' if args.in_step else 'each at its own moments'}")  # fmt: skip
     print(f"empty classroom (lobby, instructor server): {100 * empty:.1f} % of a core")
-    students = Students(args.edits_per_s)
+    students = Students(args.edits_per_s, in_step=args.in_step)
     students.start()
     browser_cm = page = None
     rows = []
@@ -169,8 +202,7 @@ def main(argv=None) -> int:
             deadline = time.monotonic() + 60
             while session.open_tabs == 0 and time.monotonic() < deadline:
                 time.sleep(0.05)
-            handle = session.dashboard.controller.pid[KP]
-            students.tabs.append((tab, handle, float(handle.value)))
+            students.add(tab, session.control_uuid("pid", KP), session.gain(*KP))
             time.sleep(args.settle)
             r = measure(room, students, args.seconds)
             r["per"] = (r["cpu"] - empty) / max(1, r["n"])
@@ -189,9 +221,9 @@ def main(argv=None) -> int:
             page.context.close()
         if browser_cm is not None:
             browser_cm.__exit__(None, None, None)
-        for tab, _h, _v in students.tabs:
+        for t in students.tabs:
             with contextlib.suppress(Exception):
-                tab.conn.close()
+                t[0].conn.close()
         room.stop()
     print()
     line = f"students held in real time (RTF >= {MIN_RTF}, p99 lateness < {1e3 * MAX_P99_S:.0f} ms): "

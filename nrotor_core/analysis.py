@@ -116,6 +116,10 @@ class ChannelAnalysis:
         outer channel with the inner loop infinitely fast and the thrust at once (eq. 4.10
         at the outer rate), an inner axis with the torques at once (eq. 4.11, no motor
         lag). Without motor lag an inner axis's are its :attr:`eigenvalues`.
+    crossovers : tuple or None
+        ``(phase crossover, gain crossover)`` [rad/s]: where :attr:`gain_margin` and
+        :attr:`phase_margin_deg` are read (python-control's ``stability_margins``; an entry
+        None where there is no crossover). None: not computed (the margins come from elsewhere).
     """
 
     eigenvalues: np.ndarray
@@ -127,6 +131,7 @@ class ChannelAnalysis:
     omega: np.ndarray = field(default_factory=lambda: np.zeros(0))
     loop_response: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
     design_eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+    crossovers: tuple | None = None
 
     @property
     def gain_margin_db(self) -> float | None:
@@ -538,13 +543,14 @@ def _channels(rep: _Replica, vehicle) -> dict:
         h = (rep.n_outer if outer_on else rep.n_inner) * rep.dt
         brk = idx.index(_O_MEM + _LOOP_SLOT[name])
         Phi, Gam, H = _lift(rep, idx, rep.n_outer if outer_on else rep.n_inner, outer_on, brk=brk)
-        gm, pm, omega, resp = _margins(Phi, Gam, H, h)
+        gm, pm, omega, resp, crossovers = _margins(Phi, Gam, H, h)
         if outer_on:
             lam_design = design[name]
         else:
             lam_design = _eigen(_lift(rep, idx, rep.n_inner, False, ideal=True), rep.n_inner * rep.dt)[1]
         z = np.sort_complex(np.exp(lam * h))  # at the channel's own update period (mu is over n_steps)
-        out[name] = ChannelAnalysis(lam, bool(np.all(np.abs(mu) < 1.0)), gm, pm, z, h, omega, resp, lam_design)
+        out[name] = ChannelAnalysis(lam, bool(np.all(np.abs(mu) < 1.0)), gm, pm, z, h, omega, resp, lam_design,
+                                    crossovers)  # fmt: skip
     return out
 
 
@@ -592,7 +598,7 @@ _margin_lock = threading.Lock()
 
 
 def _margins(Phi, Gam, H, h):
-    """``(gain margin, phase margin [deg], omega, L)`` of the loop ``xi' = Phi xi + Gam v``,
+    """``(gain margin, phase margin [deg], omega, L, (phase crossover, gain crossover))`` of the loop ``xi' = Phi xi + Gam v``,
     ``y = H xi`` closed by ``v = y``: the return ratio ``L = -H (z I - Phi)^-1 Gam`` at
     ``z = exp(j omega h)``, ``omega`` [rad/s] up to Nyquist.
 
@@ -608,7 +614,7 @@ def _margins(Phi, Gam, H, h):
             _margin_cache.move_to_end(key)
             return got
     got = _compute_margins(Phi, Gam, H, h)
-    for a in got[2:]:
+    for a in got[2:4]:
         a.setflags(write=False)
     with _margin_lock:
         _margin_cache[key] = got
@@ -621,17 +627,21 @@ def _compute_margins(Phi, Gam, H, h):
     omega = np.logspace(np.log10(MARGIN_OMEGA_MIN), np.log10(np.pi / h), MARGIN_POINTS)
     keep = _structural_part(Phi, Gam, H)
     if keep.size == 0:
-        return None, None, omega, np.zeros(omega.size, complex)
+        return None, None, omega, np.zeros(omega.size, complex), (None, None)
     A, B, C = Phi[np.ix_(keep, keep)], Gam[keep], H[:, keep]
     # margins from the frequency response evaluated on the state-space form (a transfer
     # function of this realisation has many near-cancelling poles and zeros at z = 0 and 1)
     resp = _frequency_response(A, B, -C, omega, h)
     try:
         mag, phase = np.abs(resp), np.unwrap(np.angle(resp))
-        gm, pm, _, _, _, _ = control.stability_margins((mag, phase * 180.0 / np.pi, omega))
+        gm, pm, _, wpc, wgc, _ = control.stability_margins((mag, phase * 180.0 / np.pi, omega))
     except Exception:  # noqa: BLE001 - margins are informative; None says "not computable"
-        return None, None, omega, resp
-    return (float(gm) if np.isfinite(gm) else None), (float(pm) if np.isfinite(pm) else None), omega, resp
+        return None, None, omega, resp, (None, None)
+
+    def finite(x):
+        return float(x) if np.isfinite(x) else None
+
+    return finite(gm), finite(pm), omega, resp, (finite(wpc), finite(wgc))
 
 
 def _frequency_response(A, B, C, omega, h) -> np.ndarray:

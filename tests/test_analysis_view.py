@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -184,3 +185,19 @@ def test_a_negative_gain_margin_says_a_lower_gain_destabilises():
         poles = control.poles(control.feedback(factor * gm * L, 1))
         assert (np.max(np.real(poles)) < 0) == stable
     assert av.margin_note(6.0) == "" and av.margin_note(None) == ""
+
+
+def test_the_margins_nc_analyse_read_are_those_python_control_reads_off_the_response():
+    """The tab takes the margins and crossovers ``nc.analyse`` computed (``ch.crossovers``) instead
+    of reading them off the same response a second time: both ways give the same numbers."""
+    from dataclasses import replace
+
+    for preset in ("crazyflie2.yaml", "hexa_x.yaml"):
+        result = nc.analyse(nc.load_preset(PRESETS / preset))
+        for name, ch in result.channels.items():
+            assert ch.crossovers is not None, name
+            kept, again = av.margins(ch), av.margins(replace(ch, crossovers=None))
+            for a, b in zip(dataclasses.astuple(kept), dataclasses.astuple(again), strict=True):
+                assert (a is None) == (b is None), (preset, name, kept, again)
+                if a is not None:
+                    assert a == pytest.approx(b, rel=1e-9, abs=1e-9), (preset, name, kept, again)

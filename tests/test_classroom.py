@@ -138,7 +138,8 @@ def test_a_wrong_or_missing_key_or_token_is_refused(room):
             assert bad.closed.wait(TIMEOUT)
             assert bad.frames == 0, "a refused tab got the page's state"
             assert bad.conn.close_code == 1008
-        assert set(alice.server.get_clients()) == clients
+        # (viser drops a closed connection from its clients after the close handshake)
+        assert wait_until(lambda: set(alice.server.get_clients()) == clients, TIMEOUT), "a refused tab was kept"
     for path in ("/instructor", "/instructor?token=", "/instructor?token=the-instructor-tokeN"):
         status, location, body = get(room, path)
         assert status == 403 and location is None and "instructor token" in body
@@ -283,13 +284,8 @@ def test_a_message_over_the_size_limit_closes_only_that_tab(room):
 
 # ------------------------------------------------------------------ the rules, without servers
 class FakeCounters:
-    def __init__(self, rtf, p99):
-        self.rtf, self.lateness_p99 = rtf, p99
-
-
-class FakeEngine:
     def __init__(self, rtf=1.0, p99=0.001):
-        self.counters = FakeCounters(rtf, p99)
+        self.rtf, self.lateness_p99 = rtf, p99
 
 
 def test_capacity_refuses_when_real_time_breaks_or_the_model_is_full():
@@ -297,12 +293,12 @@ def test_capacity_refuses_when_real_time_breaks_or_the_model_is_full():
 
     cap = Capacity(n_cores=2)
     assert cap.admit(0, []).ok
-    assert cap.admit(3, [(FakeEngine(), 10.0)] * 3).ok  # nothing measured yet, real time kept
-    slow = cap.admit(3, [(FakeEngine(), 10.0), (FakeEngine(rtf=0.95), 10.0)])
+    assert cap.admit(3, [(FakeCounters(), 10.0)] * 3).ok  # nothing measured yet, real time kept
+    slow = cap.admit(3, [(FakeCounters(), 10.0), (FakeCounters(rtf=0.95), 10.0)])
     assert not slow.ok and "falling behind real time" in slow.reason and "0.95" in slow.reason
-    late = cap.admit(1, [(FakeEngine(p99=0.009), 10.0)])
+    late = cap.admit(1, [(FakeCounters(p99=0.009), 10.0)])
     assert not late.ok and "9.0 ms" in late.reason
-    assert cap.admit(1, [(FakeEngine(rtf=0.5), 1.0)]).ok, "a flight that only just started is not judged"
+    assert cap.admit(1, [(FakeCounters(rtf=0.5), 1.0)]).ok, "a flight that only just started is not judged"
     cap.per_session, cap.base_cores = 0.2, 0.1  # measured: 20 % of a core each
     assert cap.holds() == 8  # (2 * 0.85 - 0.1) / 0.2
     assert cap.admit(7, []).ok

@@ -1,8 +1,9 @@
 """How many student sessions this machine holds in real time, measured while they run.
 
-The model: the process's CPU (``time.process_time``, every thread) per wall second, less what
-it used with no session running (:meth:`Capacity.calibrate`), divided by the sessions running,
-is one session's cost in cores; the machine holds ``cores * HEADROOM`` of it. A new session is
+The model: the CPU of the classroom's processes (``cpu``: this process's ``time.process_time``
+and, when every session has a process of its own, theirs) per wall second, less what it used
+with no session running (:meth:`Capacity.calibrate`), divided by the sessions running, is one
+session's cost in cores; the machine holds ``cores * HEADROOM`` of it. A new session is
 refused when that model says it would not fit, when the limit given (``--max-students``) is
 reached, or when real time is already breaking: a running engine whose real-time factor over
 its last seconds is below :data:`MIN_RTF` or whose p99 lateness is above :data:`MAX_P99_S`
@@ -83,16 +84,15 @@ class Capacity:
         n = int(max(0.0, self.cores * HEADROOM - self.base_cores) / self.per_session + 1e-9)
         return min(n, self.max_sessions) if self.max_sessions else n
 
-    def admit(self, sessions: int, running_engines) -> Verdict:
-        """Whether one more session may start next to ``sessions`` (``running_engines``:
-        ``(engine, running for [s])`` of the flights now running)."""
+    def admit(self, sessions: int, running) -> Verdict:
+        """Whether one more session may start next to ``sessions`` (``running``: ``(counters,
+        running for [s])`` of the flights now running, their ``Engine.counters``)."""
         if self.max_sessions is not None and sessions >= self.max_sessions:
             return Verdict(False, f"the class is full: this server takes {self.max_sessions} students")
         if self.check_realtime:
-            for engine, flying_s in running_engines:
+            for c, flying_s in running:
                 if flying_s < SETTLE_S:
                     continue
-                c = engine.counters
                 if c.rtf < MIN_RTF or c.lateness_p99 > MAX_P99_S:
                     return Verdict(False, "this server is at its limit: the running simulations are falling "
                                           f"behind real time (real-time factor {c.rtf:.2f}, p99 lateness "

@@ -28,7 +28,7 @@ import nrotor_core as nc
 from nrotor_core.userpresets import list_presets
 
 from .gate import install_gate, websocket_path
-from .overview import SORT_KEYS, row_of, sort_rows, table_markdown
+from .overview import SORT_KEYS, sort_rows, table_markdown
 
 log = logging.getLogger("nrotor-lab")
 
@@ -181,7 +181,7 @@ class InstructorConsole:
         rows = []
         for s in self.pool.all():
             try:
-                rows.append(row_of(s))
+                rows.append(s.row())
             except Exception:
                 log.exception("the overview row of %s failed", s.name)
         return rows
@@ -189,7 +189,7 @@ class InstructorConsole:
     def refresh_tab(self, tab: _Tab, rows=None) -> None:
         rows = self._rows() if rows is None else rows
         sessions = self.pool.all()
-        flying = sum(1 for s in sessions if s.engine.status == "running")
+        flying = sum(1 for s in sessions if s.status == "running")
         text = self.pool.capacity.describe(len(sessions), flying) + (" **Frozen.**" if self.pool.frozen else "")
         if tab.capacity.content != text:
             tab.capacity.content = text
@@ -241,7 +241,7 @@ class InstructorConsole:
         for s in self.pool.all():
             try:
                 # the student's own Presets-tab load: fresh plots, every control synced, a notification
-                s.dashboard.presets._apply(preset, "the instructor's preset", None)
+                s.push_preset(preset, "the instructor's preset")
                 n += 1
             except Exception:
                 log.exception("pushing a preset to %s failed", s.name)
@@ -256,9 +256,11 @@ class InstructorConsole:
             return 0
         n = 0
         for s in self.pool.all():
-            eng = s.engine
-            s.request("event", lambda eng=eng: fn(eng), what=f"the instructor's event ({label})")
-            n += 1
+            try:
+                s.push_event(label)
+                n += 1
+            except Exception:
+                log.exception("pushing an event to %s failed", s.name)
         self.pushes += 1
         if tab is not None:
             tab.say(f"Started '{label}' in {n} sessions.")

@@ -20,23 +20,31 @@ MIN_TOKEN = 8
 
 
 class Classroom:
-    """Everything of one lab session, made and stopped together (the tests make it in-process)."""
+    """Everything of one lab session, made and stopped together.
+
+    ``processes``: every student's session in a child process of its own
+    (:mod:`app.classroom.remote`; what ``nrotor-lab --classroom`` does, so the sessions use every
+    core), or all in this process (the default: the tests reach into each session's engine).
+    """
 
     def __init__(self, preset, *, host: str = "127.0.0.1", port: int = 8080, token: str | None = None,
                  keep_minutes: float = 30.0, max_students: int | None = None, check_realtime: bool = True,
-                 shipped_dir=SHIPPED_DIR, folder=None):  # fmt: skip
+                 shipped_dir=SHIPPED_DIR, folder=None, processes: bool = False):  # fmt: skip
         from .capacity import Capacity
         from .instructor import InstructorConsole
         from .lobby import Lobby
         from .sessions import SessionPool
 
         self.token = token or secrets.token_urlsafe(12)
-        self.capacity = Capacity(max_sessions=max_students, check_realtime=check_realtime)
-        self.capacity.calibrate(0.3)
+        # the capacity model counts the CPU of every session's process (processes=True) with this one's
+        self.pool = None
+        self.capacity = Capacity(max_sessions=max_students, check_realtime=check_realtime, cpu=self._cpu_seconds)
         self.lobby = None
         self.instructor = None
         self.pool = SessionPool(preset, host=host, first_port=port + 2 if port else 0, shipped_dir=shipped_dir,
-                                keep_minutes=keep_minutes, capacity=self.capacity, folder=folder)  # fmt: skip
+                                keep_minutes=keep_minutes, capacity=self.capacity, folder=folder,
+                                processes=processes)  # fmt: skip
+        self.capacity.calibrate(0.3)
         try:
             self.instructor = InstructorConsole(self.pool, host=host, port=port + 1 if port else 0)
             self.lobby = Lobby(self.pool, self.instructor, self.token, host=host, port=port)
@@ -45,6 +53,9 @@ class Classroom:
         except BaseException:
             self.stop()
             raise
+
+    def _cpu_seconds(self) -> float:
+        return time.process_time() if self.pool is None else self.pool.cpu_seconds()
 
     def start(self) -> None:
         self.pool.start()
@@ -72,7 +83,7 @@ def run_classroom(args, preset) -> int:
     prepare_kernels(preset)
     try:
         room = Classroom(preset, host=args.host, port=args.port, token=token, keep_minutes=args.keep_minutes,
-                         max_students=args.max_students)  # fmt: skip
+                         max_students=args.max_students, processes=True)  # fmt: skip
     except OSError as err:
         print(f"nrotor-lab: cannot listen on {args.host}:{args.port} ({err})")
         return 2

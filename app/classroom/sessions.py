@@ -37,6 +37,10 @@ log = logging.getLogger("nrotor-lab")
 
 #: wall seconds between two looks at every session (tabs, expiry, last change, CPU)
 MONITOR_S = 0.5
+#: a student engine's chunk [s of wall time]: twice the single-user engine's, which halves the
+#: simulation thread's Python work per second (a chunk's bookkeeping, not its steps) while the
+#: dashboard, drawing at 30 Hz at most, sees no difference
+CHUNK_S = 0.01
 
 
 def student_name(raw) -> str:
@@ -73,6 +77,17 @@ def write_atomic(path: Path, text: str) -> None:
         raise
 
 
+@dataclass(frozen=True)
+class Frame:
+    """What the projector draws of a session (:meth:`StudentSession.frame`)."""
+
+    version: object
+    vehicle: object  # None: the configuration is the version asked about
+    estimating: bool | None
+    snapshot: object
+    history: object
+
+
 @dataclass
 class Opened:
     """What :meth:`SessionPool.open` gives: the session, or why none was made."""
@@ -86,7 +101,8 @@ class StudentSession:
     """One student's engine, viser server and dashboard (see the module notes)."""
 
     def __init__(self, name: str, preset, *, host: str, port: int, shipped_dir=SHIPPED_DIR,
-                 history_seconds: float = 30.0, on_tabs=None, user_dir=None):  # fmt: skip
+                 history_seconds: float = 30.0, on_tabs=None, user_dir=None, frozen: bool = False,
+                 chunk_seconds: float = CHUNK_S):  # fmt: skip
         from nrotor_core.engine import Engine
 
         from ..server import Dashboard, make_server, stop_server
@@ -100,10 +116,12 @@ class StudentSession:
         self.closed_since = time.monotonic()  # when its last tab closed (now: none has opened yet)
         self.auto_paused = True  # paused because no tab is open (the first tab starts it)
         self.running_since = None  # monotonic time the flight last started running
+        self.frozen = bool(frozen)  # the instructor froze the class: no tab resumes the flight
         self._on_tabs = on_tabs
         self._seen_version = None
         self._lock = threading.Lock()
-        self.engine = Engine(preset, history_seconds=history_seconds, name=f"student {name}")
+        self.engine = Engine(preset, history_seconds=history_seconds, chunk_seconds=chunk_seconds,
+                             name=f"student {name}")  # fmt: skip
         self.engine.start(paused=True)
         self.server = None
         try:
@@ -155,16 +173,26 @@ class StudentSession:
     def _opened(self, client) -> None:
         with self._lock:
             self.tabs.add(client.client_id)
-        if self._on_tabs is not None:
-            self._on_tabs(self, True)
+        self._tabs_changed(True)
 
     def _closed(self, client) -> None:
         with self._lock:
             self.tabs.discard(client.client_id)
             if not self.tabs:
                 self.closed_since = time.monotonic()
+        self._tabs_changed(False)
+
+    def _tabs_changed(self, opened: bool) -> None:
+        """A tab opened (the flight resumes if it was paused for want of one, unless the class is
+        frozen) or closed (the last one: the flight pauses); viser's event loop calls it."""
+        if opened and self.auto_paused and not self.frozen:
+            self.auto_paused = False
+            self.run_if(True)
+        elif not opened and self.open_tabs == 0 and self.engine.status == "running":
+            self.auto_paused = True
+            self.run_if(False)
         if self._on_tabs is not None:
-            self._on_tabs(self, False)
+            self._on_tabs(self, opened)
 
     @property
     def open_tabs(self) -> int:
@@ -203,6 +231,93 @@ class StudentSession:
         """The flying configuration as a preset file named after the student."""
         return nc.dump_preset(self.engine.preset.replace(name=self.name, source=None))
 
+    # ------------------------------------------------------------ what the class reads and does
+    # (the pool, the instructor's overview and the projector use only these; a
+    # :class:`~app.classroom.remote.ProcessSession` answers the same from its own process)
+    @property
+    def status(self) -> str:
+        return self.engine.status
+
+    @property
+    def counters(self):
+        return self.engine.counters
+
+    def fresh_counters(self):
+        return self.engine.counters
+
+    def reset_counters(self) -> None:
+        self.engine.reset_counters()
+
+    def control_uuid(self, group: str, key) -> str:
+        """The id of a Controller-tab control (``group``: ``pid`` or ``lqr``), as a tab sends it."""
+        return getattr(self.dashboard.controller, group)[tuple(key)]._impl.uuid
+
+    def gain(self, loop: str, axis: str, term: str) -> float:
+        """A PID gain as it flies."""
+        return getattr(self.engine.preset.controller.pid.gains(loop, axis), term)
+
+    #: CPU seconds used outside this process (none: an in-process session's CPU is the process's)
+    cpu_seconds = 0.0
+    alive = True
+
+    def row(self):
+        """The instructor's overview row (:func:`app.classroom.overview.row_of`)."""
+        from .overview import row_of
+
+        return row_of(self)
+
+    def frame(self, seconds: float | None, version=None) -> Frame:
+        """What the projector draws: the snapshot, ``seconds`` of history (None: none) and, when
+        the configuration is not ``version`` any more, the vehicle and whether it estimates."""
+        eng = self.engine
+        v = eng.config_version
+        preset = eng.preset if v != version else None
+        return Frame(v, preset.vehicle if preset else None, None if preset is None else not preset.estimation.ideal,
+                     eng.snapshot(), None if seconds is None else eng.history(seconds=seconds))  # fmt: skip
+
+    def notify(self, title: str, text: str) -> None:
+        """A notification in every tab of this student."""
+        self.dashboard.ctx.notify(title, text)
+
+    def push_preset(self, preset, label: str) -> None:
+        """Load ``preset`` as the student's own Presets tab does (fresh plots, every control synced)."""
+        self.dashboard.presets._apply(preset, label, None)
+
+    def push_event(self, label: str) -> None:
+        """Start the instructor's event ``label`` (:data:`app.classroom.instructor.EVENTS`) in order
+        with the student's own requests."""
+        from .instructor import EVENTS
+
+        fn, eng = EVENTS[label], self.engine
+        self.request("event", lambda: fn(eng), what=f"the instructor's event ({label})")
+
+    def set_frozen(self, frozen: bool) -> None:
+        """Freeze (pause, and keep paused) or thaw (resume if a tab is open) this flight, telling its tabs."""
+        self.frozen = bool(frozen)
+        try:
+            self.notify(
+                "Class", "The instructor froze every flight." if frozen else "The instructor resumed the flights."
+            )
+        except Exception:
+            log.exception("telling %s of the freeze failed", self.name)
+        if frozen:
+            self.run_if(False)
+        elif self.open_tabs > 0:
+            self.auto_paused = False
+            self.run_if(True)
+        else:
+            self.auto_paused = True
+
+    def keep_frozen(self) -> None:
+        """The monitor's check: a flight resumed from the Sim tab while the class is frozen pauses again."""
+        if self.frozen and self.engine.status == "running":
+            self.run_if(False)
+
+    @property
+    def closed_for(self) -> float:
+        """Seconds since the last tab closed (0 while one is open)."""
+        return 0.0 if self.open_tabs else time.monotonic() - self.closed_since
+
     def close(self) -> None:
         from ..server import stop_server
 
@@ -218,7 +333,7 @@ class SessionPool:
 
     def __init__(self, preset, *, host: str = "127.0.0.1", first_port: int = 8081, shipped_dir=SHIPPED_DIR,
                  keep_minutes: float = 30.0, capacity: Capacity | None = None, folder: Path | None = None,
-                 history_seconds: float = 30.0):  # fmt: skip
+                 history_seconds: float = 30.0, processes: bool = False):  # fmt: skip
         self.preset = preset
         self.host = host
         self.first_port = first_port
@@ -227,7 +342,10 @@ class SessionPool:
         self.capacity = capacity or Capacity()
         self.folder = Path(folder) if folder is not None else class_dir()
         self.history_seconds = history_seconds
+        self.processes = bool(processes)
         self.frozen = False
+        self._spares = None  # the warm processes sessions start in (processes=True; app.classroom.remote)
+        self._gone_cpu = 0.0  # CPU seconds of freed session processes (for the capacity model)
         self.sessions: dict[str, StudentSession] = {}
         self.failed: dict[str, str] = {}  # name -> why its session could not start (the latest)
         self._lock = threading.RLock()  # the registry; a session is made under it (one at a time)
@@ -235,7 +353,17 @@ class SessionPool:
         self._monitor = threading.Thread(target=self._watch, name="nrotor-lab-classroom", daemon=True)
 
     def start(self) -> None:
+        if self.processes:
+            from .remote import Spares
+
+            self._spares = Spares(self.preset)
+            self._spares.fill()
         self._monitor.start()
+
+    def cpu_seconds(self) -> float:
+        """CPU seconds of this process and of every session process, freed ones included
+        (the capacity model's clock of work)."""
+        return time.process_time() + self._gone_cpu + sum(s.cpu_seconds for s in self.all())
 
     # ------------------------------------------------------------ sessions
     def saved_path(self, name: str) -> Path:
@@ -266,9 +394,7 @@ class SessionPool:
             if not verdict.ok:
                 return Opened(None, verdict.reason)
             try:
-                session = StudentSession(name, self._start_preset(name), host=self.host, port=self.first_port,
-                                         shipped_dir=self.shipped_dir, history_seconds=self.history_seconds,
-                                         on_tabs=self._tabs_changed, user_dir=self.folder / name)  # fmt: skip
+                session = self._make(name)
             except Exception as err:
                 log.exception("the session of %s could not start", name)
                 self.failed[name] = f"{type(err).__name__}: {err}"
@@ -277,10 +403,23 @@ class SessionPool:
             self.sessions[key] = session
             return Opened(session, created=True)
 
+    def _make(self, name: str):
+        kw = {
+            "host": self.host,
+            "port": self.first_port,
+            "shipped_dir": self.shipped_dir,
+            "history_seconds": self.history_seconds,
+            "user_dir": self.folder / name,
+            "frozen": self.frozen,
+        }
+        if self._spares is not None:
+            return self._spares.session(name, self._start_preset(name), **kw)
+        return StudentSession(name, self._start_preset(name), **kw)
+
     def admit(self) -> Verdict:
         with self._lock:
             live = list(self.sessions.values())
-        flying = [(s.engine, time.monotonic() - s.running_since) for s in live if s.running_since is not None]
+        flying = [(s.counters, time.monotonic() - s.running_since) for s in live if s.running_since is not None]
         return self.capacity.admit(len(live), flying)
 
     def get(self, name: str) -> StudentSession | None:
@@ -291,15 +430,6 @@ class SessionPool:
         with self._lock:
             return list(self.sessions.values())
 
-    def _tabs_changed(self, session: StudentSession, opened: bool) -> None:
-        """A tab opened or closed (viser's event loop): resume or pause through the session's worker."""
-        if opened and session.auto_paused and not self.frozen:
-            session.auto_paused = False
-            session.run_if(True)
-        elif not opened and session.open_tabs == 0 and session.engine.status == "running":
-            session.auto_paused = True
-            session.run_if(False)
-
     # ------------------------------------------------------------ the class
     def freeze(self, frozen: bool) -> None:
         """Pause every flight (``True``; one a student resumes meanwhile is paused again by the
@@ -307,17 +437,9 @@ class SessionPool:
         self.frozen = bool(frozen)
         for s in self.all():
             try:
-                s.dashboard.ctx.notify("Class", "The instructor froze every flight." if frozen
-                                       else "The instructor resumed the flights.")  # fmt: skip
+                s.set_frozen(self.frozen)
             except Exception:
-                log.exception("telling %s of the freeze failed", s.name)
-            if frozen:
-                s.run_if(False)
-            elif s.open_tabs > 0:
-                s.auto_paused = False
-                s.run_if(True)
-            else:
-                s.auto_paused = True
+                log.exception("freezing the session of %s failed", s.name)
 
     def save(self, session: StudentSession) -> Path:
         path = self.saved_path(session.name)
@@ -338,6 +460,7 @@ class SessionPool:
                     log.exception("saving the preset of %s failed", session.name)
             if self.sessions.get(session.name.casefold()) is session:
                 del self.sessions[session.name.casefold()]
+                self._gone_cpu += session.cpu_seconds
         session.close()
 
     def collected(self) -> dict[str, str]:
@@ -361,12 +484,15 @@ class SessionPool:
                 live = self.all()
                 for s in live:
                     s.observe()
-                    if self.frozen and s.engine.status == "running":  # resumed from the Sim tab meanwhile
-                        s.run_if(False)
-                    if s.open_tabs == 0 and time.monotonic() - s.closed_since > self.keep_s:
+                    if not s.alive:  # its process ended: what it last reported is saved
+                        log.error("the session process of %s ended (%s)", s.name, s.status)
+                        self.free(s)
+                        continue
+                    s.keep_frozen()
+                    if s.open_tabs == 0 and s.closed_for > self.keep_s:
                         log.info("freeing the session of %s (no tab for %.0f min)", s.name, self.keep_s / 60)
                         self.free(s)
-                self.capacity.sample(sum(1 for s in live if s.engine.status == "running"))
+                self.capacity.sample(sum(1 for s in live if s.status == "running"))
             except Exception:
                 log.exception("the classroom monitor failed")
 
@@ -377,3 +503,5 @@ class SessionPool:
             self._monitor.join(2.0)
         for s in self.all():
             self.free(s)
+        if self._spares is not None:
+            self._spares.close()
