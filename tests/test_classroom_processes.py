@@ -99,7 +99,9 @@ def test_each_student_flies_in_a_process_of_its_own_and_a_gain_reaches_only_its_
 def test_the_instructor_sees_and_reaches_every_process(room):
     from nrotor_core.changes import apply_change
 
-    lqr = apply_change(nc.load_preset(PRESETS / "crazyflie2.yaml"), {"name": "LQR class", "controller": {"type": "lqr"}})
+    lqr = apply_change(
+        nc.load_preset(PRESETS / "crazyflie2.yaml"), {"name": "LQR class", "controller": {"type": "lqr"}}
+    )
     with student_tab(room, "pc") as (c, _tc), student_tab(room, "pd") as (d, _td):
         console = room.instructor
         rows = {r.name: r for r in console._rows()}
