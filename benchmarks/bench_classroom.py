@@ -13,8 +13,8 @@ and, over ``--seconds``, the bench reads:
 
 * the worst real-time factor and the worst p99 lateness over all engines (``Engine.counters``);
 * the server's CPU (the classroom's process and every session's process: engines, dashboards,
-  viser loops; the browser is not counted) per wall second, and per student above the empty
-  classroom's;
+  viser loops; not the browser's, nor the scripted students' own threads in this process) per
+  wall second, and per student above the empty classroom's; the Chromium tab's CPU beside it;
 * the bytes per second each scripted tab receives.
 
 It stops at the first step that breaks real time (RTF < 0.99 or p99 >= 5 ms), at
@@ -89,7 +89,8 @@ class Students(threading.Thread):
         self.edits = 0
 
     def add(self, tab, uuid: str, value: float) -> None:
-        self.tabs.append([tab, uuid, value, time.monotonic() + random.expovariate(self.rate)])
+        first = random.expovariate(self.rate) if self.rate > 0 else float("inf")
+        self.tabs.append([tab, uuid, value, time.monotonic() + first])
 
     def run(self):
         if self.rate <= 0:
@@ -114,6 +115,40 @@ class Students(threading.Thread):
                     self.edits += 1
 
 
+def browser_cpu_seconds() -> float:
+    """CPU seconds of every Chromium process on this machine (``/proc``; 0 where there is none)."""
+    total, tick = 0.0, os.sysconf("SC_CLK_TCK")
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            if b"chrom" not in (d / "cmdline").read_bytes().split(b"\0")[0]:
+                continue
+            f = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(f[11]) + int(f[12])) / tick
+        except (OSError, IndexError, ValueError):
+            continue
+    return total
+
+
+def thread_cpu_seconds(threads) -> float:
+    """CPU seconds of these threads of this process (``/proc/self/task``)."""
+    total, tick = 0.0, os.sysconf("SC_CLK_TCK")
+    for t in threads:
+        try:
+            f = Path(f"/proc/self/task/{t.native_id}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(f[11]) + int(f[12])) / tick
+        except (OSError, IndexError, ValueError, TypeError):
+            continue
+    return total
+
+
+def clients_cpu_seconds(students) -> float:
+    """CPU seconds of the scripted students themselves (their websocket readers, the edits): in
+    this process, but the browsers' work, not the server's."""
+    return thread_cpu_seconds([students, *(t[0]._reader for t in students.tabs)])
+
+
 def cpu_now(room) -> float:
     """CPU seconds of the classroom's process and its sessions' processes, read now."""
     for s in room.pool.all():
@@ -126,10 +161,11 @@ def measure(room, students: Students, seconds: float) -> dict:
     for s in sessions:
         s.reset_counters()
     b0 = [t[0].bytes for t in students.tabs]
-    c0, w0 = cpu_now(room), time.perf_counter()
+    c0, k0, br0, w0 = cpu_now(room), clients_cpu_seconds(students), browser_cpu_seconds(), time.perf_counter()
     time.sleep(seconds)
     wall = time.perf_counter() - w0
-    cpu = (cpu_now(room) - c0) / wall
+    cpu = (cpu_now(room) - c0 - (clients_cpu_seconds(students) - k0)) / wall
+    browser = (browser_cpu_seconds() - br0) / wall
     counters = [c for c in (s.fresh_counters() for s in sessions) if c.rtf > 0]  # (0: not running)
     rates = [(t[0].bytes - b) / wall for t, b in zip(students.tabs, b0, strict=False)]
     return {
@@ -138,6 +174,7 @@ def measure(room, students: Students, seconds: float) -> dict:
         "rtf": min((c.rtf for c in counters), default=float("nan")),
         "p99": max((c.lateness_p99 for c in counters), default=float("nan")),
         "cpu": cpu,
+        "browser": browser,
         "bytes": sum(rates) / len(rates) if rates else float("nan"),
     }
 
@@ -157,6 +194,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-browser", action="store_true", help="scripted students only")
     ap.add_argument("--threads", action="store_true", help="every session in this process (no process each)")
     ap.add_argument("--in-step", action="store_true", help="every scripted student edits at the same moment")
+
     args = ap.parse_args(argv)
     from app.classroom.capacity import HEADROOM, MAX_P99_S, MIN_RTF
     from app.classroom.run import Classroom
@@ -191,9 +229,10 @@ def main(argv=None) -> int:
             page = b.new_page(viewport={"width": 1000, "height": 650})
             page.goto(f"http://127.0.0.1:{room.lobby.port}/?name=chromium")
             page.get_by_text(preset.name).first.wait_for(timeout=3 * PW_TIMEOUT)
-            print("student 1 is a headless Chromium tab (its CPU is the browser's process, not counted)")
+            print("student 1 is a headless Chromium tab (its CPU is the browser's processes: 'browser CPU', not in "
+                  "the server's)")  # fmt: skip
         print(f"{'students':>8} {'flying':>6} {'min RTF':>8} {'p99 ms':>7} {'server CPU':>10} {'CPU/student':>11} "
-              f"{'kB/s/tab':>8}")  # fmt: skip
+              f"{'kB/s/tab':>8} {'browser CPU':>11}")  # fmt: skip
         held, broken = None, False
         while len(room.pool.all()) < args.max_students and time.perf_counter() - t_start < args.budget:
             name = f"student{len(room.pool.all()) + 1:02d}"
@@ -209,7 +248,8 @@ def main(argv=None) -> int:
             ok = r["rtf"] >= MIN_RTF and r["p99"] < MAX_P99_S
             rows.append(r)
             print(f"{r['n']:>8} {r['flying']:>6} {r['rtf']:>8.3f} {1e3 * r['p99']:>7.2f} {100 * r['cpu']:>9.0f}% "
-                  f"{100 * r['per']:>10.1f}% {r['bytes'] / 1e3:>8.1f}{'' if ok else '   real time broken'}")  # fmt: skip
+                  f"{100 * r['per']:>10.1f}% {r['bytes'] / 1e3:>8.1f} {100 * r['browser']:>10.0f}%"
+                  f"{'' if ok else '   real time broken'}")  # fmt: skip
             if ok and not broken:
                 held = r  # the last step of a run unbroken from the first
             broken = broken or not ok
@@ -231,10 +271,11 @@ def main(argv=None) -> int:
         print(line + "0 (the first step broke it)")
     else:
         print(line + f"{held['n']}" + (" (the limit of this run, not the machine's)" if held is rows[-1] else ""))
-    # the cost model from the most students whose engines still got all their time (RTF kept):
-    # past that the process is starved, does less work, and its CPU per student reads too low
-    full = [r for r in rows if r["rtf"] >= MIN_RTF] or rows
-    model = full[-1] if full else None
+    # the cost model from the most students held in real time, else from the most whose engines
+    # still got all their time (RTF kept) within the machine's cores: past that the sessions are
+    # starved, do less work, and their CPU per student reads too low
+    full = [r for r in rows if r["rtf"] >= MIN_RTF and r["cpu"] <= 0.95 * os.cpu_count()] or rows
+    model = held or (full[-1] if full else None)
     if model is None:
         return 0
     per = model["per"]

@@ -4,11 +4,15 @@ A :class:`StudentSession` is what ``nrotor-lab`` is for one user, made per stude
 :class:`~nrotor_core.engine.Engine`, its own viser server (a port of its own, opened only with
 the session's key: :mod:`app.classroom.gate`) and its own unchanged :class:`app.server.Dashboard`.
 Nothing is shared between two sessions but the process, so a change, a crash or an error in
-one reaches no other.
+one reaches no other; with ``SessionPool(processes=True)`` (what ``nrotor-lab --classroom``
+does) not even that: each session lives in a child process (:mod:`app.classroom.remote`) and
+the pool holds a :class:`~app.classroom.remote.ProcessSession` that answers the same methods.
+The pool, the instructor's overview and the projector use only those methods (under "what the
+class reads and does"), never a session's engine or dashboard.
 
-:class:`SessionPool` makes them (the same name always gets the same session while it is kept),
-counts each session's open tabs (none: the flight pauses; a tab again: it resumes, unless the
-student paused it or the instructor froze the class), and frees a session whose last tab has
+A session pauses its flight when its last tab closes and resumes it when a tab opens again,
+unless the student paused it or the instructor froze the class. :class:`SessionPool` makes
+the sessions (the same name always gets the same session while it is kept) and frees a session whose last tab has
 been closed for ``keep_minutes``: its configuration is saved first as
 ``<class_dir>/<name>/<name>.yaml``, and a later session of that name starts from that file.
 A monitor thread samples the CPU for :class:`~app.classroom.capacity.Capacity`.
@@ -120,8 +124,10 @@ class StudentSession:
         self._on_tabs = on_tabs
         self._seen_version = None
         self._lock = threading.Lock()
+        # real-time scheduling where the server permits it: each flight keeps its deadlines while
+        # many sessions and their dashboards share the cores (nrotor_core.engine.realtime)
         self.engine = Engine(preset, history_seconds=history_seconds, chunk_seconds=chunk_seconds,
-                             name=f"student {name}")  # fmt: skip
+                             realtime=True, name=f"student {name}")  # fmt: skip
         self.engine.start(paused=True)
         self.server = None
         try:

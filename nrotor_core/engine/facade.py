@@ -157,7 +157,7 @@ thread is a daemon; running engines are also stopped at interpreter exit, and
 
 **Beyond the contract** (additions, nothing of it changed):
 ``Engine(..., record_hz=200, chunk_seconds=0.005, max_lag=0.25, switch_interval=0.001,
-priority=None, clock=None)``; ``start(paused=False)``; ``pause()``/``resume()`` return
+priority=None, realtime=False, clock=None)``; :attr:`Engine.realtime`; ``start(paused=False)``; ``pause()``/``resume()`` return
 whether they took effect; ``step`` returns the steps done; ``kick`` returns a
 :class:`~.commands.Ticket` (``.step``/``.t``: where it was applied, as for every ticket);
 :attr:`Engine.configuration`, :attr:`Engine.crash`, :attr:`Engine.error`,
@@ -249,6 +249,11 @@ class Engine:
     priority : int or None, default None
         Nice value for the simulation thread (Linux; lower runs first, below 0 needs
         privileges; a refusal is logged and ignored). None leaves the thread as it is.
+    realtime : bool, default False
+        Ask for real-time scheduling of the simulation thread (:mod:`.realtime`: Linux
+        ``SCHED_FIFO``, where permitted; a refusal is logged once and ignored; left again if
+        the thread uses more than half a core). Classroom sessions use it, so each flight
+        keeps its deadlines on a server busy with many.
     clock : Clock or None
         Time source of the pacing and of the tickets' times (default: ``time.perf_counter``).
     runner_factory : callable or None
@@ -260,7 +265,8 @@ class Engine:
 
     def __init__(self, preset, history_seconds: float = 30.0, *, record_hz: float = 200.0,
                  chunk_seconds: float = 0.005, max_lag: float = 0.25, switch_interval: float | None = 0.001,
-                 priority: int | None = None, name: str | None = None, clock: Clock | None = None,
+                 priority: int | None = None, realtime: bool = False, name: str | None = None,
+                 clock: Clock | None = None,
                  runner_factory=None):  # fmt: skip
         if isinstance(preset, dict):
             preset = preset_from_dict(preset)
@@ -274,6 +280,7 @@ class Engine:
                                      or not -20 <= priority <= 19):  # fmt: skip
             raise PresetError(f"must be an integer nice value in [-20, 19], got {priority!r}", "priority")
         self._priority = priority
+        self._realtime = bool(realtime)
         self._switch_interval = switch_interval
         self._clock = clock or SystemClock()
         self.name = name or preset.name
@@ -294,7 +301,8 @@ class Engine:
     # ------------------------------------------------------------ lifecycle
     def start(self, paused: bool = False) -> None:
         """Start the simulation thread (running at the current speed, or paused)."""
-        self._worker.start(paused, self._switch_interval, self._priority, on_start=lambda: register(self))
+        self._worker.start(paused, self._switch_interval, self._priority, on_start=lambda: register(self),
+                           realtime=self._realtime)  # fmt: skip
 
     def stop(self, timeout: float = 2.0) -> bool:
         """Stop the simulation thread and join it; True if it has ended."""
@@ -494,6 +502,12 @@ class Engine:
     @property
     def status(self) -> str:
         return self._sim.status
+
+    @property
+    def realtime(self) -> bool:
+        """Whether the simulation thread runs under real-time scheduling now (``realtime=True``
+        asked for it, the system granted it, and the thread has not left it)."""
+        return self._sim.realtime
 
     @property
     def crash(self):

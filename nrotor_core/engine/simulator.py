@@ -24,6 +24,7 @@ import traceback
 from ..packing import Packed
 from ..runner import LoopRunner, Records
 from ..scenario_player import PlayState
+from . import realtime as rt
 from .commands import (
     ApplyKick,
     Continue,
@@ -78,6 +79,7 @@ class Simulation:
         self.had_thread = False
         self.stop_flag = False
         self.thread_ident = None
+        self.realtime = False  # the thread runs under real-time scheduling (.realtime)
         self.crash = None
         self.error: str | None = None
         self.error_tb: str | None = None
@@ -123,7 +125,7 @@ class Simulation:
         )  # fmt: skip
 
     # ------------------------------------------------------ the thread
-    def run(self, inbox: Inbox, priority: int | None) -> None:
+    def run(self, inbox: Inbox, priority: int | None, realtime: bool = False) -> None:
         """The simulation thread's body (its caller holds the run lock)."""
         self.thread_ident = threading.get_ident()
         if priority is not None:
@@ -131,6 +133,7 @@ class Simulation:
                 os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), priority)
             except (OSError, AttributeError) as err:
                 log.warning("nrotor engine %r: cannot set the thread's nice value to %d (%s)", self.name, priority, err)
+        self.realtime = bool(realtime) and rt.enter(self.name)
         self.cpu0 = time.thread_time()
         self.pacer.realign(self.runner.k)
         try:
@@ -169,6 +172,9 @@ class Simulation:
                     now = clock.now()
                 pacer.catch_up(now, deadline, n, p.dt, self.speed, runner.k)
                 self.advance(n, deadline)  # lateness is measured against the deadline it missed
+                if self.realtime and pacer.cpu_fraction > rt.MAX_CPU_FRACTION:
+                    self.realtime = False
+                    rt.leave(self.name, f"it used {100 * pacer.cpu_fraction:.0f} % of a core")
             except Exception as exc:  # noqa: BLE001 - reported, never silenced
                 self.fail(exc)
 

@@ -35,7 +35,8 @@ class Worker:
         t = self.thread
         return t is not None and t.is_alive()
 
-    def start(self, paused: bool, switch_interval: float | None, priority: int | None, on_start=None) -> None:
+    def start(self, paused: bool, switch_interval: float | None, priority: int | None, on_start=None,
+              realtime: bool = False) -> None:  # fmt: skip
         with self.ctl_lock:
             if self.alive:
                 raise RuntimeError("the engine is already running")
@@ -47,15 +48,15 @@ class Worker:
                 sim.mode = "paused" if paused else "running"
                 if switch_interval is not None and sys.getswitchinterval() > switch_interval:
                     sys.setswitchinterval(switch_interval)
-                self.thread = threading.Thread(target=self._run, args=(priority,), name=f"nrotor-engine {self.name}",
-                                               daemon=True)  # fmt: skip
+                self.thread = threading.Thread(target=self._run, args=(priority, realtime),
+                                               name=f"nrotor-engine {self.name}", daemon=True)  # fmt: skip
                 if on_start is not None:
                     on_start()
                 self.thread.start()
 
-    def _run(self, priority) -> None:
+    def _run(self, priority, realtime) -> None:
         with self.run_lock:
-            self.sim.run(self.inbox, priority)
+            self.sim.run(self.inbox, priority, realtime)
 
     def stop(self, timeout: float) -> bool:
         with self.ctl_lock:
