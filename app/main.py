@@ -24,6 +24,10 @@ DEFAULT_PRESET = "crazyflie2"
 LOOPBACK = {"127.0.0.1", "localhost", "::1"}
 #: hosts that mean "every interface of this machine"
 ANY_HOST = {"0.0.0.0": socket.AF_INET, "": socket.AF_INET, "::": socket.AF_INET6}
+#: the dashboard's engine: 30 s of history for the plots; real-time scheduling of its thread
+#: where the system permits it (nrotor_core.engine.realtime), so the flight keeps its deadlines
+#: while the browser and the dashboard's own work share the cores
+ENGINE_OPTIONS = {"history_seconds": 30.0, "realtime": True}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -253,9 +257,9 @@ def main(argv=None) -> int:
 
             warm_up(preset)
             if args.controller:
-                session = ExerciseSession("controller", args.controller, preset, eom=args.eom, history_seconds=30.0)
+                session = ExerciseSession("controller", args.controller, preset, eom=args.eom, **ENGINE_OPTIONS)
             else:
-                session = ExerciseSession("eom", args.eom, preset, history_seconds=30.0)
+                session = ExerciseSession("eom", args.eom, preset, **ENGINE_OPTIONS)
             if session.error is not None:
                 print(f"nrotor-lab: {session.error} (the simulation waits until the file is saved fixed)")
             session.start()
@@ -263,7 +267,7 @@ def main(argv=None) -> int:
         else:
             from nrotor_core.engine import Engine
 
-            engine = Engine(preset, history_seconds=30.0)
+            engine = Engine(preset, **ENGINE_OPTIONS)
             engine.start()
         # the Exercise tab flies files of this computer: offered only where no one else's browser can reach it
         dashboard = Dashboard(server, engine, SHIPPED_DIR, layout=layout, exercise=session,

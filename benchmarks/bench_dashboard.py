@@ -48,6 +48,8 @@ sys.path.insert(0, str(ROOT))
 import nrotor_core as nc
 
 PRESET = ROOT / "presets" / "crazyflie2.yaml"
+#: the engine's options: nrotor-lab's own (app.main.ENGINE_OPTIONS); --no-realtime drops its real-time scheduling
+ENGINE: dict = {}
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]  # fmt: skip
 CPU_TARGET = 0.30
@@ -224,7 +226,7 @@ def run_latency_phase(browser, seconds: float, edits: int) -> None:
     from nrotor_core.engine import Engine
 
     preset = nc.load_preset(PRESET)
-    engine = Engine(preset)
+    engine = Engine(preset, **ENGINE)
     engine.start()
     server = make_server("127.0.0.1", 0)
     dash = Dashboard(server, engine, ROOT / "presets")
@@ -311,7 +313,12 @@ def main(argv=None) -> int:
     ap.add_argument("--phases", default="cli,latency",
                     help="comma-separated: cli (CPU and bytes per client), latency (GUI event -> engine)")  # fmt: skip
     ap.add_argument("--clients", default="1,3", help="tab counts of the cli phase, e.g. 1")
+    ap.add_argument("--no-realtime", action="store_true",
+                    help="the engine thread without real-time scheduling (as before nrotor-lab asked for it)")  # fmt: skip
     args = ap.parse_args(argv)
+    from app.main import ENGINE_OPTIONS
+
+    ENGINE.update(ENGINE_OPTIONS, realtime=not args.no_realtime)
     phases = set(args.phases.split(","))
     clients = tuple(int(n) for n in args.clients.split(","))
     from playwright.sync_api import sync_playwright

@@ -45,6 +45,8 @@ sys.path.insert(0, str(ROOT))
 import nrotor_core as nc
 
 PRESET = ROOT / "presets" / "crazyflie2.yaml"
+#: the engine's options: nrotor-lab's own (app.main.ENGINE_OPTIONS); --no-realtime drops its real-time scheduling
+ENGINE: dict = {}
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]  # fmt: skip
 GHOST_TARGET = 0.150
@@ -198,7 +200,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=15.0, help="engine figures with no client [s]")
     ap.add_argument("--channels", default="x,y,z,yaw", help="channels whose suggestion is timed")
     ap.add_argument("--chromium", default="/usr/bin/chromium")
+    ap.add_argument("--no-realtime", action="store_true",
+                    help="the engine thread without real-time scheduling (as before nrotor-lab asked for it)")  # fmt: skip
     args = ap.parse_args(argv)
+    from app.main import ENGINE_OPTIONS
+
+    ENGINE.update(ENGINE_OPTIONS, realtime=not args.no_realtime)
     from playwright.sync_api import sync_playwright
 
     from app.server import Dashboard, make_server, stop_server
@@ -209,7 +216,7 @@ def main(argv=None) -> int:
     print(f"bench_tuning: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
     preset = nc.load_preset(PRESET)
     preset = preset.replace(reference=excitation(preset.reference, "x"))
-    engine = Engine(preset)
+    engine = Engine(preset, **ENGINE)
     engine.start()
     server = make_server("127.0.0.1", 0)
     with tempfile.TemporaryDirectory() as folder:
@@ -218,6 +225,8 @@ def main(argv=None) -> int:
         dash.start()
         try:
             time.sleep(2.0)
+            print(f"engine thread: {'real-time' if engine.realtime else 'normal'} scheduling"
+                  f"{'' if engine.realtime == ENGINE['realtime'] else ' (real-time not permitted here)'}")  # fmt: skip
             print_engine("with the dashboard and no browser", engine_figures(engine, args.seconds))
             with sync_playwright() as p:
                 browser = p.chromium.launch(executable_path=args.chromium, headless=True, args=ARGS)
