@@ -115,16 +115,38 @@ class Students(threading.Thread):
                     self.edits += 1
 
 
+def chromium_pids() -> list[int]:
+    """Every Chromium process on this machine (``/proc``)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            with contextlib.suppress(OSError):
+                if b"chrom" in (d / "cmdline").read_bytes().split(b"\0")[0]:
+                    out.append(int(d.name))
+    return out
+
+
+def renice_browser(nice: int) -> int:
+    """Every thread of every Chromium process to ``nice``, and their autogroups (with Linux's
+    autogroups the CPU is shared between sessions before nice values count, and the browser
+    runs in a session of its own); the threads reniced."""
+    n = 0
+    for pid in chromium_pids():
+        with contextlib.suppress(OSError):
+            Path(f"/proc/{pid}/autogroup").write_text(str(nice))
+        for task in Path(f"/proc/{pid}/task").glob("*"):
+            with contextlib.suppress(OSError, ValueError):
+                os.setpriority(os.PRIO_PROCESS, int(task.name), nice)
+                n += 1
+    return n
+
+
 def browser_cpu_seconds() -> float:
     """CPU seconds of every Chromium process on this machine (``/proc``; 0 where there is none)."""
     total, tick = 0.0, os.sysconf("SC_CLK_TCK")
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
+    for pid in chromium_pids():
         try:
-            if b"chrom" not in (d / "cmdline").read_bytes().split(b"\0")[0]:
-                continue
-            f = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
             total += (int(f[11]) + int(f[12])) / tick
         except (OSError, IndexError, ValueError):
             continue
@@ -166,7 +188,9 @@ def measure(room, students: Students, seconds: float) -> dict:
     wall = time.perf_counter() - w0
     cpu = (cpu_now(room) - c0 - (clients_cpu_seconds(students) - k0)) / wall
     browser = (browser_cpu_seconds() - br0) / wall
-    counters = [c for c in (s.fresh_counters() for s in sessions) if c.rtf > 0]  # (0: not running)
+    named = [(s.name, c) for s, c in ((s, s.fresh_counters()) for s in sessions) if c.rtf > 0]  # (0: not running)
+    counters = [c for _n, c in named]
+    worst = max(named, key=lambda nc: nc[1].lateness_p99)[0] if named else "-"
     rates = [(t[0].bytes - b) / wall for t, b in zip(students.tabs, b0, strict=False)]
     return {
         "n": len(sessions),
@@ -175,6 +199,7 @@ def measure(room, students: Students, seconds: float) -> dict:
         "p99": max((c.lateness_p99 for c in counters), default=float("nan")),
         "cpu": cpu,
         "browser": browser,
+        "worst": worst,
         "bytes": sum(rates) / len(rates) if rates else float("nan"),
     }
 
@@ -194,6 +219,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-browser", action="store_true", help="scripted students only")
     ap.add_argument("--threads", action="store_true", help="every session in this process (no process each)")
     ap.add_argument("--in-step", action="store_true", help="every scripted student edits at the same moment")
+    ap.add_argument("--browser-nice", type=int, default=0,
+                    help="nice value of the Chromium tab's processes (19: the browser as if on another machine, "
+                         "using only what the server leaves)")  # fmt: skip
 
     args = ap.parse_args(argv)
     from app.classroom.capacity import HEADROOM, MAX_P99_S, MIN_RTF
@@ -229,6 +257,8 @@ def main(argv=None) -> int:
             page = b.new_page(viewport={"width": 1000, "height": 650})
             page.goto(f"http://127.0.0.1:{room.lobby.port}/?name=chromium")
             page.get_by_text(preset.name).first.wait_for(timeout=3 * PW_TIMEOUT)
+            if args.browser_nice:
+                print(f"the Chromium tab's {renice_browser(args.browser_nice)} threads run at nice {args.browser_nice}")
             print("student 1 is a headless Chromium tab (its CPU is the browser's processes: 'browser CPU', not in "
                   "the server's)")  # fmt: skip
         print(f"{'students':>8} {'flying':>6} {'min RTF':>8} {'p99 ms':>7} {'server CPU':>10} {'CPU/student':>11} "
@@ -249,7 +279,7 @@ def main(argv=None) -> int:
             rows.append(r)
             print(f"{r['n']:>8} {r['flying']:>6} {r['rtf']:>8.3f} {1e3 * r['p99']:>7.2f} {100 * r['cpu']:>9.0f}% "
                   f"{100 * r['per']:>10.1f}% {r['bytes'] / 1e3:>8.1f} {100 * r['browser']:>10.0f}%"
-                  f"{'' if ok else '   real time broken'}")  # fmt: skip
+                  f"{'' if ok else '   real time broken, worst: ' + r['worst']}")  # fmt: skip
             if ok and not broken:
                 held = r  # the last step of a run unbroken from the first
             broken = broken or not ok

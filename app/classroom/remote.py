@@ -70,9 +70,7 @@ def serve(conn, preset) -> None:
     from ..main import prepare_kernels
     from .sessions import StudentSession
 
-    # the kernels are in the cache the parent filled; its progress lines are not printed again
-    with open(os.devnull, "w") as quiet, contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
-        prepare_kernels(preset)
+    prepare_kernels(preset)  # from the cache the parent filled (the child's output goes nowhere: Spares._spawn)
     conn.send(("warm", os.getpid()))
     try:
         spec = conn.recv()
@@ -329,14 +327,16 @@ class Spares:
 
     def _spawn(self):
         """A fresh interpreter (never a fork of this process and its threads; not multiprocessing's
-        spawn either, which runs the parent's main script again) on one end of a socket pair."""
+        spawn either, which runs the parent's main script again) on one end of a socket pair.
+        Its standard output goes nowhere (the parent has printed the kernels' progress once);
+        its log and any traceback go to this process's standard error."""
         ours, theirs = socket.socketpair()
         root = str(Path(__file__).resolve().parents[2])  # the folder holding app/ and nrotor_core/
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH")))))
         code = "import sys; from app.classroom.remote import child_main; child_main(int(sys.argv[1]))"
         try:
             p = subprocess.Popen([sys.executable, "-c", code, str(theirs.fileno())], pass_fds=(theirs.fileno(),),
-                                 env=env, stdin=subprocess.DEVNULL)  # fmt: skip
+                                 env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)  # fmt: skip
         finally:
             theirs.close()
         conn = Connection(ours.detach())
