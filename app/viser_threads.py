@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
-import contextlib
 import logging
 
 log = logging.getLogger("nrotor-lab")
@@ -55,20 +54,33 @@ class LoopBoundEvent(asyncio.Event):
     """An ``asyncio.Event`` bound to one loop whose :meth:`set` is safe from any thread.
 
     On the loop's thread it sets at once; from any other thread the set is scheduled on the
-    loop with ``call_soon_threadsafe`` (which also wakes the loop). After the loop has closed
-    there is nobody left to wake, and the set is dropped.
+    loop with ``call_soon_threadsafe`` (which also wakes the loop), once: while a set is
+    scheduled and has not run, further sets add nothing (the render loop pushes a handful of
+    messages per frame, and the one wake-up sends all of them, as viser's sender sends every
+    message queued when it wakes). After the loop has closed there is nobody left to wake, and
+    the set is dropped.
     """
 
     def __init__(self, loop):
         super().__init__()
         self.owner_loop = loop
+        self._scheduled = False  # a set from another thread is on its way to the loop
+
+    def _set_on_loop(self) -> None:
+        self._scheduled = False  # (before setting: a push after this line schedules its own)
+        asyncio.Event.set(self)
 
     def set(self) -> None:
         if on_loop(self.owner_loop):
             asyncio.Event.set(self)
             return
-        with contextlib.suppress(RuntimeError):  # a closed loop (server stopped) has no waiter left
-            self.owner_loop.call_soon_threadsafe(asyncio.Event.set, self)
+        if self._scheduled:  # the scheduled set has not run: it wakes the sender for this message too
+            return
+        self._scheduled = True
+        try:
+            self.owner_loop.call_soon_threadsafe(self._set_on_loop)
+        except RuntimeError:  # a closed loop (server stopped) has no waiter left
+            self._scheduled = False
 
 
 def is_thread_safe(buffer) -> bool:

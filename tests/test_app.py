@@ -344,6 +344,44 @@ def test_a_loop_bound_event_sets_on_its_loop_from_any_thread():
     LoopBoundEvent(loop).set()  # a closed loop: nobody is left to wake, and nothing raises
 
 
+def test_sets_from_another_thread_wake_the_loop_once_until_it_has_run():
+    """Many sets before the loop has run the first (a frame's handful of pushes) schedule one
+    wake-up; a set after it has run (a later push, the sender having cleared the event) wakes
+    the waiter again, so no message waits for a wake-up that was skipped."""
+    from app.viser_threads import LoopBoundEvent
+
+    loop = asyncio.new_event_loop()
+    runner = threading.Thread(target=loop.run_forever, daemon=True)
+    runner.start()
+    try:
+        event = LoopBoundEvent(loop)
+        scheduled = []
+        real = loop.call_soon_threadsafe
+        loop.call_soon_threadsafe = lambda fn, *a: (
+            scheduled.append(getattr(fn, "__self__", None) is event or event in a),
+            real(fn, *a),
+        )[1]
+        hold = threading.Event()
+        real(hold.wait, 5.0)  # the loop is busy meanwhile
+        for _ in range(50):
+            event.set()
+        assert scheduled.count(True) == 1
+        hold.set()
+        assert asyncio.run_coroutine_threadsafe(event.wait(), loop).result(5.0) is True
+        for _ in range(3):  # the sender clears the event after each wake-up and waits again
+            asyncio.run_coroutine_threadsafe(asyncio.sleep(0), loop).result(5.0)
+            real(event.clear)
+            woke = asyncio.run_coroutine_threadsafe(event.wait(), loop)
+            event.set()
+            assert woke.result(5.0) is True
+        assert scheduled.count(True) == 4
+    finally:
+        loop.call_soon_threadsafe = real
+        loop.call_soon_threadsafe(loop.stop)
+        runner.join(5.0)
+        loop.close()
+
+
 def test_every_message_buffer_of_the_server_is_made_thread_safe():
     from app.server import make_server, stop_server
     from app.viser_threads import is_thread_safe, make_thread_safe
