@@ -25,8 +25,10 @@ START = 4 * TIMEOUT  # a session process imports Python's libraries and loads th
 @pytest.fixture(scope="module")
 def room(tmp_path_factory):
     from app.classroom.run import Classroom
+    from app.main import prepare_kernels
 
     preset = nc.load_preset(PRESETS / "crazyflie2.yaml")
+    prepare_kernels(preset, say=lambda *_a: None)  # as the command does: the session processes load them from the cache
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("NROTOR_PRESET_DIR", str(tmp_path_factory.mktemp("presets")))
         r = Classroom(preset, port=0, token="the-instructor-token", max_students=6, check_realtime=False,
