@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import logging
 import os
-import time
 from pathlib import Path
 
 import pytest
@@ -14,20 +13,11 @@ import pytest
 import nrotor_core as nc
 from nrotor_core.engine import Engine
 from nrotor_core.engine import realtime as rt
+from servers import wait_until
 
 pytestmark = pytest.mark.engine
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets"
-TIMEOUT = 30.0
-
-
-def wait_until(predicate, timeout=TIMEOUT):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return bool(predicate())
 
 
 def permitted() -> bool:
