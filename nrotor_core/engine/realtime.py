@@ -8,7 +8,7 @@ a nice value does not change that, a real-time policy does. :func:`enter` asks f
 scheduling and the refusal is logged once per process.
 
 A real-time thread that never sleeps would keep a core from everything else, so the engine
-calls :func:`leave` when its thread uses more than :data:`MAX_CPU_FRACTION` of a core
+leaves (:func:`leave_if_busy`) when its thread uses more than :data:`MAX_CPU_FRACTION` of a core
 (a preset too heavy for real time at its speed): it goes on, normally scheduled.
 """
 
@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 import os
 
-__all__ = ["MAX_CPU_FRACTION", "RT_PRIORITY", "enter", "leave"]
+__all__ = ["MAX_CPU_FRACTION", "RT_PRIORITY", "enter", "leave", "leave_if_busy"]
 
 log = logging.getLogger("nrotor_core.engine")
 
@@ -51,3 +51,11 @@ def leave(name: str, why: str) -> None:
         log.warning("nrotor engine %r: could not leave real-time scheduling (%s)", name, err)
         return
     log.warning("nrotor engine %r: left real-time scheduling (%s)", name, why)
+
+
+def leave_if_busy(name: str, cpu_fraction: float) -> bool:
+    """:func:`leave` if the thread used more than :data:`MAX_CPU_FRACTION` of a core; whether it left."""
+    if cpu_fraction <= MAX_CPU_FRACTION:
+        return False
+    leave(name, f"it used {100 * cpu_fraction:.0f} % of a core")
+    return True

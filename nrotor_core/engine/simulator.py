@@ -24,7 +24,6 @@ import traceback
 from ..packing import Packed
 from ..runner import LoopRunner, Records
 from ..scenario_player import PlayState
-from . import realtime as rt
 from .commands import (
     ApplyKick,
     Continue,
@@ -44,6 +43,8 @@ from .commands import (
 )
 from .history import ROWS_PER_CHUNK, HistoryRing
 from .pacing import Clock, Pacer
+from .realtime import enter as enter_realtime
+from .realtime import leave_if_busy
 from .telemetry import Counters, Event, build_snapshot
 
 __all__ = ["MAX_EVENTS", "PauseRequest", "Simulation"]
@@ -133,7 +134,7 @@ class Simulation:
                 os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), priority)
             except (OSError, AttributeError) as err:
                 log.warning("nrotor engine %r: cannot set the thread's nice value to %d (%s)", self.name, priority, err)
-        self.realtime = bool(realtime) and rt.enter(self.name)
+        self.realtime = bool(realtime) and enter_realtime(self.name)
         self.cpu0 = time.thread_time()
         self.pacer.realign(self.runner.k)
         try:
@@ -172,9 +173,8 @@ class Simulation:
                     now = clock.now()
                 pacer.catch_up(now, deadline, n, p.dt, self.speed, runner.k)
                 self.advance(n, deadline)  # lateness is measured against the deadline it missed
-                if self.realtime and pacer.cpu_fraction > rt.MAX_CPU_FRACTION:
+                if self.realtime and leave_if_busy(self.name, pacer.cpu_fraction):
                     self.realtime = False
-                    rt.leave(self.name, f"it used {100 * pacer.cpu_fraction:.0f} % of a core")
             except Exception as exc:  # noqa: BLE001 - reported, never silenced
                 self.fail(exc)
 
