@@ -12,9 +12,9 @@ class reads and does"), never a session's engine or dashboard.
 
 A session pauses its flight when its last tab closes and resumes it when a tab opens again,
 unless the student paused it or the instructor froze the class. :class:`SessionPool` makes
-the sessions (the same name always gets the same session while it is kept) and frees a session whose last tab has
-been closed for ``keep_minutes``: its configuration is saved first as
-``<class_dir>/<name>/<name>.yaml``, and a later session of that name starts from that file.
+the sessions (the same name always gets the same session while it is kept) and frees a
+session whose last tab has been closed for ``keep_minutes``: its configuration is saved first
+as ``<class_dir>/<name>/<name>.yaml``, and a later session of that name starts from that file.
 A monitor thread samples the CPU for :class:`~app.classroom.capacity.Capacity`.
 """
 
