@@ -177,6 +177,22 @@ def instructor_tab(room):
     return tab, room.instructor.tabs[tab.client_id]
 
 
+def test_the_instructor_is_told_when_the_flights_have_no_real_time_scheduling(room, monkeypatch):
+    from app.classroom.sessions import StudentSession
+
+    with student_tab(room, "alice") as (alice, _a):
+        itab, console = instructor_tab(room)
+        try:
+            assert wait_until(lambda: alice.status == "running" and "holds" in console.capacity.content)
+            granted = alice.engine.realtime
+            assert ("not permitted" in console.capacity.content) is not granted
+            monkeypatch.setattr(StudentSession, "realtime", property(lambda _s: False))  # a server that refuses it
+            assert wait_until(lambda: "Real-time scheduling is not permitted" in console.capacity.content)
+            assert "ulimit -r" in console.capacity.content
+        finally:
+            itab.conn.close()
+
+
 def test_the_instructor_sees_every_student_and_pushes_to_all(room):
     with student_tab(room, "alice") as (alice, _a), student_tab(room, "bob") as (bob, _b):
         itab, console = instructor_tab(room)

@@ -189,8 +189,11 @@ class InstructorConsole:
     def refresh_tab(self, tab: _Tab, rows=None) -> None:
         rows = self._rows() if rows is None else rows
         sessions = self.pool.all()
-        flying = sum(1 for s in sessions if s.status == "running")
-        text = self.pool.capacity.describe(len(sessions), flying) + (" **Frozen.**" if self.pool.frozen else "")
+        running = [s for s in sessions if s.status == "running"]
+        text = self.pool.capacity.describe(len(sessions), len(running)) + (" **Frozen.**" if self.pool.frozen else "")
+        if any(not s.realtime for s in running):
+            text += (" Real-time scheduling is not permitted for the flights on this server, so under load they may "
+                     "fall behind: allow it with `CAP_SYS_NICE` or `ulimit -r 10` for the user running nrotor-lab.")  # fmt: skip
         if tab.capacity.content != text:
             tab.capacity.content = text
         table = table_markdown(sort_rows(rows, tab.sort.value))

@@ -119,7 +119,8 @@ class _Handler:
             return {"status": s.status, "open_tabs": s.open_tabs, "closed_for": s.closed_for,
                     "running_for": None if s.running_since is None else time.monotonic() - s.running_since,
                     "last_change": s.last_change, "version": s.engine.config_version, "counters": c,
-                    "cpu": time.process_time(), "uploads_refused": s.uploads_refused}  # fmt: skip
+                    "cpu": time.process_time(), "uploads_refused": s.uploads_refused,
+                    "realtime": s.realtime}  # fmt: skip
         if method == "counters":  # fresh, where the state's are as of the monitor's last look
             return s.counters
         if method == "reset_counters":
@@ -169,7 +170,7 @@ class ProcessSession:
         self.running_since = None
         self._state = {"status": "paused", "open_tabs": 0, "closed_for": 0.0, "running_for": None,
                        "last_change": time.time(), "version": None, "counters": None, "cpu": 0.0,
-                       "uploads_refused": 0}  # fmt: skip
+                       "uploads_refused": 0, "realtime": False}  # fmt: skip
         self._preset_text = None  # the configuration as last read (saved if the process dies)
         self._text_version = None
         self.observe()
@@ -239,6 +240,10 @@ class ProcessSession:
     @property
     def uploads_refused(self) -> int:
         return self._state["uploads_refused"]
+
+    @property
+    def realtime(self) -> bool:
+        return self._state["realtime"]
 
     @property
     def cpu_seconds(self) -> float:

@@ -248,6 +248,11 @@ class StudentSession:
     def counters(self):
         return self.engine.counters
 
+    @property
+    def realtime(self) -> bool:
+        """Whether the flight's thread runs under real-time scheduling (``Engine.realtime``)."""
+        return self.engine.realtime
+
     def fresh_counters(self):
         return self.engine.counters
 
