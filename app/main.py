@@ -163,10 +163,11 @@ def announce(host: str, port: int, name: str, say=print) -> None:
 class _Ticker:
     """Elapsed seconds on one terminal line while a slow stage runs."""
 
-    def __init__(self, label: str, stream=sys.stdout):
-        self.label, self.stream = label, stream
+    def __init__(self, label: str, stream=None):
+        self.label = label
+        self.stream = stream if stream is not None else sys.stdout  # the one in force now, not at import
         self._stop = threading.Event()
-        self._tty = stream.isatty()
+        self._tty = self.stream.isatty()
 
     def __enter__(self):
         self.t0 = time.perf_counter()

@@ -40,3 +40,16 @@ def test_other_code_and_a_switched_off_progress_say_nothing(monkeypatch):
     finally:
         _numba_setup.show_compile_progress(True)
     assert out.getvalue() == ""
+
+
+def test_the_dashboards_stage_lines_go_to_the_standard_output_in_force_when_they_run():
+    """``nrotor-lab``'s "[1/2] ... s" lines follow a redirected ``sys.stdout`` (a benchmark, a
+    session process), not the stream that was standard output when app.main was imported."""
+    import contextlib
+
+    from app.main import _Ticker
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), _Ticker("[1/2] a stage"):
+        pass
+    assert out.getvalue().startswith("  [1/2] a stage ... ") and out.getvalue().endswith(" s\n")

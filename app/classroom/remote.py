@@ -199,7 +199,10 @@ class ProcessSession:
 
     def _gone(self, why: str) -> None:
         self.alive = False
-        code = self._process.poll()
+        try:  # a process killed just now may not have been reaped yet when its socket closes
+            code = self._process.wait(1.0)
+        except subprocess.TimeoutExpired:
+            code = None
         self.why_gone = why if code is None else f"{why}; exit code {code}"
         self._state = dict(self._state, status="error", open_tabs=0)
 
