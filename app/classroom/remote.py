@@ -254,8 +254,9 @@ class ProcessSession:
         return self._state["cpu"]
 
     def url(self, host: str) -> str:
-        h = f"[{host}]" if ":" in host and not host.startswith("[") else host
-        return f"http://{h}:{self.port}/?websocket=ws://{h}:{self.port}{self.ws_path}"
+        from .sessions import session_url
+
+        return session_url(host, self.port, self.ws_path)
 
     def preset_text(self) -> str:
         """The flying configuration as a preset file (what the child last reported, if it has ended)."""

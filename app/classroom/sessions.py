@@ -60,6 +60,13 @@ def student_name(raw) -> str:
         raise nc.PresetError(str(err).replace("a preset name", "a name")) from None
 
 
+def session_url(host: str, port: int, ws_path: str) -> str:
+    """A session's page for a browser that reached the server as ``host`` (its Host header, port
+    dropped): viser's page on the session's port, its websocket on the session's key path."""
+    h = f"[{host}]" if ":" in host and not host.startswith("[") else host
+    return f"http://{h}:{port}/?websocket=ws://{h}:{port}{ws_path}"
+
+
 def class_dir() -> Path:
     """Where students' presets are saved: ``<user preset folder>/classroom``."""
     return user_preset_dir() / "classroom"
@@ -171,9 +178,7 @@ class StudentSession:
         client.add_notification("Upload refused", why, color="red", with_close_button=True)
 
     def url(self, host: str) -> str:
-        """The page for a browser that reached this server as ``host`` (its Host header, port dropped)."""
-        h = f"[{host}]" if ":" in host and not host.startswith("[") else host
-        return f"http://{h}:{self.port}/?websocket=ws://{h}:{self.port}{self.ws_path}"
+        return session_url(host, self.port, self.ws_path)
 
     # ------------------------------------------------------------ tabs
     def _opened(self, client) -> None:
