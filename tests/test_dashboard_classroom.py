@@ -1,11 +1,14 @@
 """Classroom mode in Chromium: two students through the lobby, each with a private session, and the
-instructor's page (issue 17). Waits are on page or engine state, never on a time.
+instructor's page (issue 17); and a student whose session runs in a process of its own, as
+``nrotor-lab --classroom`` runs them. Waits are on page or engine state, never on a time.
 
-Needs ``playwright`` and Debian's ``chromium`` (tests/browser.py); one browser and one classroom
-serve the module. The same behaviour without a browser is tested in tests/test_classroom.py.
+Needs ``playwright`` and Debian's ``chromium`` (tests/browser.py); one browser serves the
+module, one classroom each kind. The same behaviour without a browser is tested in tests/test_classroom.py.
 """
 
 from __future__ import annotations
+
+import os
 
 import pytest
 
@@ -112,5 +115,55 @@ def test_two_students_and_the_instructor_in_chromium(room, browser):
         assert wait_until(lambda: alice.engine.status == "paused" and bob.engine.status == "paused")
         i.get_by_role("button", name="resume all").click()
         assert wait_until(lambda: alice.engine.status == "running" and bob.engine.status == "running")
+    finally:
+        ctx.close()
+
+
+@pytest.fixture(scope="module")
+def process_room(tmp_path_factory):
+    """The class as ``nrotor-lab --classroom`` runs it: every session in a process of its own."""
+    from app.classroom.run import Classroom
+    from app.main import prepare_kernels
+
+    preset = nc.load_preset(PRESETS / "crazyflie2.yaml")
+    prepare_kernels(preset, say=lambda *_a: None)  # (as the command does, before the session processes)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("NROTOR_PRESET_DIR", str(tmp_path_factory.mktemp("presets")))
+        r = Classroom(preset, port=0, token=TOKEN, check_realtime=False, folder=tmp_path_factory.mktemp("class"),
+                      shipped_dir=PRESETS, processes=True)  # fmt: skip
+        r.start()
+        try:
+            yield r
+        finally:
+            r.stop()
+
+
+def test_a_student_in_a_process_of_their_own_tunes_and_the_instructor_reaches_them_in_chromium(process_room,
+                                                                                                  browser):  # fmt: skip
+    room = process_room
+    lobby = f"http://127.0.0.1:{room.lobby.port}"
+    ctx = browser.new_context(viewport={"width": 1100, "height": 700})
+    try:
+        s = ctx.new_page()
+        s.goto(lobby + "/?name=carol")
+        connected(s, room.pool.preset.name)
+        carol = room.pool.get("carol")
+        assert carol.pid != os.getpid()
+        assert wait_until(lambda: carol.open_tabs == 1 and carol.status == "running")
+        dismiss_webgl_toast(s)
+        tab(s, "Controller")
+        set_number(s, KP_LABEL, 6.8, commit=True)
+        assert wait_until(lambda: carol.gain("position", "x", "kp") == 6.8)
+        # the instructor's page lists carol (from her process) and a pushed preset reaches her page
+        i = ctx.new_page()
+        i.goto(lobby + f"/instructor?token={TOKEN}")
+        i.get_by_role("button", name="freeze all").wait_for(timeout=CONNECT_MS)
+        i.get_by_role("cell", name="carol", exact=True).wait_for(timeout=PW_TIMEOUT)
+        hexa = nc.load_preset(PRESETS / "hexa_x.yaml")
+        choose(i, "preset", "hexa_x")
+        i.get_by_role("button", name="load this preset everywhere").click()
+        s.get_by_text(hexa.name).first.wait_for(timeout=CONNECT_MS)
+        assert wait_until(lambda: carol.frame(None).vehicle.n_rotors == hexa.vehicle.n_rotors == 6)
+        assert carol.gain("position", "x", "kp") == hexa.controller.pid.gains("position", "x").kp
     finally:
         ctx.close()
