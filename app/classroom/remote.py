@@ -149,6 +149,11 @@ class _Handler:
 
 
 # ------------------------------------------------------------------ the parent
+def _reported(key: str, doc: str | None = None) -> property:
+    """A read-only attribute of :class:`ProcessSession`: ``key`` of the child's last state answer."""
+    return property(lambda self: self._state[key], doc=doc or f"``{key}`` as the child last reported it.")
+
+
 class ProcessSession:
     """This process's handle on a session in a child process (see the module notes).
 
@@ -220,38 +225,15 @@ class ProcessSession:
                 self._preset_text = self._call("preset_text")
                 self._text_version = st["version"]
 
-    @property
-    def status(self) -> str:
-        return self._state["status"]
-
-    @property
-    def counters(self):
-        return self._state["counters"]
-
-    @property
-    def open_tabs(self) -> int:
-        return self._state["open_tabs"]
-
-    @property
-    def closed_for(self) -> float:
-        return self._state["closed_for"]
-
-    @property
-    def last_change(self) -> float:
-        return self._state["last_change"]
-
-    @property
-    def uploads_refused(self) -> int:
-        return self._state["uploads_refused"]
-
-    @property
-    def realtime(self) -> bool:
-        return self._state["realtime"]
-
-    @property
-    def cpu_seconds(self) -> float:
-        """The child's CPU seconds as last read."""
-        return self._state["cpu"]
+    # what the child reported at the monitor's last look (its "state" answer)
+    status = _reported("status")
+    counters = _reported("counters")
+    open_tabs = _reported("open_tabs")
+    closed_for = _reported("closed_for")
+    last_change = _reported("last_change")
+    uploads_refused = _reported("uploads_refused")
+    realtime = _reported("realtime")
+    cpu_seconds = _reported("cpu", "The child's CPU seconds as last read.")
 
     def url(self, host: str) -> str:
         from .sessions import session_url
