@@ -28,6 +28,11 @@ shows the new values in every control without it counting as an edit
 engine, or was refused a moment ago, keeps what the user typed (a number box sends at
 every key: 0.05 passes through an invalid 0) until its edit is applied, or until the error
 handler releases it (:meth:`Bindings.release`) once the user stops editing.
+
+A refresh puts the values in the controls on viser's event loop, where viser handles the
+browser's edits (:func:`app.viser_threads.call_on_loop`): a refresh from the follower thread
+landing between viser setting an edited value and the binding reading it would otherwise
+send the old value back, and the edit would be lost.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ from typing import Any
 from .ranges import add_number, add_slider, configure_slider, label, show_digits
 from .state import on_user_change, set_quietly
 from .typed_entry import install as install_typed_entry
+from .viser_threads import call_on_loop
 
 log = logging.getLogger("nrotor-lab")
 
@@ -153,10 +159,14 @@ class Bindings:
         would log an update of a component it no longer has).
     """
 
+    #: how long a refresh from another thread waits for viser's loop to show the values [s]
+    SHOW_TIMEOUT_S = 5.0
+
     def __init__(self, engine, submitter, gui, rebuild_lock=None):
         self.engine = engine
         self.submitter = submitter
         self._gui = gui
+        self._loop = getattr(gui, "_event_loop", None)  # viser's loop (None: a GUI without a server)
         self._rebuild_lock = rebuild_lock if rebuild_lock is not None else threading.RLock()
         self._lock = threading.RLock()
         self._items: list[Binding] = []
@@ -307,9 +317,27 @@ class Bindings:
     def refresh(self, view: View | None = None, *, recentre: bool = False, held_only: bool = False) -> bool:
         """Show ``view`` (default: the engine's configuration now) in every control that is not
         being edited; True if every control shows it (False: some keep an edit in flight).
-        ``held_only``: only the controls that kept an edit at the last refresh (a retry)."""
-        with self._rebuild_lock:
-            return self._refresh(view, recentre, held_only)
+        ``held_only``: only the controls that kept an edit at the last refresh (a retry).
+
+        Runs on viser's loop (module docstring), waiting up to :attr:`SHOW_TIMEOUT_S` for it;
+        if the loop is that busy, the controls are left for the next refresh (False).
+        """
+        view = view or View.of(self.engine.configuration)
+
+        def show() -> bool:
+            with self._rebuild_lock:
+                return self._refresh(view, recentre, held_only)
+
+        if getattr(self._rebuild_lock, "_is_owned", lambda: False)():
+            return show()  # a rebuild in this thread: the loop would wait for the lock held here
+        try:
+            return call_on_loop(self._loop, show, self.SHOW_TIMEOUT_S)
+        except TimeoutError as err:
+            log.warning("controls not refreshed: %s", err)
+            with self._lock:
+                self.view = view
+                self._held_last = list(self._items)  # all of them again at the next retry
+            return False
 
     def _refresh(self, view, recentre: bool, held_only: bool) -> bool:
         view = view or View.of(self.engine.configuration)

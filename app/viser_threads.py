@@ -28,6 +28,13 @@ render loop, the Submitter worker, background workers, timers, engine callbacks,
 callback pool) may call any viser handle without further care. What stays the caller's
 business is ordinary Python: assigning ``handle.value`` runs that handle's synchronous
 callbacks in the assigning thread, and our own shared state needs our own locks.
+
+One more thing viser cannot promise from another thread: an edit from a browser is viser
+setting the handle's value on its loop and then running the handle's callbacks, which read
+``handle.value``. A thread that assigns the value in between (showing the engine's
+configuration) makes the callbacks send the old value, and the edit is lost. Whoever writes
+the values of controls a browser edits does it on viser's loop, with :func:`call_on_loop`:
+there it runs before or after an edit, never inside one.
 """
 
 from __future__ import annotations
@@ -81,6 +88,39 @@ class LoopBoundEvent(asyncio.Event):
             self.owner_loop.call_soon_threadsafe(self._set_on_loop)
         except RuntimeError:  # a closed loop (server stopped) has no waiter left
             self._scheduled = False
+
+
+def call_on_loop(loop, fn, timeout: float):
+    """``fn()`` run on ``loop``'s thread, waiting up to ``timeout`` s for it; its result.
+
+    Runs ``fn`` directly where that is the calling thread, where there is no loop (``None``:
+    controls without a server, in unit tests) or where the loop does not run (not started,
+    stopped). Raises ``TimeoutError`` if the loop did not run it in time; it is then not run
+    at all, unless it had already started.
+    """
+    if loop is None or on_loop(loop) or not loop.is_running():
+        return fn()
+    future: concurrent.futures.Future = concurrent.futures.Future()
+
+    def run() -> None:
+        if not future.set_running_or_notify_cancel():  # the caller gave up waiting
+            return
+        try:
+            future.set_result(fn())
+        except BaseException as err:  # noqa: BLE001 - re-raised in the waiting thread
+            future.set_exception(err)
+
+    try:
+        loop.call_soon_threadsafe(run)
+    except RuntimeError:  # closed meanwhile: no browser is left to race with
+        return fn()
+    try:
+        return future.result(timeout)
+    except concurrent.futures.TimeoutError:
+        future.cancel()
+        raise TimeoutError(
+            f"viser's event loop did not run {getattr(fn, '__name__', fn)!r} within {timeout} s"
+        ) from None
 
 
 def is_thread_safe(buffer) -> bool:

@@ -24,6 +24,30 @@ def wait_until(predicate, timeout=TIMEOUT, every=0.01):
     return predicate()
 
 
+def user_edit(handle, value, timeout=TIMEOUT):
+    """``value`` as a browser edit, made as viser makes one: on its event loop, the value set and
+    then the handle's callbacks run with an event that carries a client (a Python assignment
+    alone is not an edit). On the loop, nothing the dashboard does from other threads can land
+    between the two (``app.viser_threads.call_on_loop``)."""
+    import asyncio
+
+    from viser import GuiEvent
+
+    async def edit():
+        handle.value = value
+        event = GuiEvent(client=object(), client_id=1, target=handle)
+        for cb in list(handle._impl.update_cb):
+            result = cb(event)
+            if asyncio.iscoroutine(result):
+                await result
+
+    loop = getattr(handle._impl.gui_api, "_event_loop", None)
+    if loop is None or not loop.is_running():
+        asyncio.run(edit())
+    else:
+        asyncio.run_coroutine_threadsafe(edit(), loop).result(timeout)
+
+
 @contextlib.contextmanager
 def serving(preset, preset_dir, history_seconds=30.0):
     """The Dashboard flying ``preset``; user presets go to ``preset_dir`` (``NROTOR_PRESET_DIR``)."""

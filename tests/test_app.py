@@ -23,7 +23,7 @@ import nrotor_core as nc
 from app import camera, plots, ranges, scene
 from app.state import Submitter
 from nrotor_core.validation import LIMITS, Limit
-from servers import raw_tab, serving
+from servers import raw_tab, serving, user_edit
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets"
 PRESET_FILES = sorted(PRESETS.glob("*.yaml"))
@@ -208,21 +208,6 @@ def test_panel_actions_reach_the_engine():
 
 
 # ------------------------------------------------------------------ estimation (issue 7)
-def user_edit(handle, value):
-    """``value`` as a browser edit: set it (a Python assignment, ignored by ``on_user_change``),
-    then run the handle's callbacks with an event that carries a client, as viser does."""
-    import asyncio
-
-    from viser import GuiEvent
-
-    handle.value = value
-    event = GuiEvent(client=object(), client_id=1, target=handle)
-    for cb in list(handle._impl.update_cb):
-        result = cb(event)
-        if asyncio.iscoroutine(result):
-            asyncio.run(result)
-
-
 def test_ghost_quaternion_has_the_rotation_matrix_of_eq_2_3():
     from nrotor_core.rotation import quaternion_to_rotation
 

@@ -5,7 +5,6 @@ its inbox) and a real viser server on a loopback port with no client."""
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import threading
 import time
@@ -18,7 +17,7 @@ from app.state import Submitter, deep_merge
 from nrotor_core.changes import Replace
 from nrotor_core.control.config import GAIN
 from nrotor_core.validation import LIMITS
-from servers import PRESETS, wait_until
+from servers import PRESETS, user_edit, wait_until
 
 
 # ------------------------------------------------------------------ a slow stand-in engine
@@ -172,19 +171,6 @@ def gui_engine(engines, cf):
         stop_server(server)
 
 
-def user_edit(handle, value):
-    """``value`` as a browser edit: set it, then run the handle's callbacks with an event that
-    carries a client, as viser does (a Python assignment alone is not an edit)."""
-    from viser import GuiEvent
-
-    handle.value = value
-    event = GuiEvent(client=object(), client_id=1, target=handle)
-    for cb in list(handle._impl.update_cb):
-        result = cb(event)
-        if asyncio.iscoroutine(result):
-            asyncio.run(result)
-
-
 def test_change_at_builds_element_updates():
     assert change_at(("vehicle", "inertia", 0, 0), 1.7e-5) == {"vehicle": {"inertia": {0: {0: 1.7e-5}}}}
     assert change_at(("controller", "type"), "lqr") == {"controller": {"type": "lqr"}}
@@ -219,6 +205,32 @@ def test_an_edit_in_flight_keeps_what_the_user_typed_until_it_is_applied(gui_eng
     assert eng.preset.controller.pid.position["x"].kp == 12.0
     assert eng.preset.controller.pid.position["x"].ki == 1.5  # the other field was not sent back
     assert b.refresh() and kp.value == 12.0
+
+
+def test_a_refresh_from_another_thread_cannot_land_inside_a_browser_edit(gui_engine):
+    """viser sets an edited value, then runs the callbacks that send it. A refresh (the follower
+    thread showing the engine's configuration) that lands between the two wrote the engine's old
+    value into the control, the callback sent that, and the edit was lost (CI saw a dropdown
+    set to 'ideal' stay 'kalman'). Refreshes now run on viser's loop: after the edit, not inside."""
+    gui, eng, sub, _ = gui_engine
+    b = Bindings(eng, sub, gui)
+    kp = b.slider(("controller", "pid", "position", "x", "kp"), "pos x kp", GAIN)
+    before = eng.preset.controller.pid.position["x"].kp
+    shown = []
+    other = threading.Thread(target=lambda: shown.append(b.refresh()))
+
+    async def refresh_meanwhile(event):  # runs first: after viser set the value, before the binding reads it
+        if event.client is not None:
+            other.start()
+            other.join(1.0)  # the old code refreshed here, in the other thread
+
+    kp._impl.update_cb.insert(0, refresh_meanwhile)
+    user_edit(kp, before + 3.0)
+    other.join(10.0)
+    assert sub.flush()
+    assert eng.preset.controller.pid.position["x"].kp == before + 3.0
+    assert kp.value == before + 3.0  # the refresh did not undo what the user set
+    assert shown == [False]  # it came after the edit: kp kept its edit in flight
 
 
 def test_a_refused_edit_is_kept_until_released_then_the_engine_value_shows(gui_engine):
