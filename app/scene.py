@@ -4,7 +4,8 @@ Everything is sized from one length, the vehicle's radius ``L`` (the farthest ro
 the centre), so a 3 cm Crazyflie and a 1 m octo-rotor look alike; each tab's camera frames
 the vehicle's drawn extent (:func:`vehicle_extent`, :mod:`app.camera`).
 The body frame ``/vehicle`` sits at the centre of gravity (sec. 2.1); its children
-(body, arms, rotor discs, thrust arrows, axes, labels) follow it. The reference marker
+(body, arms, rotor discs, thrust arrows, axes, labels) follow it. A tilted rotor's disc is
+turned square to its thrust direction and its arrow points along it (issue 14). The reference marker
 and the ground grid live in the inertial frame (z up), shared by every tab; the trail is
 each tab's own (``client.scene``, :func:`add_trail`), as long as that tab asks for.
 
@@ -130,9 +131,24 @@ def stack_heights(vehicle) -> np.ndarray:
 
 
 def layout_signature(vehicle) -> tuple:
-    """What the scene's geometry depends on (not efficiencies, mass, ...)."""
-    table = np.column_stack([vehicle.positions, np.sign(vehicle.torque_ratios), vehicle.thrust_max])
+    """What the scene's geometry depends on (not efficiencies, mass, ...): positions, spins,
+    thrust limits, thrust directions and the CoG."""
+    table = np.column_stack([vehicle.positions, np.sign(vehicle.torque_ratios), vehicle.thrust_max,
+                             vehicle.directions])  # fmt: skip
     return tuple(np.round(table, 9).ravel()) + tuple(np.round(vehicle.cog_offset, 9))
+
+
+def tilt_quaternion(direction) -> np.ndarray:
+    """``wxyz`` of the shortest rotation taking the body's +z onto the unit ``direction``: how a
+    rotor disc whose thrust points along ``direction`` (eq. 2.5 with tilted rotors) is turned."""
+    d = np.asarray(direction, dtype=float)
+    d = d / np.linalg.norm(d)
+    axis = np.array([-d[1], d[0], 0.0])  # e_z x d
+    s = float(np.linalg.norm(axis))
+    if s < 1e-12:  # along +z (no turn) or -z (half a turn about x)
+        return np.array([1.0, 0.0, 0.0, 0.0]) if d[2] > 0 else np.array([0.0, 1.0, 0.0, 0.0])
+    angle = math.atan2(s, float(d[2]))
+    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis / s])
 
 
 def rotor_colours(vehicle) -> np.ndarray:
@@ -176,6 +192,7 @@ class VehicleScene:
         self.thrust = None
         self._thrust_max = None
         self._arrow_len = 1.0
+        self._directions = None
         self.ghost = None
         self.ghost_visible = False
 
@@ -222,18 +239,20 @@ class VehicleScene:
         dv, df = _disc_mesh()
         rotor_pos = np.column_stack([arms, 0.09 * L + stack_heights(vehicle) * 0.12 * L])
         self._colours = rotor_colours(vehicle)
+        self._directions = np.asarray(vehicle.directions, dtype=float)
+        tilts = np.array([tilt_quaternion(d) for d in self._directions])  # each disc square to its thrust
         self.rotors = sc.add_batched_meshes_simple(
             "/vehicle/rotors", dv, df,
-            batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
+            batched_wxyzs=tilts,
             batched_positions=rotor_pos,
             batched_scales=np.column_stack([np.full(n, r_disc), np.full(n, r_disc), np.full(n, 0.02 * L)]),
             batched_colors=self._colours, side="double", cast_shadow=False, receive_shadow=False,
         )  # fmt: skip
-        # thrust indicators: an arrow per rotor, full length 1.2 L at thrust_max
+        # thrust indicators: an arrow per rotor along its thrust direction, full length 1.2 L at thrust_max
         self._arrow_len = 1.2 * L
         self._thrust_max = np.maximum(vehicle.thrust_max, 1e-12)
         self._rotor_pos = rotor_pos
-        pts = np.stack([rotor_pos, rotor_pos + [0, 0, 1e-6]], axis=1)
+        pts = np.stack([rotor_pos, rotor_pos + 1e-6 * self._directions], axis=1)
         self.thrust = sc.add_arrows("/vehicle/thrust", pts, colors=THRUST_OK, shaft_radius=0.03 * L,
                                     head_radius=0.07 * L, head_length=0.12 * L)  # fmt: skip
         for i, rotor in enumerate(vehicle.rotors):
@@ -242,13 +261,13 @@ class VehicleScene:
                                anchor="bottom-center", font_screen_scale=0.8)  # fmt: skip
             self._labels.append(lab)
             self._label_text.append(text)
-        self._build_ghost(vehicle, cog, arms, centre, vec, length, mid, rotor_pos, r_disc)
+        self._build_ghost(vehicle, cog, arms, centre, vec, length, mid, rotor_pos, r_disc, tilts)
         self.reference = sc.add_icosphere("/reference", radius=0.12 * L, color=REFERENCE_COLOUR, opacity=0.7,
                                           cast_shadow=False, receive_shadow=False)  # fmt: skip
         # removing /vehicle removes its children (body, arms, rotors, arrows, labels) too
         self._nodes = [self.ground, self.frame, self.ghost, self.reference]
 
-    def _build_ghost(self, vehicle, cog, arms, centre, vec, length, mid, rotor_pos, r_disc) -> None:
+    def _build_ghost(self, vehicle, cog, arms, centre, vec, length, mid, rotor_pos, r_disc, tilts) -> None:
         """The estimate's vehicle: the same body, arms and discs, translucent, one colour."""
         sc, L, n = self.scene, self.L, vehicle.n_rotors
         common = {"color": GHOST_COLOUR, "opacity": GHOST_OPACITY, "cast_shadow": False, "receive_shadow": False}
@@ -265,7 +284,7 @@ class VehicleScene:
         dv, df = _disc_mesh()
         sc.add_batched_meshes_simple(
             "/ghost/rotors", dv, df,
-            batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
+            batched_wxyzs=tilts,
             batched_positions=rotor_pos,
             batched_scales=np.column_stack([np.full(n, r_disc), np.full(n, r_disc), np.full(n, 0.02 * L)]),
             batched_colors=GHOST_COLOUR, opacity=GHOST_OPACITY, side="double", cast_shadow=False,
@@ -305,8 +324,7 @@ class VehicleScene:
         if thrusts.shape[0] != self._rotor_pos.shape[0]:
             return  # layout change in flight; the next build catches up
         frac = np.clip(thrusts / self._thrust_max, 0.0, 1.0)
-        top = self._rotor_pos.copy()
-        top[:, 2] += np.maximum(frac * self._arrow_len, 1e-6)
+        top = self._rotor_pos + np.maximum(frac * self._arrow_len, 1e-6)[:, None] * self._directions
         sat = np.asarray(snap.saturated, dtype=bool)
         colours = np.where(sat[:, None], THRUST_SATURATED, THRUST_OK).astype(np.uint8)
         ref = np.asarray(snap.reference, dtype=float)

@@ -124,6 +124,51 @@ def test_rotor_colours_spin_damage_failure():
     assert scene.rotor_label(2, v.with_rotor(2, efficiency=0.0).rotors[2]) == "3 FAILED"
 
 
+def test_tilt_quaternion_turns_the_body_z_axis_onto_the_thrust_direction():
+    from nrotor_core.rotation import quaternion_to_rotation
+
+    rng = np.random.default_rng(3)
+    dirs = [*rng.normal(size=(20, 3)), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0), (1.0, 0.0, 0.0), (0.0, 1e-14, -1.0)]
+    for d in dirs:
+        d = np.asarray(d) / np.linalg.norm(d)
+        q = scene.tilt_quaternion(d)
+        assert np.linalg.norm(q) == pytest.approx(1.0)
+        np.testing.assert_allclose(quaternion_to_rotation(q) @ [0.0, 0.0, 1.0], d, atol=1e-12)
+
+
+def test_the_3d_vehicle_draws_each_rotor_along_its_thrust_direction():
+    """A tilted rotor's disc and thrust arrow follow its direction; a tilt alone is a new layout."""
+    from types import SimpleNamespace
+
+    from app.server import make_server, stop_server
+    from nrotor_core.config.vehicle import vehicle_from_dict
+    from nrotor_core.rotation import quaternion_to_rotation
+
+    tilted = nc.load_preset(PRESETS / "hexa_tilted.yaml").vehicle
+    d = tilted.to_dict()
+    for r in d["rotors"]:
+        r.pop("direction")
+    upright = vehicle_from_dict(d)
+    assert np.abs(tilted.directions[:, :2]).max() > 0.1  # the preset does tilt
+    assert scene.layout_signature(tilted) != scene.layout_signature(upright)
+    server = make_server("127.0.0.1", 0)
+    try:
+        vs = scene.VehicleScene(server)
+        vs.build(tilted)
+        for q, direction in zip(vs.rotors.batched_wxyzs, tilted.directions, strict=True):
+            np.testing.assert_allclose(quaternion_to_rotation(q) @ [0.0, 0.0, 1.0], direction, atol=1e-6)
+        n = tilted.n_rotors
+        half = 0.5 * tilted.thrust_max
+        snap = SimpleNamespace(state=np.zeros(12), thrusts=half, saturated=np.zeros(n, bool),
+                               reference=np.zeros(4), quaternion=np.array([1.0, 0, 0, 0]), estimate=None)  # fmt: skip
+        vs.update_pose(snap)
+        arrows = np.asarray(vs.thrust.points, dtype=float)
+        shafts = arrows[:, 1] - arrows[:, 0]
+        np.testing.assert_allclose(shafts, 0.5 * vs._arrow_len * tilted.directions, atol=1e-6)
+    finally:
+        stop_server(server)
+
+
 def test_body_rates_from_euler_rates_match_eq_2_10():
     rng = np.random.default_rng(1)
     att = rng.uniform(-1.0, 1.0, (20, 3))
