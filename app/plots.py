@@ -83,6 +83,7 @@ def history_view(hist: dict) -> dict | None:
     internals = _pick(hist, "internals", "aux")
     rates = _pick(hist, "body_rates", "omega")
     estimate = _pick(hist, "estimate", "estimates")
+    att_ref = _pick(hist, "attitude_reference", "attitude_references")
     return {
         "state": states,
         "estimate": estimate if estimate is not None and len(estimate) == n else None,
@@ -91,6 +92,7 @@ def history_view(hist: dict) -> dict | None:
         "attitude": states[:, 6:9],
         "body_rates": rates if rates is not None else body_rates_from_euler_rates(states[:, 6:9], states[:, 9:12]),
         "reference": refs if refs is not None else np.full((n, 4), np.nan),
+        "attitude_reference": att_ref if att_ref is not None and len(att_ref) == n else np.full((n, 3), np.nan),
         "rate_reference": internals[:, 0:3] if internals is not None else np.full((n, 3), np.nan),
         "thrusts": thrusts,
     }
@@ -195,12 +197,15 @@ def position_spec(estimating: bool):
 
 
 def attitude_spec(estimating: bool):
+    """Roll, pitch and yaw against the attitude loop's references (roll and pitch: the tilt the
+    position loops ask for, sec. 4.3; none under LQR, which commands body rates)."""
     series = [_time_axis(), _series("roll (deg)", XYZ[0]), _series("pitch (deg)", XYZ[1]),
-              _series("yaw (deg)", XYZ[2]), _series("yaw ref", XYZ[2], True)]  # fmt: skip
-    title = "attitude (deg); yaw vs reference"
+              _series("yaw (deg)", XYZ[2]), _series("roll ref", XYZ[0], True), _series("pitch ref", XYZ[1], True),
+              _series("yaw ref", XYZ[2], True)]  # fmt: skip
+    title = "attitude vs reference (deg)"
     if estimating:
         series += [_series(f"{a} est", XYZ[i], DOTTED) for i, a in enumerate(("roll", "pitch", "yaw"))]
-        title = "attitude (deg); yaw vs reference; estimate dotted"
+        title = "attitude vs reference (deg); estimate dotted"
     return tuple(series), title
 
 
@@ -267,7 +272,8 @@ def chart_data(view: dict, seconds: float, vehicle, estimating: bool) -> dict:
     rates = view["body_rates"][idx] * DEG
     rref = view["rate_reference"][idx] * DEG
     pos_data = (t, pos[:, 0], pos[:, 1], pos[:, 2], ref[:, 0], ref[:, 1], ref[:, 2])
-    att_data = (t, att[:, 0], att[:, 1], att[:, 2], ref[:, 3] * DEG)
+    aref = view["attitude_reference"][idx] * DEG
+    att_data = (t, att[:, 0], att[:, 1], att[:, 2], aref[:, 0], aref[:, 1], ref[:, 3] * DEG)
     if estimating:
         if est is None:  # an engine without estimates: gaps
             e_pos = e_att = np.full((len(t), 3), np.nan)

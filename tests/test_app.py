@@ -169,6 +169,45 @@ def test_the_3d_vehicle_draws_each_rotor_along_its_thrust_direction():
         stop_server(server)
 
 
+def test_the_attitude_chart_shows_the_roll_and_pitch_references_the_attitude_loop_was_given():
+    """Issue 12: under PID the position loops ask for a tilt (sec. 4.3); the chart draws it beside
+    the flown roll and pitch, from the rows the kernel recorded. LQR has no attitude reference."""
+    data = nc.load_preset(PRESETS / "crazyflie2.yaml").to_dict()
+    data["reference"] = {"x": {"type": "step", "initial": 0.0, "final": 0.5, "time": 0.5},
+                         "y": {"type": "step", "initial": 0.0, "final": -0.3, "time": 1.0}}  # fmt: skip
+    pid = nc.preset_from_dict(data)
+    assert pid.controller.type == "pid"
+    r = nc.simulate(pid, duration=4.0)
+    hist = {"t": r.t, "states": r.states, "references": r.references, "attitude_references": r.attitude_references}
+    view = plots.history_view(hist)
+    series, _title = plots.attitude_spec(False)
+    att = plots.chart_data(view, 10.0, pid.vehicle, False)["attitude"]
+    labels = [s["label"] for s in series]
+    assert len(att) == len(series)
+    idx = plots.window_rows(r.t, 10.0)
+    lag = round(0.1 / float(r.t[1] - r.t[0]))  # the attitude loop follows within a tenth of a second
+    for axis, col in (("roll", 0), ("pitch", 1)):
+        np.testing.assert_allclose(att[labels.index(f"{axis} ref")], r.attitude_references[idx, col] * plots.DEG)
+        np.testing.assert_allclose(att[labels.index(f"{axis} (deg)")], r.states[idx, 6 + col] * plots.DEG)
+        ref = r.attitude_references[:, col]
+        k = int(np.argmax(np.abs(ref)))
+        assert np.degrees(abs(ref[k])) > 1.0  # the x and y steps ask for a tilt of a degree or more
+        assert np.sign(r.states[k + lag, 6 + col]) == np.sign(ref[k])  # the inner loop follows it
+    # eq. 2.15a with R(B) of eq. 2.3: a pitch tips the thrust towards +x by sin(pitch), a roll towards -y
+    # by sin(roll); the asked-for tilts accelerate the vehicle that way
+    acc = np.gradient(r.states[:, 3:5], r.t, axis=0)
+    for col, sign, a in ((1, 1.0, 0), (0, -1.0, 1)):
+        k = int(np.argmax(np.abs(r.attitude_references[:, col])))
+        assert np.sign(acc[k + lag, a]) == sign * np.sign(r.attitude_references[k, col])
+    data["controller"]["type"] = "lqr"
+    lqr = nc.simulate(nc.preset_from_dict(data), duration=1.0)
+    view = plots.history_view({"t": lqr.t, "states": lqr.states, "references": lqr.references,
+                               "attitude_references": lqr.attitude_references})  # fmt: skip
+    att = plots.chart_data(view, 10.0, pid.vehicle, False)["attitude"]
+    assert np.isnan(att[labels.index("roll ref")]).all() and np.isnan(att[labels.index("pitch ref")]).all()
+    assert np.isfinite(att[labels.index("yaw ref")]).all()
+
+
 def test_body_rates_from_euler_rates_match_eq_2_10():
     rng = np.random.default_rng(1)
     att = rng.uniform(-1.0, 1.0, (20, 3))
@@ -297,8 +336,8 @@ def test_estimation_panel_reaches_the_engine_and_syncs_to_a_preset():
         assert sub.flush() and wait_until(lambda: eng.preset.estimation.position.estimator == "kalman")
         assert wait_until(lambda: dash.scene.ghost_visible and dash.plots.estimating)
         assert not est.q.disabled and est.crossover.disabled
-        assert wait_until(lambda: len(charts.position.data) == 10 and len(charts.attitude.data) == 8)
-        assert len(charts.position.series) == 10 and len(charts.attitude.series) == 8
+        assert wait_until(lambda: len(charts.position.data) == 10 and len(charts.attitude.data) == 10)
+        assert len(charts.position.series) == 10 and len(charts.attitude.series) == 10
         assert "estimate dotted" in charts.position.title
         assert wait_until(lambda: "ideal" not in charts.errors["position"].title)  # (set after the series)
         assert wait_until(lambda: np.isfinite(charts.errors["position"].data[1]).all()
