@@ -155,6 +155,23 @@ def test_replace_goes_through_engine_submit_and_replaces_the_field(engines, cf):
         assert sub.changes_out == 2
 
 
+def test_a_new_rotor_count_is_built_on_the_newest_submitted_configuration(engines, cf):
+    """A layout with another rotor count restarts the flight from a whole new preset; a change
+    submitted just before (not yet taken by the sim thread: here the engine is paused) is in it."""
+    from app.panels.vehicle import fly_rotors
+
+    eng = engines(cf)
+    eng.start(paused=True)
+    eng.submit({"controller": {"pid": {"position": {"x": {"kp": 3.0}}}}})
+    assert eng.preset.controller.pid.position["x"].kp == cf.controller.pid.position["x"].kp != 3.0  # still flying
+    assert eng.submitted.controller.pid.position["x"].kp == 3.0
+    rotors = cf.vehicle.to_dict()["rotors"]
+    fifth = {**rotors[0], "x": 0.0, "y": 0.0}
+    assert fly_rotors(eng, [*rotors, fifth]).wait(10.0)
+    assert eng.preset.vehicle.n_rotors == 5
+    assert eng.preset.controller.pid.position["x"].kp == 3.0
+
+
 # ------------------------------------------------------------------ bindings on a real viser server
 @pytest.fixture
 def gui_engine(engines, cf):

@@ -49,14 +49,17 @@ def fly_rotors(engine, rotors: list[dict], *, restart: bool = True):
     """Fly ``rotors`` (rotor dicts of the preset format) as the true vehicle's, the controller told
     (its per-rotor beliefs dropped): in flight when the count is the flying one's, else, if
     ``restart``, by ``Engine.load_preset`` (a change may not change the number of rotors), which
-    restarts the flight. Returns the engine's Change, or None when nothing was sent."""
-    cfg = engine.configuration
-    if len(rotors) == cfg.preset.vehicle.n_rotors:
+    restarts the flight. Returns the engine's Change, or None when nothing was sent.
+
+    The new preset is built on the newest *submitted* configuration (``Engine.submitted``), not
+    the one flying, so a change submitted a moment before is kept."""
+    newest = engine.submitted
+    if len(rotors) == newest.vehicle.n_rotors:
         return engine.submit({"vehicle": {"rotors": Replace(rotors)},
                               "controller": {"model": {"rotors": None, "efficiency": None}}})  # fmt: skip
     if not restart:
         return None
-    tree = cfg.preset.to_dict()
+    tree = newest.to_dict()
     tree["vehicle"]["rotors"] = rotors
     tree["controller"]["model"].pop("rotors", None)
     tree["controller"]["model"].pop("efficiency", None)

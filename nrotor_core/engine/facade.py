@@ -30,6 +30,7 @@ INTERFACE CONTRACT (issue 4); the dashboard (app/) and tests rely on it.
     eng.events                     # list[Event(t, kind, text)]: every injected event and crash
     eng.counters                   # Counters(steps, chunks, overruns, rtf, lateness_p50, lateness_p99)
     eng.preset                     # the current configuration as a Preset
+    eng.submitted                  # the newest submitted one (what the next change merges into)
     eng.config_version             # int, increments with every applied change
     eng.status                     # "running" | "paused" | "crashed" | "stopped" | "error"
     eng.stop(timeout=2.0)          # join the thread
@@ -397,6 +398,14 @@ class Engine:
     def preset(self) -> Preset:
         """The configuration in use."""
         return self._sim.runner.packed.preset
+
+    @property
+    def submitted(self) -> Preset:
+        """The newest submitted configuration, which the next change is merged into (ahead of
+        :attr:`preset` until the simulation thread takes it; a whole new preset built for
+        :meth:`load_preset` starts from this one, so no change still on its way is lost)."""
+        with self._configurator.lock:
+            return self._configurator.base
 
     @property
     def config_version(self) -> int:
