@@ -8,20 +8,27 @@
 #
 # What the students should see (`nrotor simulate presets/demo_hexa_tilted_hover.yaml`):
 # released at rest, rolled 10 deg, it stays there: roll 10.00 deg, position and velocity
-# still, for the whole 10 s. The thrust along z^(B) is m g cos(10 deg); the rest of the
-# weight, m g sin(10 deg) = 4.26 N, is carried by a sideways force f_y in the body frame
-# that the tilted rotors make with unequal thrusts (`nrotor simulate ... --out run.csv`
+# still, until the first event at 5 s. The thrust along z^(B) is m g cos(10 deg); the rest
+# of the weight, m g sin(10 deg) = 4.26 N, is carried by a sideways force f_y in the body
+# frame that the tilted rotors make with unequal thrusts (`nrotor simulate ... --out run.csv`
 # shows them). A vehicle whose thrusts are parallel (hexa_x.yaml, any quad) has f_y = 0
 # for every thrust combination (M_layout's rank 4 of 6, `nrotor layout`): started rolled,
 # it must level out or accelerate sideways at g tan(10 deg) = 1.73 m/s^2.
-# There is no scenario: the point is the steady state (a kick in the dashboard's Sim tab
-# shows it return to the same roll and the same position).
-# Measured and checked in tests/test_tilted_rotors.py.
+# The timeline (measured with the PID controller of this file, dt = 1 ms):
+#   t = 5 s  a push (force and torque for 50 ms): roll moves by at most 0.81 deg, the
+#            position by 4.1 cm; by t = 6.05 s it is back within 0.05 deg and 1 cm of
+#            the same roll at the same place (6.18 s with the LQR controller);
+#   t = 9 s  the x reference steps to 0.5 m: the vehicle moves 0.5 m sideways while the
+#            roll stays within 0.002 deg of 10 deg and the pitch within 0.002 deg of 0
+#            (attitude and position are independent here); x is within 2 % of 0.5 m
+#            from t = 11.5 s (overshoot 1.7 cm).
+# Measured and checked in tests/test_tilted_rotors.py and tests/test_shipped_scenarios.py.
 name: "Demo: fully actuated hexa hovering at 10 deg of roll"
 version: 1
 description: >
   The tilted-rotor hexa (presets/hexa_tilted.yaml) released at rest rolled 10 deg: it holds
-  that roll at zero velocity, its tilted rotors carrying the sideways part of the weight.
+  that roll at zero velocity, its tilted rotors carrying the sideways part of the weight; a
+  push at 5 s and a 0.5 m sideways step at 9 s leave the roll where it is.
 vehicle:
   mass: 2.5
   inertia: [0.05, 0.05, 0.09]
@@ -41,7 +48,7 @@ reference:
 
 simulation:
   dt: 0.001
-  duration: 10.0
+  duration: 15.0
   # rolled 10 deg (0.174533 rad) at rest: the attitude the full-wrench mode holds
   initial_state: {position: [0.0, 0.0, 1.0], attitude: [0.174533, 0.0, 0.0]}
   start: hover
@@ -69,3 +76,9 @@ controller:
       pitch: {Q: [1.0, 1.0e4], R: 0.02778, integral: true}
       yaw: {Q: [1.0, 1.0e4], R: 0.008573, integral: true}
   limits: {max_tilt: 0.5, max_rate: 4.0, max_yaw_rate: 0.8}
+
+# a push (the impulse of the force, inertial frame, and torque, body frame, held 50 ms), then a
+# sideways step: neither moves the held roll for long
+scenario:
+  - {t: 5.0, kick: {force: [10.0, -15.0, 5.0], torque: [1.5, -1.0, 0.5], duration: 0.05}}
+  - {t: 9.0, reference: {x: {type: constant, value: 0.5}}}

@@ -190,7 +190,7 @@ def test_2_6_4_d_tilted_rotors_give_six_actuators_and_a_tilted_hover(tmp_path):
     assert lay["tilted"] and lay["wrench_rank"] == 6 and lay["fully_actuated"]
     B = np.array(run_json("nrotor linearize presets/hexa_tilted.yaml", tmp_path)["B"])
     assert np.abs(B[3:5]).max() > 0.1  # the thrusts push sideways
-    demo = run_json("nrotor simulate presets/demo_hexa_tilted_hover.yaml", tmp_path)["final"]
+    demo = run_json("nrotor simulate presets/demo_hexa_tilted_hover.yaml --duration 4.9", tmp_path)["final"]
     assert demo["attitude_deg"][0] == pytest.approx(10.0, abs=1e-3) and demo["speed"] < 1e-6
 
 

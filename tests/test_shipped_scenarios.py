@@ -2,7 +2,8 @@
 file promises (issue 6): the hexa and the octo survive their propeller failures, the payload
 dip is recovered by integral action, the rate drop crashes only once nc.analyse calls the
 rate unstable, the mass-mismatch offset is the analytic one, and the flip shows the
-Euler-angle jump at pitch 90 deg while the motion stays continuous.
+Euler-angle jump at pitch 90 deg while the motion stays continuous, and the tilted hexa
+holds its roll through a push and a sideways step.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
 TESTED = {
     "demo_hexa_rotor_failure", "demo_octo_rotor_failures", "demo_crazyflie_payload",
     "demo_crazyflie_rate_drop", "demo_crazyflie_mass_mismatch", "demo_crazyflie_flip_gimbal_lock",
+    "demo_hexa_tilted_hover",
 }  # fmt: skip
 #: shipped presets whose scenario is not a demonstration tested here (none so far)
 OTHER_SCENARIOS: set[str] = set()
@@ -270,3 +272,30 @@ def test_flip_through_pitch_90_deg_jumps_the_euler_angles_not_the_motion():
     late = t > kick.t + 6.0
     assert position_error(r)[late].max() < 0.05
     assert np.degrees(np.abs(wrap(s[late, 6:9]))).max() < 2.0
+
+
+# ------------------------------------------------------------- the fully actuated hexa
+@pytest.mark.parametrize("kind", ["pid", "lqr"])
+def test_the_tilted_hexa_holds_its_roll_through_a_push_and_a_sideways_step(kind):
+    """demo_hexa_tilted_hover's timeline, as its header states it (discussion 2.6.4 d): rank 6 makes
+    attitude and position independent, so a push is undone in about a second and a 0.5 m step in x
+    is flown without tilting (a vehicle with parallel rotors must tilt to accelerate sideways)."""
+    p = with_type(load("demo_hexa_tilted_hover"), kind)
+    (push, step) = p.scenario
+    assert push.kind == "kick" and step.kind == "reference"
+    r = nc.simulate(p)
+    assert r.crash is None
+    t, roll, pitch, pos = r.t, r.states[:, 6], r.states[:, 7], r.states[:, :3]
+    held, home = math.radians(10.0), np.array([0.0, 0.0, 1.0])
+    pushed = (t > push.t) & (t < step.t)
+    off = np.abs(roll - held) > math.radians(0.05)
+    away = np.abs(pos - home).max(axis=1) > 0.01
+    assert (off | away)[pushed].any()  # the push moves it
+    assert np.abs(roll[pushed] - held).max() < math.radians(1.0)
+    assert np.abs(pos[pushed] - home).max() < 0.05
+    assert not (off | away)[pushed & (t > push.t + 1.5)].any()  # back within 0.05 deg and 1 cm by 6.5 s
+    stepping = t > step.t
+    assert np.abs(roll[stepping] - held).max() < math.radians(0.002)  # the roll stays: no tilt to move
+    assert np.abs(pitch[stepping]).max() < math.radians(0.002)
+    assert np.abs(pos[stepping & (t > step.t + 2.6), 0] - 0.5).max() < 0.02 * 0.5  # within 2 % from 11.6 s
+    np.testing.assert_allclose(pos[-1, 1:], home[1:], atol=0.01)  # y and z where they were

@@ -364,7 +364,7 @@ def test_controller_mode_follows_the_rank_of_m_wrench(tilted):
 def test_demo_holds_ten_degrees_of_roll_at_rest(kind):
     p = with_type(load("demo_hexa_tilted_hover"), kind)
     v = p.vehicle
-    r = nc.simulate(p)
+    r = nc.simulate(p, p.scenario[0].t - 0.1)  # until its timeline starts (tests/test_shipped_scenarios.py)
     assert r.crash is None
     roll0 = p.simulation.attitude[0]
     assert roll0 == pytest.approx(math.radians(10.0), abs=1e-6)
