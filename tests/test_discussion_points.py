@@ -45,8 +45,9 @@ def _table() -> dict[str, list[str]]:
     rows = {}
     for line in README[start : end if end >= 0 else None].splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) == 4 and re.fullmatch(r"\d\.\d\.\d( [a-f])?", cells[0]):
-            rows[cells[0]] = cells
+        if len(cells) == 5 and re.fullmatch(r"\d\.\d\.\d( [a-f])?", cells[0]):
+            assert cells[4] == "✓", f"row {cells[0]} of the table is not answered"
+            rows[cells[0]] = cells[:4]
     return rows
 
 
