@@ -195,6 +195,8 @@ class VehicleScene:
         self._directions = None
         self.ghost = None
         self.ghost_visible = False
+        #: callables(scene) run after every build (its nodes are new: e.g. the designer's drag callbacks)
+        self.build_listeners: list = []
 
     # -------------------------------------------------------------- building
     def build(self, vehicle) -> None:
@@ -266,6 +268,11 @@ class VehicleScene:
                                           cast_shadow=False, receive_shadow=False)  # fmt: skip
         # removing /vehicle removes its children (body, arms, rotors, arrows, labels) too
         self._nodes = [self.ground, self.frame, self.ghost, self.reference]
+        for fn in list(self.build_listeners):
+            try:
+                fn(self)
+            except Exception:
+                log.exception("a scene build listener failed")
 
     def _build_ghost(self, vehicle, cog, arms, centre, vec, length, mid, rotor_pos, r_disc, tilts) -> None:
         """The estimate's vehicle: the same body, arms and discs, translucent, one colour."""
@@ -298,6 +305,15 @@ class VehicleScene:
             self.ghost_visible = visible
             if self.ghost is not None:
                 self.ghost.visible = visible
+
+    def show_rotor_at(self, index: int, lever_arm) -> None:
+        """Draw rotor ``index``'s disc at body ``lever_arm`` (x, y from the CoG [m]) until the next
+        build: a rotor being dragged in the designer, before its layout flies."""
+        if self.rotors is None or not 0 <= index < len(self._rotor_pos):
+            return
+        pos = np.array(self.rotors.batched_positions, dtype=np.float32)
+        pos[index, :2] = lever_arm
+        self.rotors.batched_positions = pos
 
     # -------------------------------------------------------------- updating
     def update_vehicle(self, vehicle) -> None:

@@ -171,6 +171,7 @@ class Dashboard:
         self.scene.show_ghost(not preset.estimation.ideal)
         self.scene.build(preset.vehicle)
         self._build_gui(preset)
+        self.designer.attach_scene(self.scene)  # rotors dragged in the 3D view
         self.background = Background(engine, self.analysis, self.rotors)
         self.analysis.listeners.append(self.controller.show_analysis)  # the summaries under the gains
         self.presets.loaded.append(lambda _preset: self._fresh_start.set())

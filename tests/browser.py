@@ -102,7 +102,7 @@ def open_page(browser, dash, width=1100, height=700, toast=True, **context):
 
 #: Resolves after the page has painted twice: what the last change mounted is committed to the
 #: page and its effects have run.
-_TWO_FRAMES = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(() => r(true))))"
+TWO_FRAMES = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(() => r(true))))"
 
 
 def tab(page, name):
@@ -116,8 +116,43 @@ def tab(page, name):
         t.click()
     selected = "t => t.getAttribute('aria-selected') === 'true'"
     page.wait_for_function(selected, arg=t.element_handle(), timeout=PW_TIMEOUT)
-    page.evaluate(_TWO_FRAMES)
+    page.evaluate(TWO_FRAMES)
 
 
 def visible(page, pattern):
     page.get_by_text(re.compile(pattern)).first.wait_for(timeout=PW_TIMEOUT)
+
+
+# ------------------------------------------------------------------ what the 3D view shows
+VISIBLE_CANVAS = """() => {
+    const area = el => el.clientWidth * el.clientHeight;
+    const c = [...document.querySelectorAll('canvas')].sort((a, b) => area(b) - area(a))[0];
+    const r = c.getBoundingClientRect(), y = r.y + r.height / 2;
+    const is3d = el => !!el && el.tagName === 'CANVAS' && area(el) >= 0.9 * area(c);  // the view's canvases
+    let seen = 0;
+    for (let x = 0; x < window.innerWidth; x += 2) if (is3d(document.elementFromPoint(x, y))) seen += 2;
+    return {x: r.x, y: r.y, width: r.width, height: r.height, visible: seen};
+}"""
+
+
+def camera_reports(view) -> dict:
+    """``{"last": message}``: the last camera report of ``view``'s tab, as the browser sent it.
+
+    The report itself, not ``client.camera``: the server writes what it sends into that handle's
+    state too, and its last value may be a report from before the tab applied the framing."""
+    from viser import _messages
+
+    seen: dict = {}
+    view.client._websock_connection.register_handler(_messages.ViewerCameraMessage,
+                                                     lambda _client_id, message: seen.update(last=message))  # fmt: skip
+    return seen
+
+
+def ask_for_a_report(page) -> None:
+    """Make the tab report the camera it shows now: viser's page reports its camera when it changes
+    and when its canvas is resized, so the window grows by a pixel and shrinks back (an aspect change
+    far below what re-frames a camera). A paused vehicle moves no camera, so without this the last
+    report could be one made while the camera was still easing."""
+    size = page.viewport_size
+    page.set_viewport_size({"width": size["width"] + 1, "height": size["height"]})
+    page.set_viewport_size(size)

@@ -208,6 +208,26 @@ def test_the_attitude_chart_shows_the_roll_and_pitch_references_the_attitude_loo
     assert np.isfinite(att[labels.index("yaw ref")]).all()
 
 
+def test_a_drag_moves_the_rotor_to_where_the_pointer_ray_meets_the_rotor_plane():
+    """The designer's drag (app/panels/designer.py): viser's pointer lies on a plane facing the camera;
+    the rotor moves where the ray through it meets the plane of the rotors, in body coordinates."""
+    from app.panels.designer import drag_to_body
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        R = nc.rotation_matrix(rng.uniform(-0.6, 0.6, 3))
+        grab, camera = rng.normal(size=3), rng.normal(size=3) * 3 + [0.0, 0.0, 4.0]
+        move = np.array([*rng.normal(scale=0.05, size=2), 0.0])
+        target = grab + R @ move  # in the rotor plane through the grab point
+        if abs((target - camera) @ R[:, 2]) < 0.1 * np.linalg.norm(target - camera):
+            continue  # a ray grazing the plane: any point of it is as good
+        for s in (0.3, 0.8, 1.7):  # viser's point anywhere on that ray
+            np.testing.assert_allclose(drag_to_body(grab, camera + s * (target - camera), camera, R), move[:2],
+                                       atol=1e-9)  # fmt: skip
+    R = np.eye(3)  # a camera level with the rotor plane: viser's point, turned into the body frame
+    np.testing.assert_allclose(drag_to_body([0, 0, 1], [0.2, 0.1, 1.0], [-5, 0, 1], R), [0.2, 0.1])
+
+
 def test_body_rates_from_euler_rates_match_eq_2_10():
     rng = np.random.default_rng(1)
     att = rng.uniform(-1.0, 1.0, (20, 3))

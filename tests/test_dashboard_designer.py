@@ -1,6 +1,6 @@
 """Browser tests: the vehicle designer of the Vehicle tab (issue 14, app/panels/designer.py).
 
-A user moves a rotor by typing its x: the report (M_layout of eq. 2.17, its rank, the trim of
+A user moves a rotor by typing its x, or by dragging its disc in the 3D view: the report (M_layout of eq. 2.17, its rank, the trim of
 eq. 4.1 and its margin) and the flying vehicle follow, the 3D vehicle included; a layout of rank
 < 4 names what it is missing and is not flown. The expected numbers come from the equations:
 M_layout's torque rows are y_i, -x_i and c_i (eq. 2.17), and the trim of a symmetric quad is
@@ -16,7 +16,20 @@ import numpy as np
 import pytest
 
 import nrotor_core as nc
-from browser import PRESETS, PW_TIMEOUT, chromium, open_page, serving, tab, wait_until
+from app.camera import project
+from browser import (
+    PRESETS,
+    PW_TIMEOUT,
+    TWO_FRAMES,
+    VISIBLE_CANVAS,
+    ask_for_a_report,
+    camera_reports,
+    chromium,
+    open_page,
+    serving,
+    tab,
+    wait_until,
+)
 from nrotor_core.describe import number_text
 from nrotor_core.userpresets import user_preset_dir
 
@@ -128,3 +141,74 @@ def test_a_design_is_drawn_from_the_top_and_saved_as_a_preset(dash, page):
     page.get_by_text(re.compile("Saved the design")).first.wait_for(timeout=PW_TIMEOUT)
     found = [p for p in user_preset_dir().glob("*.yaml") if nc.load_preset(p).name == name]
     assert len(found) == 1 and nc.load_preset(found[0]).vehicle.n_rotors == 5
+
+
+def hovering_still(cf):
+    """``cf`` with a constant reference at its start: the vehicle hovers in one place."""
+    data = cf.to_dict()
+    p = cf.simulation.position
+    data["reference"] = {c: {"type": "constant", "value": float(v)} for c, v in zip("xyz", p, strict=True)}
+    data["reference"]["yaw"] = {"type": "constant", "value": 0.0}
+    return nc.preset_from_dict(data)
+
+
+def test_dragging_a_rotor_in_the_3d_view_moves_it_and_the_report_follows(dash, page, cf):
+    """What a user does: 'drag rotors in the 3D view' on, then a left drag of rotor 1's disc. The
+    rotor ends under the pointer (in the plane of the rotors), the report shows the new layout's
+    M_layout row and trim (eqs. 2.17, 4.1), the vehicle flies it and the 3D vehicle is rebuilt."""
+    from nrotor_core.rotation import quaternion_to_rotation
+
+    eng = dash.engine
+    eng.load_preset(hovering_still(cf))
+    assert wait_until(lambda: np.linalg.norm(eng.snapshot().state[3:6]) < 1e-3 and eng.snapshot().t > 1.0)
+    open_designer(page)
+    page.get_by_role("button", name="start again from the flying vehicle").first.click()
+    page.get_by_role("checkbox", name="drag rotors in the 3D view (-)").check()
+    assert wait_until(lambda: dash.designer.drag.value and dash.scene.rotors._impl.drag_cb)  # the discs answer
+    page.evaluate(TWO_FRAMES)  # (the binding reached the page before the pointer does)
+    (view,) = dash._tab_views()
+    reports = camera_reports(view)
+    signature, before = dash.scene.signature, eng.preset.vehicle
+
+    def on_screen(body_point):  # pixel of a body-frame point (from the CoG) in the page
+        snap = eng.snapshot()
+        world = snap.state[:3] + quaternion_to_rotation(snap.quaternion) @ body_point
+        m = reports["last"]
+        u, v, _ = project(world, m.position, m.look_at, m.fov, m.image_width, m.image_height)
+        rect = page.evaluate(VISIBLE_CANVAS)
+        return np.array([rect["x"] + u, rect["y"] + v])
+
+    seen = {}
+
+    def camera_at_rest():  # two reports in a row from the same place (framing after the load has eased)
+        ask_for_a_report(page)
+        m = reports.get("last")
+        here = None if m is None else tuple(np.round(m.position, 6))
+        at_rest, seen["last"] = here is not None and here == seen.get("last"), here
+        return at_rest
+
+    assert wait_until(camera_at_rest, every=0.3)
+    disc = np.asarray(dash.scene._rotor_pos[0], dtype=float)  # rotor 1's disc centre (body frame)
+    start, centre = on_screen(disc), on_screen(disc * [0.0, 0.0, 1.0])
+    outward = (start - centre) / np.linalg.norm(start - centre)
+    end = start + 40.0 * outward  # 40 px further out along its arm, as a user drags it
+    page.mouse.move(*start)
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(*(start + (end - start) * k / 10))
+    page.mouse.up()
+    # released: the edit flies, the rotor where the pointer let go of it
+    assert wait_until(lambda: eng.preset.vehicle.rotors[0].x != before.rotors[0].x), dash.designer.status.content
+    moved = eng.preset.vehicle
+    r0 = moved.rotors[0]
+    assert np.hypot(r0.x, r0.y) > np.hypot(before.rotors[0].x, before.rotors[0].y)  # further out
+    landed = on_screen(np.array([r0.x - moved.cog_offset[0], r0.y - moved.cog_offset[1], disc[2]]))
+    assert np.linalg.norm(landed - end) < 6.0, (landed, end)  # under the pointer (a few px)
+    assert [(r.x, r.y) for r in moved.rotors[1:]] == [(r.x, r.y) for r in before.rotors[1:]]
+    # the report: M_layout's tau_y row is -x_i (eq. 2.17) and the trim of eq. 4.1 is the new layout's
+    assert wait_until(lambda: f"| tau_y | {number_text(-r0.x)} |" in report_text(dash)), report_text(dash)
+    t = nc.trim(moved)
+    assert "rank 4 of 4" in report_text(dash) and f"margin {number_text(t.margin)} N" in report_text(dash)
+    page.get_by_text(re.compile(r"margin " + re.escape(number_text(t.margin)))).first.wait_for(timeout=PW_TIMEOUT)
+    assert wait_until(lambda: dash.scene.signature != signature)  # the 3D vehicle rebuilt with it
+    page.get_by_role("checkbox", name="drag rotors in the 3D view (-)").uncheck()

@@ -21,7 +21,19 @@ from app.camera import SAME_LOOK, framing_distance, project
 from app.plots import WINDOWS
 from app.scene import vehicle_extent
 from app.viser_threads import is_thread_safe
-from browser import PRESETS, PW_TIMEOUT, TIMEOUT, chromium, open_page, serving, tab, wait_until
+from browser import (
+    PRESETS,
+    PW_TIMEOUT,
+    TIMEOUT,
+    VISIBLE_CANVAS,
+    ask_for_a_report,
+    camera_reports,
+    chromium,
+    open_page,
+    serving,
+    tab,
+    wait_until,
+)
 from servers import raw_tab
 
 
@@ -206,44 +218,10 @@ def test_camera_follow_toggled_in_one_tab_leaves_the_other_tab_alone(fresh, page
 
 # ------------------------------------------------------------------ issue 12: framing, layout
 #: (x, width) of the 3D canvas and how many of its pixels along its middle row are not covered
-VISIBLE_CANVAS = """() => {
-    const area = el => el.clientWidth * el.clientHeight;
-    const c = [...document.querySelectorAll('canvas')].sort((a, b) => area(b) - area(a))[0];
-    const r = c.getBoundingClientRect(), y = r.y + r.height / 2;
-    const is3d = el => !!el && el.tagName === 'CANVAS' && area(el) >= 0.9 * area(c);  // the view's canvases
-    let seen = 0;
-    for (let x = 0; x < window.innerWidth; x += 2) if (is3d(document.elementFromPoint(x, y))) seen += 2;
-    return {x: r.x, y: r.y, width: r.width, height: r.height, visible: seen};
-}"""
-
-
 def the_tab(dash):
     """The view of the one tab connected now."""
     assert wait_until(lambda: len(dash._tab_views()) == 1)
     return dash._tab_views()[0]
-
-
-def camera_reports(view) -> dict:
-    """``{"last": message}``: the last camera report of ``view``'s tab, as the browser sent it.
-
-    The report itself, not ``client.camera``: the server writes what it sends into that handle's
-    state too, and its last value may be a report from before the tab applied the framing."""
-    from viser import _messages
-
-    seen: dict = {}
-    view.client._websock_connection.register_handler(_messages.ViewerCameraMessage,
-                                                     lambda _client_id, message: seen.update(last=message))  # fmt: skip
-    return seen
-
-
-def ask_for_a_report(page) -> None:
-    """Make the tab report the camera it shows now: viser's page reports its camera when it changes
-    and when its canvas is resized, so the window grows by a pixel and shrinks back (an aspect change
-    far below what re-frames a camera). A paused vehicle moves no camera, so without this the last
-    report could be one made while the camera was still easing."""
-    size = page.viewport_size
-    page.set_viewport_size({"width": size["width"] + 1, "height": size["height"]})
-    page.set_viewport_size(size)
 
 
 def framed_on_screen(dash, page, reports):

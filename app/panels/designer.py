@@ -2,7 +2,9 @@
 moved, spun and tilted, with what the layout can do shown live beside them.
 
 The designer edits a draft rotor list that starts from the flying vehicle, drawn in a top view
-(x, y; colour the spin). For the selected rotor: x, y [m], the spin (the sign of c in
+(x, y; colour the spin). With 'drag rotors in the 3D view' on, a rotor disc of the 3D vehicle is
+moved by dragging it with the left mouse button (in the vehicle's rotor plane,
+:func:`drag_to_body`); the edit flies when the button is released. For the selected rotor: x, y [m], the spin (the sign of c in
 tau_i = c_i f_i, eq. 2.7), |c| [m], the thrust limits and the thrust direction as two tilt angles (``nrotor_core.config.vehicle.tilt_direction``:
 about body x, then body y; 0, 0 is +z). Every edit redraws the report (computed with the
 core's functions on the draft, never a flight):
@@ -26,7 +28,9 @@ writes the current configuration with the draft's rotors as a preset (the Preset
 from __future__ import annotations
 
 import copy
+import logging
 import math
+import threading
 
 import numpy as np
 import viser
@@ -35,14 +39,39 @@ from nrotor_core.actuators import ACTUATORS, WRENCH, actuation_report
 from nrotor_core.config.vehicle import tilt_direction, vehicle_from_dict
 from nrotor_core.describe import number_text
 from nrotor_core.errors import NRotorError
+from nrotor_core.rotation import quaternion_to_rotation
 from nrotor_core.trim import single_failure_report, torque_ranges, trim
 from nrotor_core.userpresets import check_name, save_user_preset
 
 from ..context import plain
 from .vehicle import fly_rotors
 
+log = logging.getLogger("nrotor-lab")
+
 #: a new rotor's place: this far beyond the farthest one, at the next free angle [fraction of the arm]
 NEW_ROTOR_ARM = 1.0
+
+
+def drag_to_body(grab, pointer, camera, rotation) -> np.ndarray:
+    """``(dx, dy)`` [m]: how far a drag moved a rotor in the vehicle's x-y plane.
+
+    viser reports the pointer (``pointer``, inertial) on the plane through the grab point
+    (``grab``) that faces the camera; a rotor moves in the plane of the rotors, normal to the
+    body's z axis. So the ray from the camera (at ``camera``) through the pointer is carried to
+    that plane, and the displacement from the grab point is turned into the body frame with
+    ``R(B)^T`` (``rotation`` is ``(I)R(B)``, eq. 2.3). A ray along the plane (or one that meets it
+    behind the camera) keeps viser's point.
+    """
+    R = np.asarray(rotation, dtype=float)
+    g, e, c = (np.asarray(a, dtype=float) for a in (grab, pointer, camera))
+    normal, ray = R[:, 2], e - c
+    along = float(ray @ normal)
+    hit = e
+    if abs(along) > 1e-9 * max(float(np.linalg.norm(ray)), 1e-12):
+        s = float((g - c) @ normal) / along
+        if s > 0:
+            hit = c + s * ray
+    return (R.T @ (hit - g))[:2]
 
 
 def tilt_angles(direction) -> tuple[float, float]:
@@ -161,6 +190,9 @@ class DesignerPanel:
             self.tilt_y = gui.add_number("tilt about y (deg)", initial_value=0.0, min=-80.0, max=80.0, step=1.0)
             self.add = gui.add_button("add rotor")
             self.remove = gui.add_button("remove this rotor")
+            self.drag = gui.add_checkbox("drag rotors in the 3D view (-)", initial_value=False,
+                                         hint="left-drag a rotor disc to move it in the vehicle's plane; it flies "
+                                              "when released (elsewhere a drag turns the camera)")  # fmt: skip
             self.live = gui.add_checkbox("fly each edit (-)", initial_value=True,
                                          hint="every edit flies at once (a new rotor count restarts the flight)")  # fmt: skip
             self.fly = gui.add_button("fly this design")
@@ -178,7 +210,64 @@ class DesignerPanel:
         self.fly.on_click(lambda _e: self._fly(restart_ok=True))
         self.restart.on_click(lambda _e: self.start_from(self.ctx.engine.preset))
         self.save.on_click(lambda _e: self._save(self.save_name.value))
+        self._scene = None
+        self._grab = None  # (rotor, grab point, x0, y0, R) while a rotor is dragged
+        self._drag_lock = threading.Lock()
+        self.drag.on_update(lambda _e: self._drag_mode())
         self.start_from(preset)
+
+    # ------------------------------------------------------------ dragging in the 3D view
+    def attach_scene(self, scene) -> None:
+        """Let the rotor discs of ``scene`` (an :class:`app.scene.VehicleScene`) be dragged while
+        'drag rotors' is on, the scene's rebuilds included."""
+        self._scene = scene
+        scene.build_listeners.append(lambda _scene: self._drag_mode())
+        self._drag_mode()
+
+    def _drag_mode(self) -> None:
+        """The discs answer a left drag only while 'drag rotors' is on (a drag on them does not
+        turn the camera then)."""
+        rotors = getattr(self._scene, "rotors", None)
+        if rotors is None:
+            return
+        with self._drag_lock:
+            try:
+                rotors.remove_drag_callback("all")
+                if self.drag.value:
+                    rotors.on_drag(self._dragged)
+            except Exception:  # removed by a rebuild meanwhile: the rebuild's listener binds the new discs
+                log.debug("rotor drag binding skipped", exc_info=True)
+
+    async def _dragged(self, event) -> None:
+        """A drag of rotor disc ``event.instance_index`` (on viser's loop, phases in order): the disc
+        and the x, y boxes follow the pointer; at release the report is redrawn and the edit flies."""
+        i = event.instance_index
+        if i is None or not self.drag.value:
+            return
+        if event.phase == "start":
+            self._grab = None
+            if i >= len(self.draft):
+                return
+            snap = self.ctx.engine.snapshot()
+            r = self.draft[i]
+            self._grab = (i, np.asarray(event.start_position, dtype=float), float(r["x"]), float(r["y"]),
+                          quaternion_to_rotation(np.asarray(snap.quaternion, dtype=float)))  # fmt: skip
+            self._set_options(i)
+            return
+        if self._grab is None or self._grab[0] != i:
+            return
+        _, grab, x0, y0, R = self._grab
+        dx, dy = drag_to_body(grab, event.end_position, event.client.camera.position, R)
+        r = self.draft[i]
+        r["x"], r["y"] = round(x0 + float(dx), 6), round(y0 + float(dy), 6)
+        self._show_selected()
+        cog = self.ctx.engine.preset.vehicle.cog_offset
+        self._scene.show_rotor_at(i, (r["x"] - cog[0], r["y"] - cog[1]))
+        if event.phase == "end":
+            self._grab = None
+            self._redraw("")
+            if self.live.value and len(self.draft) == self.ctx.engine.preset.vehicle.n_rotors:
+                self._fly(restart_ok=False)
 
     # ------------------------------------------------------------ the draft
     def start_from(self, preset) -> None:
