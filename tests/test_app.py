@@ -8,6 +8,7 @@ import asyncio
 import contextlib
 import io
 import itertools
+import re
 import socket
 import tempfile
 import threading
@@ -226,6 +227,23 @@ def test_a_drag_moves_the_rotor_to_where_the_pointer_ray_meets_the_rotor_plane()
                                        atol=1e-9)  # fmt: skip
     R = np.eye(3)  # a camera level with the rotor plane: viser's point, turned into the body frame
     np.testing.assert_allclose(drag_to_body([0, 0, 1], [0.2, 0.1, 1.0], [-5, 0, 1], R), [0.2, 0.1])
+
+
+def test_the_designer_report_gives_the_scaled_condition_number_that_does_not_depend_on_size():
+    """Issue 14: two vehicles of one shape, one ten times larger (positions and c_i in proportion),
+    read the same scaled condition number in the designer; the raw one mixes N and N m and differs."""
+    from app.panels.designer import design_report
+    from nrotor_core.describe import number_text
+
+    data = nc.load_preset(PRESETS / "crazyflie2.yaml").vehicle.to_dict()
+    big = [{**r, "x": 10 * r["x"], "y": 10 * r["y"], "c": 10 * r["c"]} for r in data["rotors"]]
+    rest = {k: v for k, v in data.items() if k != "rotors"}
+    small_rep = nc.actuation_report(nc.load_preset(PRESETS / "crazyflie2.yaml").vehicle)
+    texts = [design_report(rotors, rest)[0] for rotors in (data["rotors"], big)]
+    scaled = [re.search(r"scaled \(.*?\) (\S+)", t).group(1) for t in texts]
+    raw = [re.search(r"condition number (\S+);", t).group(1) for t in texts]
+    assert scaled[0] == scaled[1] == number_text(small_rep.scaled_condition_number)
+    assert raw[0] == number_text(small_rep.condition_number) and raw[0] != raw[1]
 
 
 def test_body_rates_from_euler_rates_match_eq_2_10():

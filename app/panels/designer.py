@@ -115,6 +115,9 @@ def design_report(rotors: list[dict], vehicle_data: dict) -> tuple[str, object |
     lines += ["", "**M_layout** (eq. 2.17):", "", matrix_table(rep.matrix, ACTUATORS), "",
               f"rank {rep.rank} of 4" + (f"; **missing: {plain(', '.join(rep.missing))}**" if rep.missing
                                           else " (f_total, tau_x, tau_y, tau_z independent)")]  # fmt: skip
+    if not rep.missing:
+        lines += ["", f"condition number {number_text(rep.condition_number)}; scaled (torques per arm length, "
+                      f"the same for every size of one shape) {number_text(rep.scaled_condition_number)}"]  # fmt: skip
     need = (
         "A layout needs at least 4 rotors for f_total and three torques (rank 4) and 6 "
         "tilted ones for the whole wrench (rank 6)"
