@@ -9,15 +9,14 @@ there is one). What the data *means* is checked by the section schemas
 
 from __future__ import annotations
 
-import os
 import re
-import stat
 import sys
 from pathlib import Path
 
 import yaml
 
 from .errors import PresetError
+from .files import FileRefused, read_regular_file
 
 #: Largest preset file accepted [bytes] (files, uploads and text alike).
 MAX_PRESET_BYTES = 1 << 20
@@ -248,34 +247,17 @@ def read_preset_bytes(path) -> bytes:
     """
     p = Path(path)
     try:
-        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))  # a FIFO must not block the open
-    except OSError as err:
-        raise PresetError(f"cannot read the preset ({err.strerror})", source=str(p)) from None
-    try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode):
-            kind = ("a directory" if stat.S_ISDIR(info.st_mode) else "a named pipe" if stat.S_ISFIFO(info.st_mode)
-                    else "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode)
-                    else "a socket" if stat.S_ISSOCK(info.st_mode) else "not a regular file")  # fmt: skip
-            raise PresetError(f"is {kind}; a preset must be a regular file", source=str(p))
-        if info.st_size > MAX_PRESET_BYTES:
-            raise PresetError(f"the file is {info.st_size} bytes; presets may be at most {MAX_PRESET_BYTES}",
-                              source=str(p))  # fmt: skip
-        chunks, left = [], MAX_PRESET_BYTES + 1
-        while left > 0:
-            chunk = os.read(fd, min(left, 1 << 16))
-            if not chunk:
-                break
-            chunks.append(chunk)
-            left -= len(chunk)
-        data = b"".join(chunks)
-    except OSError as err:
-        raise PresetError(f"cannot read the preset ({err.strerror})", source=str(p)) from None
-    finally:
-        os.close(fd)
-    if len(data) > MAX_PRESET_BYTES:
-        raise PresetError(f"the file is larger than {MAX_PRESET_BYTES} bytes, the most a preset may be", source=str(p))
-    return data
+        return read_regular_file(p, MAX_PRESET_BYTES)
+    except FileRefused as err:
+        if err.reason == "not regular":
+            raise PresetError(f"is {err.detail}; a preset must be a regular file", source=str(p)) from None
+        if err.reason == "too large" and err.size is not None:
+            raise PresetError(f"the file is {err.size} bytes; presets may be at most {MAX_PRESET_BYTES}",
+                              source=str(p)) from None  # fmt: skip
+        if err.reason == "too large":
+            raise PresetError(f"the file is larger than {MAX_PRESET_BYTES} bytes, the most a preset may be",
+                              source=str(p)) from None  # fmt: skip
+        raise PresetError(f"cannot read the preset ({err.detail})", source=str(p)) from None
 
 
 def line_of(tree, path: str) -> int | None:

@@ -18,7 +18,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parent.parent / "nrotor_core"
 #: the configuration layers, bottom to top (issue 12): each may import only from its own or lower layers
 LAYERS = [
-    ("errors", "validation", "rotation", "markers"),
+    ("errors", "validation", "rotation", "markers", "files"),
     ("config", "describe"),
     ("actuators", "trim", "layouts"),
     ("preset", "yamlio"),

@@ -123,6 +123,30 @@ def test_the_residuals_reference_is_eq_2_15_of_the_lab_and_of_the_script(tmp_pat
 
 
 # ----------------------------------------------------------------------------- loading
+@pytest.mark.parametrize("kind", ["eom", "controller"])
+def test_a_pipe_or_a_device_named_as_the_students_file_is_refused_at_once(tmp_path, kind):
+    """Issue 11's special files, on the exercise paths (nrotor-lab --eom/--controller, the Exercise
+    tab's file box): the watched file is read as a regular file of at most MAX_SOURCE_BYTES, or not
+    at all. Before, a named pipe hung the start and /dev/zero read until the memory ran out."""
+    import os
+    import subprocess
+    import sys
+
+    fifo = tmp_path / "student.py"
+    os.mkfifo(fifo)  # no writer: opening it for reading blocks forever unless refused
+    code = ("import sys, resource, nrotor_core as nc\n"
+            "from nrotor_core.exercises.watched_file import WatchedFile\n"
+            "resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))\n"  # reading /dev/zero to the end dies here
+            "w = WatchedFile(sys.argv[1], sys.argv[2], compile=False, preset=nc.load_preset(sys.argv[3]))\n"
+            "print(w.load(), w.changed(), w.error)\n")  # fmt: skip
+    for path, what in ((str(fifo), "named pipe"), ("/dev/zero", "device"), (str(tmp_path), "directory")):
+        out = subprocess.run([sys.executable, "-c", code, kind, path, str(PRESETS / "crazyflie2.yaml")],
+                             capture_output=True, text=True, timeout=60)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        loaded, changed, error = out.stdout.strip().split(" ", 2)
+        assert (loaded, changed) == ("False", "False") and what in error and "regular file" in error, out.stdout
+
+
 def test_a_syntax_error_names_its_line(tmp_path):
     text = HOVER.replace('memory["n"] = ', 'memory["n"] = = ')
     path = _write(tmp_path / "c.py", text)

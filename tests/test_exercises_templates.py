@@ -276,7 +276,7 @@ def test_an_error_while_the_file_runs_points_at_the_line_inside_it(tmp_path):
 def test_missing_files_folders_and_binary_files_are_refused(tmp_path):
     with pytest.raises(ExerciseError, match=r"nothing\.py: no such file"):
         load_exercise(tmp_path / "nothing.py")
-    with pytest.raises(ExerciseError, match="is not a regular file"):
+    with pytest.raises(ExerciseError, match="is a directory, not a regular file"):
         load_exercise(tmp_path)
     path = tmp_path / "binary.py"
     path.write_bytes(b"X = 1\n\xff\xfe\n")

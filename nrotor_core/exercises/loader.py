@@ -19,8 +19,10 @@ naming the file and line (``my_eom.py:42: ...``), never a traceback:
 from __future__ import annotations
 
 import ast
+import errno
 import inspect
 import itertools
+import os
 import sys
 import traceback
 import types
@@ -29,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import NRotorError, escape_text
+from ..files import FileRefused, read_regular_file
 
 #: the largest student file read [bytes]: a source file, not a data set
 MAX_SOURCE_BYTES = 1_000_000
@@ -66,18 +69,20 @@ def source_name(module: types.ModuleType) -> str:
 
 def read_source(path: Path) -> bytes:
     """The bytes of the student's file ``path``; ExerciseError if it is missing, not a regular
-    file, larger than :data:`MAX_SOURCE_BYTES` or unreadable (a file named in the dashboard is
-    checked so before it replaces what flies)."""
+    file (a named pipe or a device is refused at once: reading one could block or never end),
+    larger than :data:`MAX_SOURCE_BYTES` or unreadable (a file named in the dashboard is checked
+    so before it replaces what flies). At most ``MAX_SOURCE_BYTES + 1`` bytes are read."""
     try:
-        if not path.exists():
-            raise ExerciseError("no such file", path)
-        if not path.is_file():
-            raise ExerciseError("is not a regular file (a folder, a pipe or a device?)", path)
-        if path.stat().st_size > MAX_SOURCE_BYTES:
-            raise ExerciseError(f"is larger than {MAX_SOURCE_BYTES // 1000} kB: is it really a Python file?", path)
-        return path.read_bytes()
-    except OSError as err:
-        raise ExerciseError(f"cannot be read: {err.strerror or err}", path) from None
+        return read_regular_file(path, MAX_SOURCE_BYTES)
+    except FileRefused as err:
+        if err.reason == "not regular":
+            raise ExerciseError(f"is {err.detail}, not a regular file", path) from None
+        if err.reason == "too large":
+            raise ExerciseError(f"is larger than {MAX_SOURCE_BYTES // 1000} kB: is it really a Python file?",
+                                path) from None  # fmt: skip
+        if err.detail == os.strerror(errno.ENOENT):
+            raise ExerciseError("no such file", path) from None
+        raise ExerciseError(f"cannot be read: {err.detail}", path) from None
 
 
 def load_exercise(source) -> types.ModuleType:

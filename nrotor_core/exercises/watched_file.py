@@ -17,8 +17,9 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..files import FileRefused, read_regular_file
 from .live_code import compile_live, load_live
-from .loader import ExerciseError
+from .loader import MAX_SOURCE_BYTES, ExerciseError
 from .params import controller_params, gain_values
 
 __all__ = ["FileStatus", "WatchedFile"]
@@ -97,10 +98,10 @@ class WatchedFile:
             return None
         if self._fingerprint is not None and self._fingerprint[0] == quick:
             return self._fingerprint
-        try:
-            return quick, hashlib.sha1(self.path.read_bytes()).hexdigest()
-        except OSError:
-            return None
+        try:  # a regular file only, capped: a pipe or a device named here must not hang or fill the memory
+            return quick, hashlib.sha1(read_regular_file(self.path, MAX_SOURCE_BYTES)).hexdigest()
+        except FileRefused:
+            return None  # load() says why (read_source)
 
     def changed(self) -> bool:
         """Whether the file's content differs from the one loaded last."""
