@@ -32,9 +32,12 @@ def plain(text) -> str:
     ``&#42;``), and an empty ``<span>`` goes before ``://``, after ``www`` and before ``@``:
     viser's Markdown (remark-gfm) turns ``http://x``, ``www.x`` and ``a@b.c`` in the *decoded*
     text into links, which no escape prevents, but an element between the characters does.
-    The text reads exactly as given.
+    Runs of white space, line breaks included, become one space: a break followed by an
+    indented line would make a code block, two breaks a new paragraph. The words read
+    exactly as given, on one line.
     """
-    return _AUTOLINK.sub(lambda m: _BREAK + m.group(), _PUNCTUATION.sub(lambda m: f"&#{ord(m.group())};", str(text)))
+    one_line = " ".join(str(text).split())
+    return _AUTOLINK.sub(lambda m: _BREAK + m.group(), _PUNCTUATION.sub(lambda m: f"&#{ord(m.group())};", one_line))
 
 
 @dataclass

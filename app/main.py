@@ -18,6 +18,7 @@ import threading
 import time
 from pathlib import Path
 
+from nrotor_core.errors import escape_text
 from nrotor_core.userpresets import SHIPPED_DIR
 
 DEFAULT_PRESET = "crazyflie2"
@@ -146,8 +147,24 @@ def listen_urls(host: str, port: int) -> tuple[list[str], list[str]]:
     return [_url(local, port)], [_url(a, port) for a in interface_addresses(family)]
 
 
+class OneLineFormatter(logging.Formatter):
+    """Each log message on one line with its non-printable characters escaped (``escape_text``): a
+    student's name or a preset's field quoted in a message can neither forge a line nor send
+    escape sequences to the terminal. A traceback, if any, follows on its own lines as usual."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        saved = record.msg, record.args
+        record.msg, record.args = escape_text(record.getMessage()), None
+        try:
+            return super().format(record)
+        finally:
+            record.msg, record.args = saved
+
+
 def announce(host: str, port: int, name: str, say=print) -> None:
-    """The lines that say where to open the dashboard (and, off loopback, who else can)."""
+    """The lines that say where to open the dashboard (and, off loopback, who else can); ``name``
+    (a preset's, from its file) is printed escaped, on one line (:func:`nrotor_core.errors.escape_text`)."""
+    name = escape_text(name)
     here, network = listen_urls(host, port)
     if host not in LOOPBACK:
         say(f"nrotor-lab: WARNING: listening on {host}, not only on this computer: anyone who can reach "
@@ -210,7 +227,9 @@ def prepare_kernels(preset, say=print) -> float:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="nrotor-lab: %(levelname)s: %(message)s")
+    handler = logging.StreamHandler()
+    handler.setFormatter(OneLineFormatter("nrotor-lab: %(levelname)s: %(message)s"))
+    logging.basicConfig(level=logging.WARNING, handlers=[handler])
     t_start = time.perf_counter()
     print("nrotor-lab: starting")
     import nrotor_core as nc
@@ -219,7 +238,7 @@ def main(argv=None) -> int:
         path = resolve_preset(args.preset)
         preset = nc.load_preset(path)
     except (FileNotFoundError, nc.PresetError) as err:
-        print(f"nrotor-lab: {err}", file=sys.stderr)
+        print(f"nrotor-lab: {escape_text(err)}", file=sys.stderr)
         return 2
 
     if args.classroom:  # a private session per student (app/classroom)
@@ -262,7 +281,7 @@ def main(argv=None) -> int:
             else:
                 session = ExerciseSession("eom", args.eom, preset, **ENGINE_OPTIONS)
             if session.error is not None:
-                print(f"nrotor-lab: {session.error} (the simulation waits until the file is saved fixed)")
+                print(f"nrotor-lab: {escape_text(session.error)} (the simulation waits until the file is saved fixed)")
             session.start()
             engine = session.engine
         else:
@@ -275,7 +294,7 @@ def main(argv=None) -> int:
                               own_code=args.host in LOOPBACK)  # fmt: skip
         dashboard.start()
         ready.set()
-        print(f"nrotor-lab: ready in {time.perf_counter() - t_start:.1f} s, flying {preset.name}")
+        print(f"nrotor-lab: ready in {time.perf_counter() - t_start:.1f} s, flying {escape_text(preset.name)}")
         while not stop.wait(0.5):
             pass
     except KeyboardInterrupt:

@@ -246,6 +246,35 @@ def test_the_designer_report_gives_the_scaled_condition_number_that_does_not_dep
     assert raw[0] == number_text(small_rep.condition_number) and raw[0] != raw[1]
 
 
+HOSTILE_NAMES = [
+    "CF\nnrotor validate: all good",  # a forged line
+    "A\n\n    code block",  # a break and an indented line: a code block in Markdown
+    "red \x1b[31mALERT\x1b[0m \x1b]0;title\x07",  # ANSI colour and an OSC title sequence
+    "*bold* _it_ <img src=x onerror=alert(1)> [a](http://x) www.x.org a@b.c",
+    "bell\x07 nul\x00 cr\r tab\t u2028\u2028 bidi\u202e",
+]
+
+
+@pytest.mark.parametrize("name", HOSTILE_NAMES)
+def test_names_from_presets_and_students_show_as_one_line_of_text(name):
+    """Issue 11: a name (a preset's, a student's) on the page is Markdown made literal on one line;
+    on the terminal (the start-up lines and every log message) it is one line, escaped."""
+    import html
+    import logging
+
+    from app.context import plain
+    from app.main import OneLineFormatter, announce
+
+    shown = plain(name)
+    assert "\n" not in shown and "\r" not in shown and "<img" not in shown and "*" not in shown
+    assert html.unescape(shown.replace("<span></span>", "")) == " ".join(name.split())  # the words as given
+    said = []
+    announce("127.0.0.1", 8080, name, say=said.append)
+    record = logging.LogRecord("nrotor-lab", logging.WARNING, __file__, 1, "session %s freed", (name,), None)
+    for line in [*said, OneLineFormatter("nrotor-lab: %(message)s").format(record)]:
+        assert line.isprintable(), repr(line)  # no line break, escape character or other control
+
+
 def test_body_rates_from_euler_rates_match_eq_2_10():
     rng = np.random.default_rng(1)
     att = rng.uniform(-1.0, 1.0, (20, 3))

@@ -27,6 +27,7 @@ import zipfile
 import nrotor_core as nc
 from nrotor_core.userpresets import list_presets
 
+from ..context import plain
 from .gate import install_gate, websocket_path
 from .overview import SORT_KEYS, sort_rows, table_markdown
 
@@ -108,6 +109,7 @@ class _Tab:
         self.collect.on_click(lambda _e: console.collect(self))
 
     def say(self, text: str) -> None:
+        """``text`` is Markdown: whatever came from a preset or a student goes through ``plain`` first."""
         self.message.content = text
 
 
@@ -224,7 +226,7 @@ class InstructorConsole:
         session = None if name == NOBODY else self.pool.get(name)
         self.projector.show(session)
         if tab is not None:
-            tab.say(f"On the projector: {name}." if session else "The projector shows nobody.")
+            tab.say(f"On the projector: {plain(name)}." if session else "The projector shows nobody.")
 
     def push_preset(self, label: str, tab: _Tab | None = None) -> int:
         """Load the shipped or saved preset ``label`` in every session; the sessions reached."""
@@ -235,7 +237,7 @@ class InstructorConsole:
             preset = nc.load_preset(entry.path)
         except nc.PresetError as err:
             if tab is not None:
-                tab.say(f"**Not pushed:** {err}")
+                tab.say(f"**Not pushed:** {plain(err)}")
             return 0
         return self.push_loaded(preset, tab)
 
@@ -250,7 +252,7 @@ class InstructorConsole:
                 log.exception("pushing a preset to %s failed", s.name)
         self.pushes += 1
         if tab is not None:
-            tab.say(f"Loading {preset.name} in {n} sessions.")
+            tab.say(f"Loading {plain(preset.name)} in {n} sessions.")
         return n
 
     def push_event(self, label: str, tab: _Tab | None = None) -> int:
@@ -266,7 +268,7 @@ class InstructorConsole:
                 log.exception("pushing an event to %s failed", s.name)
         self.pushes += 1
         if tab is not None:
-            tab.say(f"Started '{label}' in {n} sessions.")
+            tab.say(f"Started '{plain(label)}' in {n} sessions.")
         return n
 
     def freeze(self, frozen: bool, tab: _Tab | None = None) -> None:

@@ -63,7 +63,9 @@ class Projector:
         with self._lock:
             self.session = session
             self.frames = 0
-        self.title.content = f"**On the projector:** {session.name}" if session else "**On the projector:** nobody"
+        self.title.content = (
+            f"**On the projector:** {plain(session.name)}" if session else "**On the projector:** nobody"
+        )
         self.plots.clear()
         if session is not None:
             try:

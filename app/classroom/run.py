@@ -88,7 +88,9 @@ def run_classroom(args, preset) -> int:
         print(f"nrotor-lab: cannot listen on {args.host}:{args.port} ({err})")
         return 2
     room.start()
-    announce(args.host, room.lobby.port, f"classroom, {preset.name}: students open this and enter their name")
+    announce(
+        args.host, room.lobby.port, f"classroom, {preset.name}: students open this and enter their name"
+    )  # (escaped)
     host = "127.0.0.1" if args.host in ("0.0.0.0", "", "localhost") else args.host
     shown = f"[{host}]" if ":" in host else host
     print(f"nrotor-lab: instructor: http://{shown}:{room.lobby.port}/instructor?token={room.token}")
