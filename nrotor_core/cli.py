@@ -30,6 +30,7 @@ from .explore import explore_allocation, explore_rotation, figure_2_8_letters
 from .simulation import simulate, simulate_euler_replay
 from .trim import single_failure_report, torque_ranges, trim
 from .userpresets import resolve_preset
+from .validation import Limit, check_number, check_vector
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 2, 1
 
@@ -264,8 +265,14 @@ _MODEL_EQ = {"thrusts": "eq. 4.8 / A.25", "actuators": "eq. A.26", "outer": "eq.
              "wrench": "eq. A.26 with the six body-frame force and torque components as inputs"}  # fmt: skip
 
 
+#: what a number given on the command line may be: finite, and small enough that the equations it
+#: enters stay finite (an angle of 1e308 rad prints as inf deg, a thrust of 1e308 N overflows eq. 2.15)
+ARGUMENT = Limit(-1e6, 1e6, "")
+
+
 def cmd_linearize(args):
     v = _load(args).vehicle
+    args.yaw = check_number(args.yaw, "--yaw", ARGUMENT)
     lm = _MODELS[args.model](v, args.yaw)
     payload = {"A": lm.A.tolist(), "B": lm.B.tolist(), "states": list(lm.states), "inputs": list(lm.inputs)}
     text = [
@@ -312,7 +319,12 @@ def cmd_eom(args):
     v = _load(args).vehicle
     if len(args.thrusts) != v.n_rotors:
         raise PresetError(f"needs {v.n_rotors} values, one per rotor, got {len(args.thrusts)}", "--thrusts")
+    args.state = list(check_vector(args.state, "--state", 12, ARGUMENT))
+    args.thrusts = [check_number(f, f"--thrusts (rotor {i + 1})", ARGUMENT) for i, f in enumerate(args.thrusts)]
     d = dynamics.state_derivative(v, args.state, args.thrusts)
+    if not np.all(np.isfinite(d)):
+        raise PresetError("the state derivative of eq. 2.15 is not finite at this state and these thrusts "
+                          "(the numbers overflow): give smaller ones", "--state")  # fmt: skip
     resolution = rounding_resolution(lambda s, f: dynamics.state_derivative(v, s, f), args.state, args.thrusts)
     resolution = np.where(np.isfinite(resolution), resolution, 0.0)  # unknown: round nothing
     rounded = (np.abs(d) <= resolution) & (d != 0.0)
@@ -465,8 +477,7 @@ def _rotation_matrix_text(title: str, M, rows: str, cols: str) -> list[str]:
 
 
 def _angle(value: float, deg: bool, name: str) -> float:
-    if not math.isfinite(value):
-        raise PresetError(f"must be a finite angle, got {value!r}", f"--{name}")
+    value = check_number(value, f"--{name}", ARGUMENT)
     return math.radians(value) if deg else value
 
 
@@ -509,6 +520,8 @@ def cmd_rotation(args):
 def cmd_allocate(args):
     p = _load(args, flyable=False)  # a layout that cannot hover is what this command explains
     v = p.vehicle
+    if args.wrench is not None:
+        args.wrench = list(check_vector(args.wrench, "--wrench", len(args.wrench), ARGUMENT))
     r = explore_allocation(v, args.wrench)
     payload = {"preset": p.name, **r.to_dict()}
     hover = args.wrench is None

@@ -667,6 +667,23 @@ def test_analyse_text_prints_margins_with_units(capsys):
             assert f"{-20 * math.log10(ch['gain_margin']):.3g} dB" in note and "reduction" in note
 
 
+@pytest.mark.parametrize("argv, field", [
+    (("linearize", "{cf}", "--yaw", "nan"), "--yaw"),
+    (("linearize", "{cf}", "--yaw", "1e308"), "--yaw"),
+    (("eom", "{cf}", "--state", *["0"] * 11, "inf", "--thrusts", *["0.08"] * 4), "--state[11]"),
+    (("eom", "{cf}", "--state", *["0"] * 12, "--thrusts", "0.08", "0.08", "0.08", "1e308"), "--thrusts (rotor 4)"),
+    (("rotation", "--roll", "1e308"), "--roll"),
+    (("rotation", "--pitch=-inf", "--deg"), "--pitch"),
+    (("allocate", "{cf}", "--wrench", "nan", "0", "0", "0"), "--wrench[0]"),
+])  # fmt: skip
+def test_number_arguments_must_be_finite_and_of_a_size_the_equations_take(capsys, argv, field):
+    """Issue 11: a NaN, an infinity or a number so large it overflows the equations (an angle of 1e308 rad,
+    a thrust of 1e308 N) is refused up front with the argument's name and range, never printed as nan/inf."""
+    err = run_bad(capsys, *(str(CRAZYFLIE) if a == "{cf}" else a for a in argv))
+    assert field in err and ("finite" in err or "must be in" in err), err
+    assert "nan" not in err.split(field)[0].lower()
+
+
 # --------------------------------------------------------------- strict JSON
 def diverging_preset(tmp_path) -> Path:
     """A Crazyflie with a tiny inertia (1, 2, 3 mg cm^2: the rigid-body triangle inequality's edge), its four
@@ -691,16 +708,18 @@ def test_simulate_json_of_a_diverging_flight_is_strict_json(capsys, tmp_path):
         assert node is None and note["value"] in ("nan", "inf", "-inf")
 
 
-def test_eom_json_of_an_overflowing_state_is_strict_json(capsys, tmp_path):
-    """1e200 m/s with body drag: eq. 2.4's v |v| overflows; the JSON says null and names the field."""
+def test_eom_refuses_a_state_whose_terms_would_overflow(capsys, tmp_path):
+    """1e200 m/s with body drag: eq. 2.4's v |v| would overflow. The state is refused up front, naming
+    the value (before, the JSON carried null for the overflowed terms); a state of sane size is fine."""
     data = nc.load_preset(CRAZYFLIE).to_dict()
     data["vehicle"]["body_drag"] = [0.1, 0.1, 0.1]
     path = write(tmp_path, json.dumps(data))
     state = [0.0, 0.0, 1.0, 1e200] + [0.0] * 8
+    err = run_bad(capsys, "eom", path, "--state", *map(repr, state), "--thrusts", *["0.08"] * 4)
+    assert "--state[3]" in err and "1e+200" in err
+    state[3] = 1e5
     out = run_json(capsys, "eom", path, "--state", *map(repr, state), "--thrusts", *["0.08"] * 4)
-    assert out["state_dot"][0] == 1e200  # d px / dt = vx
-    assert out["state_dot"][3] is None
-    assert {"field": "state_dot[3]", "value": "-inf"} in out["non_finite"]
+    assert out["state_dot"][0] == 1e5 and out["state_dot"][3] == pytest.approx(-0.1 * 1e10 / data["vehicle"]["mass"])
 
 
 @pytest.mark.parametrize("command", ALL_COMMANDS)
