@@ -50,6 +50,9 @@ def test_the_python_api_block_runs_and_prints_what_its_comments_say(tmp_path):
     crash, z = text.strip().splitlines()[-2].split()
     assert crash == "None" and abs(float(z) - 1.0) < 0.01
     assert (tmp_path / "run.csv").read_text().startswith("t,")
+    # metrics()["x"] of the default preset: its repeating test is no single step, so the RMS error only
+    metrics = next(line for line in text.splitlines() if "rms_error" in line)
+    assert "'step': False" in metrics and "overshoot" not in metrics
 
 
 def _commands() -> list[str]:
