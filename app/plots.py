@@ -231,19 +231,29 @@ def error_spec(name: str, unit: str, axes, ideal: bool):
     return tuple(series), error_title(name, unit, ideal)
 
 
+#: decimals the charts keep: rounding noise (roll and pitch of 1e-14 deg on a vehicle that holds them
+#: level) is drawn as the 0 it is, not blown up to the chart's height with axis labels "-0, 0, 0"
+DISPLAY_DECIMALS = 9
+
+
 def send_data(chart, arrays) -> None:
-    """``chart.data = arrays``, sent as float32 (half the bytes of viser's float64; the charts
-    show 3-4 significant digits, and float32 resolves a time of 10^4 s to 1 ms).
+    """``chart.data = arrays``, rounded to :data:`DISPLAY_DECIMALS` and sent as float32 (half the
+    bytes of viser's float64; the charts show 3-4 significant digits, and float32 resolves a time
+    of 10^4 s to 1 ms).
 
     viser 1.1's ``GuiUplotHandle.data`` setter casts every array to float64; its client reads
     whatever dtype the binary frame says (``BinaryMessageDecode.ts``: ``<f4`` -> Float32Array),
     and uPlot draws typed arrays alike. So the update is queued as the setter does
     (``_queue_update``), with float32 arrays. Where the handle lacks that, the setter is used.
     """
-    data = tuple(np.ascontiguousarray(a, dtype=np.float32) for a in arrays)
+    # (+ 0.0: no negative zero, which uPlot writes as "-0")
+    data = tuple(
+        np.ascontiguousarray(np.round(np.asarray(a, dtype=float), DISPLAY_DECIMALS) + 0.0, dtype=np.float32)
+        for a in arrays
+    )
     impl, queue = getattr(chart, "_impl", None), getattr(chart, "_queue_update", None)
     if impl is None or queue is None or not hasattr(impl, "props"):
-        chart.data = arrays
+        chart.data = data
         return
     if getattr(impl, "removed", False):
         raise RuntimeError("Cannot assign to 'data' on a removed chart.")  # as viser's setter says

@@ -161,6 +161,20 @@ def test_chart_data_goes_out_as_float32():
         send_data(chart, (np.arange(3.0),))
 
 
+def test_rounding_noise_is_drawn_as_zero():
+    """Issue 11: a vehicle that holds roll and pitch level has angles of 1e-14 deg of rounding noise;
+    the chart drew them full height with axis labels '-0, 0, 0, 0'. What is sent is rounded to 1e-9."""
+    sent = []
+    chart = SimpleNamespace(_impl=SimpleNamespace(props=SimpleNamespace(data=None), removed=False),
+                            _queue_update=lambda name, value: sent.append(value))  # fmt: skip
+    noise = np.array([1e-14, -3e-15, 7e-16, np.nan])
+    send_data(chart, (np.arange(4.0), noise, np.array([2e-9, 0.004, -1.5, 1e4])))
+    (data,) = sent
+    assert np.array_equal(data[1][:3], [0.0, 0.0, 0.0]) and not np.signbit(data[1][:3]).any()  # no "-0"
+    assert np.isnan(data[1][3])  # a gap stays a gap
+    np.testing.assert_allclose(data[2], [2e-9, 0.004, -1.5, 1e4], rtol=1e-6)  # what is not noise is kept
+
+
 def test_the_summary_line_has_the_margins_python_control_reads_off_the_loop_response():
     cf = nc.load_preset(PRESETS / "crazyflie2.yaml")
     result = nc.analyse(cf)
