@@ -67,8 +67,9 @@ def _merge_elements(old: list, change: dict, path: str) -> list:
     out = list(old)
     for i, value in change.items():
         if not 0 <= i < len(out):
-            raise PresetError(f"element {i} does not exist (the list has {len(out)}, positions 0 to {len(out) - 1})",
-                              path)  # fmt: skip
+            what = f"rotor {i + 1} (position {i})" if path.endswith("rotors") else f"element {i}"
+            raise PresetError(f"{what} does not exist (the list has {len(out)}, positions 0 to {len(out) - 1}"
+                              + (f": rotors 1 to {len(out)}" if path.endswith("rotors") else "") + ")", path)  # fmt: skip
         if isinstance(value, dict) and isinstance(out[i], dict):
             out[i] = deep_merge(out[i], value, f"{path}[{i}]")
         elif isinstance(value, dict) and isinstance(out[i], list) and _is_index_map(value):

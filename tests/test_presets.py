@@ -521,6 +521,20 @@ def test_an_oversized_file_is_refused_without_reading_it_whole(tmp_path):
     assert exc.value.source == str(big)
 
 
+def test_a_scenario_element_change_names_the_rotor_by_number_and_position():
+    """presets/README.md: an element change counts list positions from 0 (position 1 is rotor 2); a
+    position past the end is named as both, with the rotors the vehicle has (issue 11)."""
+    from nrotor_core.changes import apply_change
+
+    cf = nc.load_preset(PRESETS_DIR / "crazyflie2.yaml")
+    after = apply_change(cf, {"vehicle": {"rotors": {1: {"efficiency": 0.9}}}})
+    assert [rotor.efficiency for rotor in after.vehicle.rotors] == [1.0, 0.9, 1.0, 1.0]  # rotor 2
+    data = cf.to_dict()
+    data["scenario"] = [{"t": 1.0, "vehicle": {"rotors": {4: {"efficiency": 0.5}}}}]
+    with pytest.raises(nc.PresetError, match=r"rotor 5 \(position 4\) does not exist .*rotors 1 to 4"):
+        nc.preset_from_dict(data)
+
+
 def test_a_rotor_field_message_names_the_rotor_as_people_count_it():
     text = mutate(R2, R2.replace("thrust_max: 4.0", "thrust_max: -1"))
     with pytest.raises(nc.PresetError) as exc:
