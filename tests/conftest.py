@@ -61,6 +61,8 @@ SLOW_FILES = {
     "test_readme": "engine",  # ~30 s: the README's Python block and each of its commands in a subprocess
     "test_exercises": "engine",  # ~25 s: students' solutions checked on many cases, some compiled by Numba
     "test_tuning": "engine",  # ~13 s: gain suggestions searched, then flown again
+    "test_discussion_points": "engine",  # ~11 s: every command of presets/README.md's table, as the README's
+    "test_cli_processes": "engine",  # ~24 s: the console script and `exercise check`, a process each
 }
 
 

@@ -58,6 +58,8 @@ class Recorder:
     def show_result(self, result, preset, version=None, elapsed_s=None):
         if self.gate is not None:
             gate, self.gate = self.gate, None
+            with self.changed:  # a wait on "the gate was taken" hears it now (not after TIMEOUT)
+                self.changed.notify_all()
             gate.wait(TIMEOUT)
         self._note("analysis", version, result)
 
