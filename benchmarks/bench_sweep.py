@@ -62,9 +62,9 @@ def bench_design(nc, reps):
     import threadpoolctl
 
     from nrotor_core import packing
-    from nrotor_core.config.controller import controller_vehicle
     from nrotor_core.control import lqr as lqr_mod
     from nrotor_core.engine import Engine
+    from nrotor_core.preset import controller_vehicle
 
     base = nc.load_preset(str(PRESET))
     preset = base.replace(controller=dataclasses.replace(base.controller, type="lqr", outer_rate_hz=100.0,

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config.controller import ControllerConfig, controller_vehicle
+from .config.controller import ControllerConfig
 from .config.simulation import SimulationConfig
 from .config.vehicle import Vehicle
 from .control.pack import ControllerArrays, controller_arrays, initial_memory, pid_table
@@ -41,6 +41,7 @@ from .kernels import control as kc
 from .kernels import estimation as ke
 from .kernels import plant as kp
 from .kernels.reference import reference_at
+from .preset import controller_vehicle
 
 __all__ = ["DESIGNS", "DesignCache", "InconsistentPacking", "LoopSetup", "Packed", "initial_internal_state",
            "initial_state", "pack", "reset_controller_memory", "setup_loop", "shared_controller_arrays",
@@ -291,7 +292,7 @@ def vehicle_key(vehicle: Vehicle):
 
 
 def shared_controller_vehicle(vehicle: Vehicle, controller: ControllerConfig) -> Vehicle:
-    """:func:`~nrotor_core.config.controller.controller_vehicle`, shared (vehicles are immutable)."""
+    """:func:`~nrotor_core.preset.controller_vehicle`, shared (vehicles are immutable)."""
     make = controller_vehicle  # looked up now: a replaced function (a test's) never meets an older design
     key = ("vehicle_c", make, vehicle_key(vehicle), _freeze(controller.model))
     return DESIGNS.get(key, lambda: make(vehicle, controller))

@@ -13,7 +13,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from .actuators import actuation_report
-from .config.controller import ControllerConfig, controller_from_dict, controller_vehicle
+from .config.controller import ControllerConfig, controller_from_dict
 from .config.estimation import EstimationConfig, estimation_from_dict
 from .config.reference import Reference, reference_from_dict
 from .config.requirements import Requirements, requirements_from_dict
@@ -22,12 +22,36 @@ from .config.simulation import SimulationConfig, simulation_from_dict
 from .config.vehicle import Vehicle, require_keys, require_mapping, vehicle_from_dict
 from .errors import NRotorError, PresetError
 from .trim import trim
-from .validation import FLIGHT_GRAVITY, check_number, reject_unknown
+from .validation import FLIGHT_GRAVITY, Limit, check_number, check_vector, reject_unknown
 
 FORMAT_VERSION = 1
 TOP_LEVEL_KEYS = ("name", "version", "description", "vehicle", "controller", "reference", "simulation", "estimation",
                   "requirements", "scenario")  # fmt: skip
 MAX_NAME_CHARS = 200
+
+
+def controller_vehicle(true_vehicle, config: ControllerConfig, path="controller.model"):
+    """The controller's belief: the true vehicle with ``config.model`` overrides (the
+    "_for_controller" vehicle of the course; two sections meet here, so it lives with the aggregate).
+
+    ``model.efficiency`` (a list, one per rotor) sets the efficiencies the
+    controller believes in; ``model.rotors`` replaces the whole rotor list, which must
+    hold as many rotors as the true vehicle (the controller commands each of its rotors).
+    """
+    base = true_vehicle.to_dict()
+    overrides = dict(config.model)
+    eff = overrides.pop("efficiency", None)
+    base.update(overrides)
+    veh = vehicle_from_dict(base, path)
+    if veh.n_rotors != true_vehicle.n_rotors:
+        raise PresetError(f"the controller's model has {veh.n_rotors} rotors but the vehicle has "
+                          f"{true_vehicle.n_rotors}: the controller commands each rotor of the vehicle, so the "
+                          "counts must be equal", f"{path}.rotors")  # fmt: skip
+    if eff is not None:
+        values = check_vector(eff, f"{path}.efficiency", veh.n_rotors, Limit(0.0, 1.0, ""))
+        for i, e in enumerate(values):
+            veh = veh.with_rotor(i, efficiency=e)
+    return veh
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,7 +167,7 @@ def build_preset(data, *, source: str | None = None, flyable: bool = True) -> Pr
 def check_flyable(preset: Preset) -> None:
     """What every flight needs: gravity (:data:`~nrotor_core.validation.FLIGHT_GRAVITY`, for the
     vehicle and the controller's model), the controller's model (with as many rotors as the vehicle,
-    :func:`~nrotor_core.config.controller.controller_vehicle`) can hover (its trim is the
+    :func:`controller_vehicle`) can hover (its trim is the
     feed-forward, eq. 4.9), and the layout actuates thrust and all three torques:
     ``M_layout`` of eq. 2.17 of full rank, counting every rotor whatever its efficiency (a
     failed rotor is a state of the flight, a missing torque a fault of the design)."""

@@ -16,8 +16,8 @@ import pytest
 
 import nrotor_core as nc
 from nrotor_core.changes import apply_change, rotor_efficiency_change
-from nrotor_core.config.controller import controller_vehicle
 from nrotor_core.prediction import STEP_AT, standard_step
+from nrotor_core.preset import controller_vehicle
 from nrotor_core.sweeps import FAIL_ROTOR, METRICS, SweepError, Uniform, chunks, flight_metrics, plan_sweep, sweep
 
 pytestmark = pytest.mark.engine  # ~10 s of CPU (a hundred flights, child processes): the slower tier
@@ -183,7 +183,7 @@ def no_flight(monkeypatch):
     ({"vehicle.mas": [0.03]}, {}, nc.PresetError, ["vehicle.mas", "unknown key", "mass"]),
     ({"vehicle.mass": [0.03, -1.0]}, {}, nc.PresetError, ["vehicle.mass", "[0.0001, 1000] kg", "-1"]),
     ({"controller.pid.position.x.kp": [2e6]}, {}, nc.PresetError, ["controller.pid.position.x.kp", "[0, 1e+06]"]),
-    ({"vehicle.rotors[4].efficiency": [0.5]}, {}, nc.PresetError, ["vehicle.rotors", "element 4 does not exist"]),
+    ({"vehicle.rotors[4].efficiency": [0.5]}, {}, nc.PresetError, ["vehicle.rotors", "rotor 5 (position 4) does not exist"]),
     ({"vehicle.mass": []}, {}, nc.PresetError, ["vehicle.mass", "empty"]),
     ({"vehicle..mass": [1]}, {}, nc.PresetError, ["not a field path"]),
     ({FAIL_ROTOR: [0]}, {}, nc.PresetError, ["fail_rotor", "from 1", "1 to 4"]),

@@ -90,7 +90,7 @@ def model_efficiency_change(view, rotor: int, value: float) -> dict:
     """Set the efficiency the controller believes rotor ``rotor`` (0-based) has.
 
     ``model.efficiency`` (one value per rotor) wins over ``model.rotors``
-    (:func:`nrotor_core.control.config.controller_vehicle`): an element update of the one the
+    (:func:`nrotor_core.preset.controller_vehicle`): an element update of the one the
     model has, or a new efficiency list made of what the controller believes now.
     """
     model = view.preset.controller.model

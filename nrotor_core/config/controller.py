@@ -36,7 +36,6 @@ from dataclasses import dataclass, field, replace
 
 from ..errors import PresetError
 from ..validation import Limit, check_number, check_vector, reject_unknown
-from .vehicle import vehicle_from_dict
 
 CONTINUOUS = "continuous"
 RATE_LIMIT = Limit(1.0, 10000.0, "Hz")
@@ -312,29 +311,6 @@ def controller_from_dict(data, path="controller") -> ControllerConfig:
         lqr=lqr_from_dict(data.get("lqr"), f"{path}.lqr"),
         limits=limits,
     )
-
-
-def controller_vehicle(true_vehicle, config: ControllerConfig, path="controller.model"):
-    """The controller's belief: the true vehicle with ``config.model`` overrides.
-
-    ``model.efficiency`` (a list, one per rotor) sets the efficiencies the
-    controller believes in; ``model.rotors`` replaces the whole rotor list, which must
-    hold as many rotors as the true vehicle (the controller commands each of its rotors).
-    """
-    base = true_vehicle.to_dict()
-    overrides = dict(config.model)
-    eff = overrides.pop("efficiency", None)
-    base.update(overrides)
-    veh = vehicle_from_dict(base, path)
-    if veh.n_rotors != true_vehicle.n_rotors:
-        raise PresetError(f"the controller's model has {veh.n_rotors} rotors but the vehicle has "
-                          f"{true_vehicle.n_rotors}: the controller commands each rotor of the vehicle, so the "
-                          "counts must be equal", f"{path}.rotors")  # fmt: skip
-    if eff is not None:
-        values = check_vector(eff, f"{path}.efficiency", veh.n_rotors, Limit(0.0, 1.0, ""))
-        for i, e in enumerate(values):
-            veh = veh.with_rotor(i, efficiency=e)
-    return veh
 
 
 def rate_hz(rate, dt: float) -> float:

@@ -13,10 +13,10 @@ from ..config.controller import (
     PIDConfig,
     PIDGains,
     controller_from_dict,
-    controller_vehicle,
     decimation,
     rate_hz,
 )  # fmt: skip
+from ..preset import controller_vehicle  # (the controller's belief: the vehicle and controller sections together)
 from .allocation import allocate, allocation_arrays, torque_authority
 from .lqr import channel_gain, channel_models, design_gains, discretise
 from .pack import ControllerArrays, controller_arrays
