@@ -18,12 +18,17 @@
 #    3.85 m of height and is back within 5 cm and 2 deg of its hover point 3.8 s after the
 #    kick (t = 5.8 s), for good.
 #    Measured with `nrotor simulate` and checked in tests/test_shipped_scenarios.py.
-#  - `nrotor simulate presets/demo_crazyflie_flip_gimbal_lock.yaml --euler-replay` also
-#    integrates the Euler-angle form itself (eq. 2.15) with this flight's thrusts: for this
-#    pure pitch flip (body rates about x and z zero at the lock) it follows the flight
-#    through vertical, its pitch going on past 90 deg (the same attitude written the other
-#    way: pitch 180 - beta, roll and yaw + 180 deg). Add a little yaw to the push
-#    (presets/discussion/crazyflie_flip_with_yaw.yaml) and it falls apart at the lock.
+#  - At t = 10 s the same push again, with a little yaw in it (0.002 N m): the same flip, but
+#    with a body yaw rate at the lock. It loses 3.42 m and is back within 5 cm and 2 deg by
+#    t = 13.7 s.
+#  - `nrotor simulate presets/demo_crazyflie_flip_gimbal_lock.yaml --euler-replay` (and the
+#    Explore tab's 'fly and replay' for 12 s) also integrates the Euler-angle form itself
+#    (eq. 2.15) with this flight's thrusts (discussion 2.6.3 f). Through the first, pure pitch
+#    flip (body rates about x and z zero at the lock) it follows the flight, its pitch going
+#    on past 90 deg (the same attitude written the other way: pitch 180 - beta, roll and
+#    yaw + 180 deg). At the second it falls apart: T^-1(psi) (eq. 2.13) divides the yaw
+#    rate by cos(pitch), the Euler rates overflow and the replay stops at t = 10.039 s,
+#    saying why, while the flight flies on.
 # The ground is kept (z = 0 carries the vehicle); 10 m of height leaves room for the loss.
 # kick: torque 0.0996 N m for 0.01 s -> delta omega_y = 0.0996 x 0.01 / 1.66e-5 = 60 rad/s.
 #
@@ -39,6 +44,7 @@ version: 1
 description: >
   A torque kick at 2 s pitches the hovering Crazyflie through 90 deg: roll and yaw jump by
   180 deg while the motion stays smooth; the Euler-angle controller recovers with a detour.
+  At 10 s the same kick with a little yaw: the Euler-angle equations (eq. 2.15) break there.
 vehicle:
   # 27 g bare [B] plus about 5 g of markers and their mount, as flown in the lab.
   mass: 0.032
@@ -107,9 +113,10 @@ reference:
 
 simulation:
   dt: 0.001                  # s, RK4 plant step
-  duration: 10.0             # s
+  duration: 16.0             # s
   initial_state: {position: [0.0, 0.0, 10.0], yaw: 0.0}
   start: hover
 
 scenario:
   - {t: 2.0, kick: {torque: [0.0, 0.0996, 0.0], duration: 0.01}}   # N m, body frame
+  - {t: 10.0, kick: {torque: [0.0, 0.0996, 0.002], duration: 0.01}}   # the same, with a little yaw

@@ -171,8 +171,12 @@ def test_2_6_3_f_the_euler_angle_equations_fail_at_the_lock_only_with_roll_or_ya
     rep = yaw["euler_replay"]
     assert not yaw["crashed"] and rep["parted_at"] is not None and abs(rep["flight_pitch_at_parting_deg"]) > 80.0
     assert rep["max_euler_rate"] > 1e3
-    pure = run_json("nrotor simulate presets/demo_crazyflie_flip_gimbal_lock.yaml --euler-replay", tmp_path)
-    assert pure["euler_replay"]["parted_at"] is None
+    pure = run_json("nrotor simulate presets/demo_crazyflie_flip_gimbal_lock.yaml --euler-replay --duration 9",
+                    tmp_path)  # fmt: skip
+    assert pure["euler_replay"]["parted_at"] is None  # the first flip: pure pitch, no roll or yaw rate at the lock
+    both = run_json("nrotor simulate presets/demo_crazyflie_flip_gimbal_lock.yaml --euler-replay", tmp_path)
+    assert not both["crashed"] and 10.0 < both["euler_replay"]["parted_at"] < 10.1  # the second, with a little yaw
+    assert "overflow" in both["euler_replay"]["reason"] and both["euler_replay"]["stopped_at"] < 10.1
 
 
 def test_2_6_4_c_the_euler_rates_accelerate_without_torque(tmp_path):

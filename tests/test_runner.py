@@ -266,7 +266,7 @@ def test_body_rates_are_the_integrated_ones_through_pitch_90_deg():
     )
     w_mid = 0.5 * (r.body_rates[:-1] + r.body_rates[1:])
     # (a row is recorded after the kick's share of its step: skip the steps of the kick itself)
-    (kick,) = p.scenario
+    kick = p.scenario[0]  # (the second flip comes after these 3 s)
     smooth = ~((r.t[1:] > kick.t - 1e-9) & (r.t[1:] < kick.t + kick.value["duration"] + 1e-9))
     near = smooth & (np.abs(np.abs(r.states[:-1, 7]) - math.pi / 2) < math.radians(5.0))
     assert near.sum() >= 1 and np.abs(r.body_rates[:, 1]).max() > 30.0

@@ -227,11 +227,12 @@ def test_mass_mismatch_offset_is_the_analytic_one_and_the_integrator_removes_it(
 # ------------------------------------------------------------------------- flip
 def test_flip_through_pitch_90_deg_jumps_the_euler_angles_not_the_motion():
     p = load("demo_crazyflie_flip_gimbal_lock")
-    (kick,) = p.scenario
+    kick, again = p.scenario  # the pure pitch flip; the same with a little yaw (the Euler replay's, below)
     assert kick.kind == "kick" and kick.value["torque"][0] == kick.value["torque"][2] == 0.0
     r = nc.simulate(p)
     assert r.crash is None
-    s, t = r.states, r.t
+    first = r.t < again.t
+    s, t, w = r.states[first], r.t[first], r.body_rates[first]
     after_kick = t > kick.t
     # pitch passes within a few degrees of +90 deg (1 ms samples at ~40 rad/s)
     i = int(np.argmax(np.abs(s[:, 7])))
@@ -248,7 +249,6 @@ def test_flip_through_pitch_90_deg_jumps_the_euler_angles_not_the_motion():
     # and the body rates (recorded as the kernel integrates them) have no jump there either:
     # once the kick (spread over its 10 ms) is over, the change per 1 ms step stays at the
     # controller's angular acceleration
-    w = r.body_rates
     dw = np.abs(np.diff(w, axis=0)).max(axis=1)
     after_push = t[1:] > kick.t + kick.value["duration"] + 1e-9
     assert dw[j] < 1.0 and dw[after_push].max() < 1.0
@@ -268,10 +268,14 @@ def test_flip_through_pitch_90_deg_jumps_the_euler_angles_not_the_motion():
     # ... loses metres of height but not all 10 ...
     loss = p.simulation.position[2] - s[:, 2].min()
     assert 1.0 < loss < 8.0
-    # ... and recovers: within 5 cm and 2 deg of the hover point by 6 s after the kick, to the end
+    # ... and recovers: within 5 cm and 2 deg of the hover point by 6 s after the kick, until the second
     late = t > kick.t + 6.0
-    assert position_error(r)[late].max() < 0.05
+    assert position_error(r)[first][late].max() < 0.05
     assert np.degrees(np.abs(wrap(s[late, 6:9]))).max() < 2.0
+    # the second push, a little yaw in it, is flown through too: back within 5 cm and 2 deg by 4 s after
+    assert again.kind == "kick" and again.value["torque"][2] != 0.0
+    end = r.t > again.t + 4.0
+    assert position_error(r)[end].max() < 0.05 and np.degrees(np.abs(wrap(r.states[end, 6:9]))).max() < 2.0
 
 
 # ------------------------------------------------------------- the fully actuated hexa

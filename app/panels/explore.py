@@ -156,7 +156,8 @@ class ExplorePanel:
             self.allocation_md = gui.add_markdown("")
         with gui.add_folder("Euler-angle equations (2.6.3 f)", expand_by_default=False):
             gui.add_markdown("Fly the loaded preset from its start and integrate eq. 2.15 (Euler angles) beside "
-                             "it with the same thrusts: try the flip demo.")  # fmt: skip
+                             "it with the same thrusts: try the flip demo for 12 s (the replay follows its first, "
+                             "pure pitch flip and breaks at the second, which has a little yaw).")  # fmt: skip
             self.replay_s = gui.add_number("replay duration (s)", initial_value=5.0, min=0.1, max=REPLAY_MAX_S,
                                            step=0.1)  # fmt: skip
             self.replay = gui.add_button("fly and replay")
