@@ -447,3 +447,42 @@ def test_an_upload_over_the_preset_limit_is_dropped_at_its_start(room):
         start = kp(bob)  # the tab goes on working
         tab.edit(bob.dashboard.controller.pid[KP], start + 0.125)
         assert wait_until(lambda: abs(kp(bob) - (start + 0.125)) < 1e-9)
+
+
+def test_students_arriving_together_start_at_once_and_a_name_once(tmp_path, monkeypatch):
+    """A session takes a second or two to start; students arriving at the same moment do not wait for
+    one another (issue 17), a second open of a name being started gets the same session, and the ones
+    being started count against the class size."""
+    import threading
+    from types import SimpleNamespace
+
+    from app.classroom.capacity import Capacity
+    from app.classroom.sessions import SessionPool
+
+    pool = SessionPool(nc.load_preset(PRESETS / "crazyflie2.yaml"), folder=tmp_path,
+                       capacity=Capacity(max_sessions=2, check_realtime=False))  # fmt: skip
+    slow = threading.Event()
+
+    def make(name):  # a stand-in session; Ada's start is slow until released
+        if name == "Ada":
+            assert slow.wait(30.0)
+        return SimpleNamespace(name=name, running_since=None, counters=None, cpu_seconds=0.0, close=lambda: None)
+
+    monkeypatch.setattr(pool, "_make", make)
+    got = {}
+    ada = threading.Thread(target=lambda: got.update(ada=pool.open("Ada")))
+    again = threading.Thread(target=lambda: got.update(again=pool.open("ada")))
+    ada.start()
+    assert wait_until(lambda: pool._starting)  # Ada's session is being made ...
+    bob = pool.open("Bob")  # ... and Bob's starts meanwhile, not after it
+    assert bob.created and bob.session.name == "Bob" and ada.is_alive()
+    refused = pool.open("Cy")  # two sessions, one of them still starting: the class of 2 is full
+    assert refused.session is None and refused.refused
+    again.start()
+    again.join(0.3)
+    assert again.is_alive()  # waits for the start under way instead of making a second one
+    slow.set()
+    ada.join(10.0)
+    again.join(10.0)
+    assert got["ada"].created and got["again"].session is got["ada"].session and not got["again"].created
+    assert sorted(s.name for s in pool.all()) == ["Ada", "Bob"]

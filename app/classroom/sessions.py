@@ -364,7 +364,9 @@ class SessionPool:
         self._gone_cpu = 0.0  # CPU seconds of freed session processes (for the capacity model)
         self.sessions: dict[str, StudentSession] = {}
         self.failed: dict[str, str] = {}  # name -> why its session could not start (the latest)
-        self._lock = threading.RLock()  # the registry; a session is made under it (one at a time)
+        self._lock = threading.RLock()  # the registry (a session is made outside it: students start at once)
+        self._starting: set[str] = set()  # names (casefolded) whose session is being made
+        self._started = threading.Condition(self._lock)  # one of them is made (or failed)
         self._stop = threading.Event()
         self._monitor = threading.Thread(target=self._watch, name="nrotor-lab-classroom", daemon=True)
 
@@ -398,26 +400,42 @@ class SessionPool:
     def open(self, raw_name) -> Opened:
         """The session of ``raw_name`` (made if there is none and capacity allows).
 
+        Sessions of different students are made at the same time (a session takes a second or
+        two to start; a class arriving at once does not queue behind one another); a second
+        open of a name being made waits for it and gets the same session.
+
         Raises ``PresetError`` for a name that is not valid.
         """
         name = student_name(raw_name)
         key = name.casefold()
         with self._lock:
+            while key in self._starting:
+                self._started.wait()
             session = self.sessions.get(key)
             if session is not None:
                 return Opened(session)
             verdict = self.admit()
             if not verdict.ok:
                 return Opened(None, verdict.reason)
-            try:
-                session = self._make(name)
-            except Exception as err:
-                log.exception("the session of %s could not start", name)
-                self.failed[name] = f"{type(err).__name__}: {err}"
-                return Opened(None, f"your session could not start ({type(err).__name__}: {err}); the other "
+            self._starting.add(key)  # counted by admit() from now on
+        session = error = None
+        try:
+            session = self._make(name)
+        except Exception as err:
+            log.exception("the session of %s could not start", name)
+            error = err
+        with self._lock:
+            self._starting.discard(key)
+            self._started.notify_all()
+            if error is not None:
+                self.failed[name] = f"{type(error).__name__}: {error}"
+                return Opened(None, f"your session could not start ({type(error).__name__}: {error}); the other "
                                     "sessions are not affected, tell your instructor")  # fmt: skip
-            self.sessions[key] = session
-            return Opened(session, created=True)
+            if not self._stop.is_set():
+                self.sessions[key] = session
+                return Opened(session, created=True)
+        session.close()  # the class stopped while it started
+        return Opened(None, "the class has ended")
 
     def _make(self, name: str):
         kw = {
@@ -433,10 +451,12 @@ class SessionPool:
         return StudentSession(name, self._start_preset(name), **kw)
 
     def admit(self) -> Verdict:
+        """Whether one more session fits (the sessions being made count as live ones)."""
         with self._lock:
             live = list(self.sessions.values())
+            starting = len(self._starting)
         flying = [(s.counters, time.monotonic() - s.running_since) for s in live if s.running_since is not None]
-        return self.capacity.admit(len(live), flying)
+        return self.capacity.admit(len(live) + starting, flying)
 
     def get(self, name: str) -> StudentSession | None:
         with self._lock:
