@@ -349,9 +349,14 @@ def cmd_simulate(args):
         result, replay = _euler_replay(p, args)
     else:
         result = simulate(p, args.duration)
+    replay_out = None
     if args.out:
         try:
             result.to_csv(args.out)
+            if replay is not None:  # beside it: run.csv -> run_euler_replay.csv
+                out = Path(args.out)
+                replay_out = str(out.with_name(f"{out.stem}_euler_replay{out.suffix or '.csv'}"))
+                replay.to_csv(replay_out)
         except OSError as err:
             raise PresetError(f"cannot write {args.out}: {err.strerror}", "--out") from None
     crash = result.crash
@@ -418,6 +423,9 @@ def cmd_simulate(args):
                     + replay.summary(result.states))  # fmt: skip
     if args.out:
         text.append(f"wrote {escape_text(args.out)}")
+    if replay_out is not None:
+        payload["euler_replay"]["csv"] = replay_out
+        text.append(f"wrote the Euler-angle replay to {escape_text(replay_out)}")
     _emit(args, payload, text)
     if crash and not args.json:
         print(f"nrotor simulate: crash {crash_text}", file=sys.stderr)
@@ -752,7 +760,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="produced thrust per rotor, rotor 1 first [N]")  # fmt: skip
     p = add("simulate", cmd_simulate, "fly the preset's reference in closed loop; step metrics per channel")
     p.add_argument("--duration", type=float, default=None, metavar="T", help="seconds (default: the preset's)")
-    p.add_argument("--out", metavar="CSV", help="write the run: t, 12-state, references, produced thrusts")
+    p.add_argument(
+        "--out",
+        metavar="CSV",
+        help="write the run: t, 12-state, references, produced thrusts (with "
+        "--euler-replay also the replay, to NAME_euler_replay.csv beside it)",
+    )
     p.add_argument("--euler-replay", action="store_true",
                    help="also integrate the Euler-angle equations of motion (eq. 2.15) with this flight's thrusts "
                    "and say where they part from the (quaternion) flight, e.g. near pitch 90 deg (discussion "

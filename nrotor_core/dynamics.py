@@ -263,6 +263,20 @@ class EulerReplay:
     reason: str
     max_euler_rate: float
 
+    #: the columns :meth:`to_csv` writes
+    CSV_COLUMNS = ("t", *(f"euler_{n}" for n in STATE_NAMES), "attitude_error_deg", "position_error")
+
+    def to_csv(self, path) -> None:
+        """Write the replay as CSV: t, its 12-state (``euler_px`` ... ``euler_yaw_rate``, the Euler
+        angles unwrapped as integrated), the attitude error [deg] and the position error [m]
+        against the flight; the rows until it stopped (every number is finite)."""
+        done = (
+            np.isfinite(self.states).all(axis=1) & np.isfinite(self.attitude_error) & np.isfinite(self.position_error)
+        )
+        n = len(done) if done.all() else int(np.argmin(done))
+        data = np.column_stack([self.t, self.states, np.degrees(self.attitude_error), self.position_error])[:n]
+        np.savetxt(path, data, delimiter=",", header=",".join(self.CSV_COLUMNS), comments="", fmt="%.9g")
+
     def summary(self, flight_states: np.ndarray) -> str:
         """One sentence: where the replay parts from the flight (``flight_states``: its 12-states)."""
         if self.parted_index is None:

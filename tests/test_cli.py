@@ -927,3 +927,22 @@ def test_exercise_check_help_states_the_exit_status(capsys):
         cli.main(["exercise", "check", "--help"])
     out = " ".join(capsys.readouterr().out.split())
     assert "Exit status 0 when the check passed, 1 when it did not" in out and "2 on bad input" in out
+
+
+def test_the_euler_replay_is_written_beside_the_run_until_it_stopped(capsys, tmp_path):
+    """Issue 14: `simulate --euler-replay --out run.csv` also writes run_euler_replay.csv, the replay of
+    eq. 2.15 row by row with its errors against the flight, every number finite (issue 11): the rows
+    end where it stopped (the flip demo's second flip, which has a little yaw)."""
+    flip = Path(__file__).resolve().parent.parent / "presets" / "demo_crazyflie_flip_gimbal_lock.yaml"
+    out = tmp_path / "run.csv"
+    data = run_json(capsys, "simulate", flip, "--euler-replay", "--out", out)
+    rep = data["euler_replay"]
+    assert rep["csv"] == str(tmp_path / "run_euler_replay.csv")
+    header = (tmp_path / "run_euler_replay.csv").read_text().splitlines()[0].split(",")
+    table = np.loadtxt(tmp_path / "run_euler_replay.csv", delimiter=",", skiprows=1)
+    flight = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert header[:3] == ["t", "euler_px", "euler_py"] and header[-2:] == ["attitude_error_deg", "position_error"]
+    assert np.isfinite(table).all() and table[-1, 0] <= rep["stopped_at"] + 1e-9 < flight[-1, 0]
+    np.testing.assert_allclose(table[0, 1:13], flight[0, 1:13], atol=1e-12)  # from the flight's start
+    before = table[:, 0] < rep["parted_at"]
+    assert table[before, -2].max() < 1.0  # together (attitude within a degree) until they part
