@@ -34,6 +34,7 @@ from nrotor_core.userpresets import SHIPPED_DIR
 from .background import Background
 from .camera import TabCamera, framing_pose
 from .context import Context
+from .page_style import install as install_page_style
 from .panels.analysis import AnalysisPanel
 from .panels.controller import ControllerPanel
 from .panels.designer import DesignerPanel
@@ -163,6 +164,7 @@ class Dashboard:
         self._views_lock = threading.Lock()
         self._fresh_start = threading.Event()  # a preset load: fresh plots, cameras re-framed
         make_thread_safe(server)  # (make_server did; a server made elsewhere gets it here)
+        install_page_style(server.gui)  # slider number boxes wide enough for their values
         preset = engine.preset
         self.layout = layout or Layout(server)
         for note in self.layout.notes:

@@ -235,6 +235,8 @@ def test_a_full_inertia_keeps_its_off_diagonal_terms_and_shows_four_digits(dash,
     eng = fly(dash, page, nc.preset_from_dict(data))
     tab(page, "Vehicle")
     assert shows(page, "Jx (kg m²)", 1.657e-5, rel=1e-4) == 1.657e-5  # not 0.0000166, not 0.00001
+    # ... and all of it is seen: the box beside the slider is wide enough for its ten characters
+    assert box(page, "Jx (kg m²)").evaluate("e => e.scrollWidth <= e.clientWidth + 1"), "the value is cut off"
     visible(page, "The inertia is a full matrix")
     thumb = row(page, "Jx (kg m²)").locator(".mantine-Slider-thumb").first
     thumb.focus()
