@@ -85,6 +85,18 @@ def dismiss_webgl_toast(page):
     toast.wait_for(state="hidden", timeout=PW_TIMEOUT)
 
 
+def close_notifications(page):
+    """Close every notification on the page (their close buttons, as a user clears them), and
+    return once none is left: they lie over the 3D view's upper middle."""
+    notes = page.locator(".mantine-Notification-root")
+    for _ in range(20):
+        if notes.count() == 0:
+            return
+        notes.first.locator("button").dispatch_event("click", timeout=PW_TIMEOUT)
+        page.evaluate(TWO_FRAMES)
+    page.wait_for_function("() => !document.querySelector('.mantine-Notification-root')", timeout=PW_TIMEOUT)
+
+
 def open_page(browser, dash, width=1100, height=700, toast=True, **context):
     """A page on ``dash``, connected and showing its preset's name.
 

@@ -25,6 +25,7 @@ from browser import (
     ask_for_a_report,
     camera_reports,
     chromium,
+    close_notifications,
     open_page,
     serving,
     tab,
@@ -170,12 +171,12 @@ def test_dragging_a_rotor_in_the_3d_view_moves_it_and_the_report_follows(dash, p
     reports = camera_reports(view)
     signature, before = dash.scene.signature, eng.preset.vehicle
 
-    def on_screen(body_point):  # pixel of a body-frame point (from the CoG) in the page
-        snap = eng.snapshot()
+    seen_at = {}  # the camera, canvas and pose the user dragged in (the view re-frames after a new layout)
+
+    def on_screen(body_point):  # pixel of a body-frame point (from the CoG) in the page, in that view
+        snap, m, rect = seen_at["snap"], seen_at["camera"], seen_at["canvas"]
         world = snap.state[:3] + quaternion_to_rotation(snap.quaternion) @ body_point
-        m = reports["last"]
         u, v, _ = project(world, m.position, m.look_at, m.fov, m.image_width, m.image_height)
-        rect = page.evaluate(VISIBLE_CANVAS)
         return np.array([rect["x"] + u, rect["y"] + v])
 
     seen = {}
@@ -188,17 +189,29 @@ def test_dragging_a_rotor_in_the_3d_view_moves_it_and_the_report_follows(dash, p
         return at_rest
 
     assert wait_until(camera_at_rest, every=0.3)
+    seen_at.update(snap=eng.snapshot(), camera=reports["last"], canvas=page.evaluate(VISIBLE_CANVAS))
     disc = np.asarray(dash.scene._rotor_pos[0], dtype=float)  # rotor 1's disc centre (body frame)
     start, centre = on_screen(disc), on_screen(disc * [0.0, 0.0, 1.0])
     outward = (start - centre) / np.linalg.norm(start - centre)
     end = start + 40.0 * outward  # 40 px further out along its arm, as a user drags it
-    page.mouse.move(*start)
-    page.mouse.down()
-    for k in range(1, 11):
-        page.mouse.move(*(start + (end - start) * k / 10))
-    page.mouse.up()
+
+    def moved():
+        return eng.preset.vehicle.rotors[0].x != before.rotors[0].x
+
+    for _attempt in range(3):  # as a user tries again when a drag did not take (the page was still busy)
+        assert wait_until(lambda: dash.scene.rotors._impl.drag_cb)  # the discs answer a drag
+        close_notifications(page)  # (earlier messages lie over the 3D view, where the vehicle is)
+        hit = page.evaluate("([x, y]) => document.elementFromPoint(x, y)?.tagName", list(start))
+        assert hit == "CANVAS", f"{hit} covers rotor 1 at {start}"
+        page.mouse.move(*start)
+        page.mouse.down()
+        for k in range(1, 11):
+            page.mouse.move(*(start + (end - start) * k / 10))
+        page.mouse.up()
+        if wait_until(moved, timeout=10.0):
+            break
     # released: the edit flies, the rotor where the pointer let go of it
-    assert wait_until(lambda: eng.preset.vehicle.rotors[0].x != before.rotors[0].x), dash.designer.status.content
+    assert moved(), dash.designer.status.content
     moved = eng.preset.vehicle
     r0 = moved.rotors[0]
     assert np.hypot(r0.x, r0.y) > np.hypot(before.rotors[0].x, before.rotors[0].y)  # further out

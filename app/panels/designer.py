@@ -229,17 +229,18 @@ class DesignerPanel:
 
     def _drag_mode(self) -> None:
         """The discs answer a left drag only while 'drag rotors' is on (a drag on them does not
-        turn the camera then)."""
-        rotors = getattr(self._scene, "rotors", None)
-        if rotors is None:
-            return
+        turn the camera then). Called by the checkbox (viser's pool) and after every scene build
+        (the render thread): the lock makes the later call see the newest discs."""
         with self._drag_lock:
+            rotors = getattr(self._scene, "rotors", None)
+            if rotors is None:
+                return
             try:
                 rotors.remove_drag_callback("all")
                 if self.drag.value:
                     rotors.on_drag(self._dragged)
-            except Exception:  # removed by a rebuild meanwhile: the rebuild's listener binds the new discs
-                log.debug("rotor drag binding skipped", exc_info=True)
+            except Exception:  # removed by a rebuild meanwhile: the rebuild's own call binds the new discs
+                log.warning("rotor drag binding skipped", exc_info=True)
 
     async def _dragged(self, event) -> None:
         """A drag of rotor disc ``event.instance_index`` (on viser's loop, phases in order): the disc

@@ -309,8 +309,10 @@ class Simulation:
 
     def _play(self, cmd: Play):
         was_running = self.mode == "running" or (self.halt is not None and self.resume_after_halt)
+        # the scenario first: whoever reads the new configuration (another thread) finds its scenario armed
+        self.runner.play = PlayState(cmd.plan, cmd.plan is not None)
         version = self._install(Install(cmd.ticket, cmd.packed, True, cmd.event))
-        self.log_fired(self.runner.arm(PlayState(cmd.plan, cmd.plan is not None)))  # events at t = 0
+        self.log_fired(self.runner.fire_due())  # events at t = 0
         if cmd.load and (was_running or cmd.plan is not None) and self.mode != "running":
             self.mode = "running"  # a load runs what ran before a crash, and a scenario it brings
             self.pacer.realign(self.runner.k)
