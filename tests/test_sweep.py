@@ -281,7 +281,7 @@ def test_tables_round_trip_through_csv_and_parquet(cf, tmp_path):
     for name in table.names:
         for i, value in enumerate(table.columns[name]):
             text = rows[i][name]
-            if value is None:
+            if value is None or (isinstance(value, float) and not math.isfinite(value)):  # no value: no nan, no inf
                 assert text == "" and back.column(name)[i].as_py() is None
             elif isinstance(value, float):
                 assert same(float(text), value) and same(back.column(name)[i].as_py(), value)

@@ -81,7 +81,9 @@ def test_json_output_is_strict_and_a_csv_is_written(tmp_path, capsys):
     assert payload["flights"] == 2 and payload["complete"] and payload["summary"]["stable"] == 1
     assert payload["parameters"] == ["fail_rotor"] and payload["runner"] in ("threads", "processes")
     rows = list(csv.DictReader(out.open()))
-    assert [r["fail_rotor"] for r in rows] == ["", "1"] and rows[1]["trim_margin"] == "nan"
+    assert [r["fail_rotor"] for r in rows] == ["", "1"] and rows[1][
+        "trim_margin"
+    ] == ""  # no value (no trim), not "nan"
 
 
 @pytest.mark.parametrize(("argv", "words"), [

@@ -22,6 +22,13 @@ from .plan import SweepError
 __all__ = ["SweepTable"]
 
 
+def _cell(v):
+    """One CSV field (:meth:`SweepTable.to_csv`)."""
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return ""
+    return repr(v) if isinstance(v, float) else v
+
+
 @dataclass(frozen=True, eq=False)
 class SweepTable:
     """Rows of a sweep (module notes).
@@ -76,14 +83,14 @@ class SweepTable:
 
     def to_csv(self, path) -> None:
         """Write the table as CSV: a header of column names, then one line per flight;
-        numbers as Python writes them (round-trip exact: ``nan``, ``inf``), booleans
-        ``True``/``False``, ``None`` as an empty field."""
+        numbers as Python writes them (round-trip exact), booleans ``True``/``False``, and
+        ``None`` and a metric that has no value (NaN in the table: the overshoot of a crashed
+        flight) as an empty field: no non-finite number reaches a file."""
         with open(path, "w", newline="", encoding="utf-8") as f:
             w = csv.writer(f)
             w.writerow(self.names)
             for i in range(len(self)):
-                w.writerow(["" if v is None else repr(v) if isinstance(v, float) else v
-                            for v in (self.columns[n][i] for n in self.names)])  # fmt: skip
+                w.writerow([_cell(self.columns[n][i]) for n in self.names])
 
     def to_arrow(self):
         """The table as a ``pyarrow.Table`` (the sweep's description in its schema metadata)."""
@@ -95,18 +102,18 @@ class SweepTable:
         arrays = {}
         for name, values in self.columns.items():
             kinds = {type(v) for v in values if v is not None}
-            if kinds and kinds <= {int, float} and float in kinds:
-                values = [None if v is None else float(v) for v in values]  # ints and floats: one float column
-            elif len(kinds) > 1:
-                values = [None if v is None else str(v) for v in values]
-            arrays[name] = pa.array(values)
+            if kinds and kinds <= {int, float} and float in kinds:  # ints and floats: one float column, no value null
+                values = [None if v is None or not math.isfinite(v) else float(v) for v in values]
+                arrays[name] = pa.array(values, type=pa.float64())  # (float even where no flight has a value)
+            else:
+                arrays[name] = pa.array([None if v is None else str(v) for v in values] if len(kinds) > 1 else values)
         meta = {"test": self.test, "parameters": list(self.parameters), "metrics": list(self.metrics),
                 "planned": self.planned, "complete": self.complete}  # fmt: skip
         return pa.table(arrays).replace_schema_metadata({"nrotor_sweep": json.dumps(meta)})
 
     def to_parquet(self, path) -> None:
-        """Write the table as Parquet (needs pyarrow); types kept (booleans, floats with NaN
-        and inf, integers, text, None as null)."""
+        """Write the table as Parquet (needs pyarrow); types kept (booleans, floats, integers,
+        text; None and a metric with no value, NaN in the table, as null)."""
         table = self.to_arrow()  # says what to install without pyarrow
         import pyarrow.parquet as pq
 
