@@ -427,9 +427,12 @@ def test_an_upload_that_sends_more_than_it_declared_closes_its_tab(room):
         tab.send("FileTransferStartUpload", source_component_uuid=button._impl.uuid, transfer_uuid=uid,
                  filename="small.yaml", mime_type="application/x-yaml", part_count=4, size_bytes=100)  # fmt: skip
         assert wait_until(lambda: carol.server.gui._current_file_upload_states)  # viser buffers it
-        for i in range(2):
-            tab.send("FileTransferPart", source_component_uuid=button._impl.uuid, transfer_uuid=uid, part_index=i,
-                     content=b"x" * 200_000)  # fmt: skip
+        import websockets
+
+        with contextlib.suppress(websockets.exceptions.ConnectionClosed):  # closed after the first part: the point
+            for i in range(2):
+                tab.send("FileTransferPart", source_component_uuid=button._impl.uuid, transfer_uuid=uid, part_index=i,
+                         content=b"x" * 200_000)  # fmt: skip
         assert tab.closed.wait(10.0), "the tab stays open"
         assert wait_until(lambda: not carol.server.gui._current_file_upload_states), "viser still holds its parts"
         assert wait_until(lambda: tab.client_id not in carol.server.get_clients())
