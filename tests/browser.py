@@ -87,14 +87,16 @@ def dismiss_webgl_toast(page):
 
 def close_notifications(page):
     """Close every notification on the page (their close buttons, as a user clears them), and
-    return once none is left: they lie over the 3D view's upper middle."""
-    notes = page.locator(".mantine-Notification-root")
-    for _ in range(20):
-        if notes.count() == 0:
-            return
-        notes.first.locator("button").dispatch_event("click", timeout=PW_TIMEOUT)
-        page.evaluate(TWO_FRAMES)
-    page.wait_for_function("() => !document.querySelector('.mantine-Notification-root')", timeout=PW_TIMEOUT)
+    return once none is left: they lie over the 3D view's upper middle. (Polled: one that is
+    still closing has no button, and a new one may arrive meanwhile.)"""
+    page.wait_for_function(
+        """() => {
+            document.querySelectorAll('.mantine-Notification-root button').forEach(b => b.click());
+            return !document.querySelector('.mantine-Notification-root');
+        }""",
+        timeout=PW_TIMEOUT,
+        polling=100,
+    )
 
 
 def open_page(browser, dash, width=1100, height=700, toast=True, **context):
