@@ -109,8 +109,9 @@ def test_the_instructor_sees_and_reaches_every_process(room):
         rows = {r.name: r for r in console._rows()}
         assert rows["pc"].status == "flying" and rows["pd"].status == "flying" and rows["pc"].tabs == 1
         assert console.push_loaded(lqr) >= 2
+        # each process loads it in its own time: both rows show it once both have
         assert wait_until(lambda: {r.name: r.controller for r in console._rows()}.get("pc") == "lqr", TIMEOUT)
-        assert {r.name: r.controller for r in console._rows()}["pd"] == "lqr"
+        assert wait_until(lambda: {r.name: r.controller for r in console._rows()}.get("pd") == "lqr", TIMEOUT)
         console.freeze(True)
         assert wait_until(lambda: c.status == "paused" and d.status == "paused", TIMEOUT)
         console.freeze(False)
