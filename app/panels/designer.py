@@ -4,8 +4,9 @@ moved, spun and tilted, with what the layout can do shown live beside them.
 The designer edits a draft rotor list that starts from the flying vehicle, drawn in a top view
 (x, y; colour the spin). With 'drag rotors in the 3D view' on, a rotor disc of the 3D vehicle is
 moved by dragging it with the left mouse button (in the vehicle's rotor plane,
-:func:`drag_to_body`); the edit flies when the button is released. For the selected rotor: x, y [m], the spin (the sign of c in
-tau_i = c_i f_i, eq. 2.7), |c| [m], the thrust limits and the thrust direction as two tilt angles (``nrotor_core.config.vehicle.tilt_direction``:
+:func:`drag_to_body`); the edit flies when the button is released.
+
+For the selected rotor: x, y [m], the spin (the sign of c in tau_i = c_i f_i, eq. 2.7), |c| [m], the thrust limits and the thrust direction as two tilt angles (``nrotor_core.config.vehicle.tilt_direction``:
 about body x, then body y; 0, 0 is +z). Every edit redraws the report (computed with the
 core's functions on the draft, never a flight):
 
