@@ -35,6 +35,7 @@ from .config.scenario import Event
 from .errors import PresetError
 from .markers import KeepBelief, Replace
 from .preset import Preset, build_preset
+from .validation import child_path
 from .yamlio import line_of
 
 
@@ -44,7 +45,7 @@ def deep_merge(base: dict, change: dict, path: str = "") -> dict:
     out = copy.deepcopy(base)
     for key, value in change.items():
         old = out.get(key)
-        where = f"{path}.{key}" if path else str(key)
+        where = child_path(path, key)
         if isinstance(value, Replace):
             out[key] = _plain(value.value)
         elif value is None:
@@ -267,4 +268,4 @@ def validate(data, *, source: str | None = None, flyable: bool = True, check_sce
         raise
 
 
-_ROTOR_POSITION = re.compile(r"(?<![A-Za-z_])rotors\[(\d+)\]")
+_ROTOR_POSITION = re.compile(r"(?:^|\.)rotors\[(\d+)\]")

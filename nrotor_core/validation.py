@@ -9,8 +9,10 @@ the field path, the value found and what is allowed.
 from __future__ import annotations
 
 import difflib
+import json
 import math
 import numbers
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,11 +148,27 @@ def check_inertia(value, path: str = "vehicle.inertia") -> np.ndarray:
     return J
 
 
+#: a key that can stand bare in a field path: anything else is written ``["..."]``
+_BARE_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def child_path(path: str, key) -> str:
+    """The field path of ``key`` under ``path``: ``vehicle.mass``, or ``vehicle["ma.ss"]``.
+
+    A key that is not a plain name (a dot, a bracket, a space, a number, any other
+    character) is quoted, so the path reads back to the same key and no key can pose as
+    a deeper field (:func:`nrotor_core.yamlio.line_of` reads both forms).
+    """
+    if isinstance(key, str) and _BARE_KEY.fullmatch(key):
+        return f"{path}.{key}" if path else key
+    return f"{path}[{json.dumps(str(key), ensure_ascii=False)}]"
+
+
 def reject_unknown(mapping: dict, allowed, path: str) -> None:
     """Raise for the first key of ``mapping`` not in ``allowed``, suggesting the nearest."""
     for key in mapping:
         if key not in allowed:
-            where = f"{path}.{key}" if path else str(key)
+            where = child_path(path, key)
             close = difflib.get_close_matches(str(key), [str(a) for a in allowed], n=1, cutoff=0.6)
             hint = f"; did you mean '{close[0]}'?" if close else ""
             raise PresetError(f"unknown key '{key}'{hint} (allowed: {', '.join(sorted(allowed))})", where)

@@ -9,6 +9,7 @@ there is one). What the data *means* is checked by the section schemas
 
 from __future__ import annotations
 
+import json
 import re
 import sys
 from pathlib import Path
@@ -27,7 +28,10 @@ MAX_EXPANDED_NODES = 100_000
 MAX_NUMBER_CHARS = 100
 _SURROGATE = re.compile("[\ud800-\udfff]")
 _EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
-_PATH_TOKEN = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
+_PATH_TOKEN = re.compile(r'([^.\[\]"]+)|\[(\d+)\]|\[("(?:[^"\\]|\\.)*")\]')
+
+
+_MISSING = object()
 
 
 class LineDict(dict):
@@ -261,18 +265,28 @@ def read_preset_bytes(path) -> bytes:
 
 
 def line_of(tree, path: str) -> int | None:
-    """The YAML line of ``path`` (e.g. ``vehicle.rotors[2].x``) in a parsed tree, or of its nearest parent."""
+    """The YAML line of ``path`` in a parsed tree, or of its nearest parent.
+
+    ``path`` as the schemas write it (:func:`nrotor_core.validation.child_path`):
+    ``vehicle.rotors[2].x``, with a key that is not a plain name quoted,
+    ``vehicle["ma.ss"]`` (a key read as a number or null is found by its text).
+    """
     line = None
     node = tree
-    for name, index in _PATH_TOKEN.findall(path or ""):
-        key = name if name else int(index)
-        if (isinstance(node, LineDict) and key in node) or (
-            isinstance(node, LineList) and isinstance(key, int) and key < len(node)
-        ):
-            line = node.lines[key]
-            node = node[key]
+    for name, index, quoted in _PATH_TOKEN.findall(path or ""):
+        if isinstance(node, LineList):
+            if not index or int(index) >= len(node):
+                break
+            key = int(index)
+        elif isinstance(node, LineDict):
+            text = name or (json.loads(quoted) if quoted else None)
+            key = text if text in node else next((k for k in node if str(k) == text), _MISSING)
+            if key is _MISSING:
+                break
         else:
             break
+        line = node.lines[key]
+        node = node[key]
     return line
 
 

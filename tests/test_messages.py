@@ -122,12 +122,14 @@ def test_hostile_key_through_validate_is_one_line(capsys, tmp_path, hostile):
     assert rc == 2 and out == ""
     assert err.endswith("\n")
     check_line(err[:-1], hostile)
-    assert err.startswith(f"nrotor validate: {path}: vehicle.")  # no line of it starts anew
+    assert err.startswith(f"nrotor validate: {path}: vehicle[")  # the key quoted; no line of it starts anew
+    assert "(line 4)" in err  # the key's own line, not its parent's
     with pytest.raises(nc.PresetError) as info:  # the API's message: the same one line
         nc.load_preset(path)
     check_line(str(info.value), hostile)
     assert str(info.value) in err
-    assert info.value.path.startswith("vehicle.") and hostile in info.value.path  # the attribute is the raw key
+    assert info.value.path.startswith("vehicle[") and info.value.path.endswith("]")
+    assert json.loads(info.value.path[len("vehicle[") : -1]) == hostile  # the path reads back to the raw key
 
 
 @CASES

@@ -10,6 +10,7 @@ for exact wording.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -162,6 +163,24 @@ def test_duplicate_key_error_names_the_field_path():
     with pytest.raises(nc.PresetError) as info:
         nc.parse_preset(text)
     assert "vehicle.rotors[1].x" in str(info.value), str(info.value)
+
+
+# ------------------------------------------------------------ keys that look like paths
+@pytest.mark.parametrize(
+    "written, key",
+    [('"ma.ss"', "ma.ss"), ('"ma[ss"', "ma[ss"), ('"rotors[0]"', "rotors[0]"), ('"x]"', "x]"), ('"a b"', "a b")]
+    + [("'say \"hi\"'", 'say "hi"'), ("5", "5"), ("null", "None"), ("2.5", "2.5")],
+)
+def test_an_unknown_key_that_looks_like_a_path_is_blamed_on_its_own_line(written, key):
+    """A key with a dot, a bracket, a space or a number's text cannot pose as a deeper field or
+    send the message to its parent's line: the path quotes it and reads back to it."""
+    text = mutate("  gravity: 9.81\n", f"  gravity: 9.81\n  {written}: 1\n")
+    with pytest.raises(nc.PresetError) as info:
+        nc.parse_preset(text)
+    err = info.value
+    assert err.line == line_containing(text, f"  {written}: 1"), str(err)
+    assert err.path.startswith("vehicle[") and json.loads(err.path[len("vehicle[") : -1]) == key, err.path
+    assert "list positions" not in str(err)  # "rotors[0]" inside the key is no rotor position
 
 
 # ------------------------------------------------------------ unsafe YAML tags
