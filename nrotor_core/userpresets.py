@@ -92,9 +92,12 @@ def resolve_preset(arg, shipped_dir=SHIPPED_DIR) -> Path:
 
     Tried in order: ``arg`` as a file; a preset whose name (or list label, e.g.
     ``"fast (saved)"``) is ``arg`` with or without ``.yaml``, shipped ones before
-    the user's; the same without regard to case, where that is one preset; ``arg``
-    as something else that exists (a folder: :func:`~nrotor_core.presets.load_preset`
-    then says why it cannot be read).
+    the user's; the same without regard to case, where that is one preset; a
+    shipped preset in a subfolder, by its path under the shipped folder
+    (``discussion/bi``, or as the README writes it from the repository,
+    ``presets/discussion/bi.yaml``, from any working folder) or by its bare name
+    where one subfolder has it (``bi``); ``arg`` as something else that exists (a
+    folder: :func:`~nrotor_core.presets.load_preset` then says why it cannot be read).
 
     Parameters
     ----------
@@ -129,10 +132,37 @@ def resolve_preset(arg, shipped_dir=SHIPPED_DIR) -> Path:
     matches = [e for e in entries if e.name.casefold() in folded or e.label.casefold() in folded]
     if len(matches) == 1:
         return matches[0].path
+    nested = _nested_shipped(text, Path(shipped_dir))
+    if nested is not None:
+        return nested
     if path.exists():
         return path
+    deeper = [f"{p.parent.name}/{p.stem}" for p in _subfolder_presets(Path(shipped_dir))]
+    known = ", ".join([e.label for e in entries] + deeper) or "none"
     raise PresetError(f"no such preset file, and no shipped or saved preset of that name (known: {known})",
                       source=text)  # fmt: skip
+
+
+def _subfolder_presets(shipped_dir: Path) -> list[Path]:
+    """The shipped presets one folder down (``discussion/*.yaml``), sorted by folder and name."""
+    if not shipped_dir.is_dir():
+        return []
+    found = [p for p in shipped_dir.glob(f"*/*{SUFFIX}") if p.is_file() and not p.name.startswith(".")]
+    return sorted(found, key=lambda p: (p.parent.name.lower(), p.stem.lower()))
+
+
+def _nested_shipped(text: str, shipped_dir: Path) -> Path | None:
+    """A shipped preset in a subfolder that ``text`` names (see :func:`resolve_preset`), or None."""
+    deeper = _subfolder_presets(shipped_dir)
+    rel = text.replace("\\", "/").removeprefix("./").removeprefix(f"{shipped_dir.name}/")
+    rel = rel if rel.casefold().endswith(SUFFIX) else rel + SUFFIX
+    by_path = [p for p in deeper if f"{p.parent.name}/{p.name}".casefold() == rel.casefold()]
+    if len(by_path) == 1:
+        return by_path[0]
+    if "/" in rel:
+        return None
+    by_name = [p for p in deeper if p.name.casefold() == rel.casefold()]
+    return by_name[0] if len(by_name) == 1 else None
 
 
 def save_user_preset(preset, name: str, overwrite: bool = False, *, shipped_dir=SHIPPED_DIR, user_dir=None) -> Path:

@@ -152,7 +152,28 @@ def test_unknown_name_lists_every_known_name(user_dir, cf, typed):
     msg = str(info.value)
     assert msg.startswith(f"{typed}: no such preset file, and no shipped or saved preset of that name (known: ")
     known = msg[msg.index("(known: ") + len("(known: ") : -1].split(", ")
-    assert known == [p.stem for p in sorted(PRESETS.glob("*.yaml"), key=lambda p: p.stem.lower())] + ["fast (saved)"]
+    shipped = [p.stem for p in sorted(PRESETS.glob("*.yaml"), key=lambda p: p.stem.lower())]
+    deeper = [
+        f"discussion/{p.stem}" for p in sorted((PRESETS / "discussion").glob("*.yaml"), key=lambda p: p.stem.lower())
+    ]
+    assert known == shipped + ["fast (saved)"] + deeper
+
+
+@pytest.mark.parametrize(
+    "typed", ["discussion/bi", "discussion/bi.yaml", "presets/discussion/bi.yaml", "Discussion/BI", "bi", "BI.yaml"]
+)
+def test_a_discussion_preset_is_found_from_any_folder(user_dir, tmp_path, monkeypatch, typed):
+    """The README's ``presets/discussion/bi.yaml`` works outside the repository too, and so do the
+    folder-relative and the bare name: every command takes the same names."""
+    monkeypatch.chdir(tmp_path)
+    assert up.resolve_preset(typed, PRESETS) == PRESETS / "discussion" / "bi.yaml"
+
+
+@pytest.mark.parametrize("typed", ["discussion/../hexa_x", "discussion/nothing", "other/bi", "../presets/hexa_x"])
+def test_a_path_under_the_shipped_folder_is_matched_exactly(user_dir, tmp_path, monkeypatch, typed):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(nc.PresetError, match="no such preset file"):
+        up.resolve_preset(typed, PRESETS)
 
 
 def test_empty_name_is_refused(user_dir):
