@@ -92,8 +92,22 @@ class Preset:
         return controller_vehicle(self.vehicle, self.controller)
 
     def replace(self, **changes) -> Preset:
-        """A copy with some parts changed (vehicle, controller, reference, simulation, name...)."""
-        return dataclasses.replace(self, **changes)
+        """A copy with some parts changed (vehicle, controller, reference, simulation, name...).
+
+        Where the vehicle, the controller or the scenario changes, the copy is checked to
+        agree on the rotor count (:func:`check_rotor_counts`), so no preset the kernels could be
+        handed has arrays of different sizes; the other checks of :func:`build_preset` are
+        the caller's (``nc.validate`` runs them all).
+
+        Raises
+        ------
+        PresetError
+            Naming the field whose rotor count disagrees with the vehicle's.
+        """
+        new = dataclasses.replace(self, **changes)
+        if changes.keys() & {"vehicle", "controller", "scenario"}:
+            check_rotor_counts(new)
+        return new
 
     def to_dict(self) -> dict:
         """Plain data in the preset format; :func:`build_preset` reads it back unchanged."""
@@ -162,6 +176,13 @@ def build_preset(data, *, source: str | None = None, flyable: bool = True) -> Pr
     if flyable:
         check_flyable(preset)
     return preset
+
+
+def check_rotor_counts(preset: Preset) -> None:
+    """The controller's model (:func:`controller_vehicle`: its rotor list, its efficiencies) and
+    every scenario event that names a rotor agree with the vehicle's rotor count."""
+    controller_vehicle(preset.vehicle, preset.controller)
+    scenario_from_dict([e.to_dict() for e in preset.scenario], n_rotors=preset.vehicle.n_rotors)
 
 
 def check_flyable(preset: Preset) -> None:

@@ -559,3 +559,29 @@ def test_a_rotor_field_message_names_the_rotor_as_people_count_it():
     with pytest.raises(nc.PresetError) as exc:
         nc.parse_preset(text)
     assert exc.value.path == "vehicle.rotors[2].thrust_max" and "rotor 3" in str(exc.value)
+
+
+def test_preset_replace_keeps_every_rotor_count_equal_to_the_vehicles():
+    """The API's ``Preset.replace`` applies the rule the files and the engine apply: a controller
+    model, a belief of efficiencies or a scenario event for another rotor count is refused at
+    once, naming the field, not left for a kernel to read past an array's end."""
+    import dataclasses
+
+    from nrotor_core.config.scenario import Event
+
+    cf = nc.load_preset(PRESETS_DIR / "crazyflie2.yaml")
+    hexa = nc.load_preset(PRESETS_DIR / "hexa_x.yaml")
+    six = {"rotors": hexa.vehicle.to_dict()["rotors"]}
+    with pytest.raises(nc.PresetError, match="model has 6 rotors but the vehicle has 4") as info:
+        cf.replace(controller=dataclasses.replace(cf.controller, model=six))
+    assert info.value.path == "controller.model.rotors"
+    with pytest.raises(nc.PresetError, match="list of 4 numbers, got a list of 3") as info:
+        cf.replace(controller=dataclasses.replace(cf.controller, model={"efficiency": [1.0, 1.0, 0.5]}))
+    assert info.value.path == "controller.model.efficiency"
+    with_model = cf.replace(controller=dataclasses.replace(cf.controller, model={"efficiency": [1.0, 0.5, 1.0, 1.0]}))
+    with pytest.raises(nc.PresetError, match="list of 6 numbers, got a list of 4"):
+        with_model.replace(vehicle=hexa.vehicle)  # a hexa under a quad's belief of efficiencies
+    failing_six = hexa.replace(scenario=(Event(1.0, "fail_rotor", 6),))
+    with pytest.raises(nc.PresetError, match="rotor"):
+        failing_six.replace(vehicle=cf.vehicle)  # rotor 6 of a quad
+    assert cf.replace(vehicle=hexa.vehicle).vehicle.n_rotors == 6  # a model that follows the vehicle: any count
