@@ -16,7 +16,8 @@ The modules, bottom to top: ``errors`` and ``validation``; the section schemas i
 front door ``presets``; the physics (``rotation``, ``actuators``, ``trim``, ``dynamics``,
 ``linearisation``) and packing for the kernels (``control/``, ``estimation``, ``packing``);
 the one loop runner ``runner``; then ``simulation``, the real-time ``engine/`` package,
-``analysis`` and ``explore/`` (the rotations and allocation explorers of sec. 2.6), and on
+``analysis`` (on ``analysis_results``, ``sampled_loop``, ``loop_margins`` and ``channel_analysis``)
+and ``explore/`` (the rotations and allocation explorers of sec. 2.6), and on
 top of them ``responses``, ``prediction`` and ``tuning`` (the tuning loop of issue 13) and
 ``exercises/`` (the course's exercises). No module imports one above it.
 """

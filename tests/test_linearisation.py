@@ -194,10 +194,10 @@ def test_linear_model_predicts_small_deviation_response(asym_quad):
 
 
 def test_the_margins_frequency_response_is_python_controls():
-    """analysis._frequency_response (one stacked solve) gives python-control's numbers."""
+    """loop_margins._frequency_response (one stacked solve) gives python-control's numbers."""
     import control
 
-    from nrotor_core.analysis import _frequency_response
+    from nrotor_core.loop_margins import _frequency_response
 
     rng = np.random.default_rng(3)
     A = 0.9 * np.eye(5) + 0.05 * rng.standard_normal((5, 5))
@@ -208,16 +208,16 @@ def test_the_margins_frequency_response_is_python_controls():
 
 
 def test_remembered_margins_are_those_computed_afresh_for_each_channel():
-    """The margins cache (analysis._margins) gives every channel of a changed configuration the
+    """The margins cache (loop_margins._margins) gives every channel of a changed configuration the
     margins a fresh computation gives it: the changed x channel's new ones, the others' own."""
-    from nrotor_core import analysis as an
+    from nrotor_core import loop_margins
     from nrotor_core.changes import apply_change
 
     p = nc.load_preset(Path(__file__).resolve().parent.parent / "presets" / "crazyflie2.yaml")
     q = apply_change(p, {"controller": {"pid": {"position": {"x": {"kp": 14.0}}}}})
     nc.analyse(p)  # remembered: every channel of p
     warm = nc.analyse(q)
-    an._margin_cache.clear()
+    loop_margins._margin_cache.clear()
     fresh = nc.analyse(q)
     for name, ch in fresh.channels.items():
         got = warm.channels[name]
