@@ -188,18 +188,13 @@ from __future__ import annotations
 
 import threading
 
-import numpy as np
-
-from ..errors import PresetError
-from ..presets import Preset, preset_from_dict
-from ..runner import Kick, LoopRunner
-from ..scenario_player import ScenarioStatus, scenario_status
-from ..validation import Limit, check_number, check_vector
+from ..presets import Preset
+from ..runner import LoopRunner
+from .arguments import check_efficiency, check_options, check_payload, check_speed, check_start, check_steps, make_kick
 from .commands import (
     ApplyKick,
     Change,
     Command,
-    Configuration,
     Pause,
     Raise,
     ResetCounters,
@@ -213,23 +208,13 @@ from .configurator import Configurator, revalidate
 from .pacing import Clock, SystemClock
 from .signals import register
 from .simulator import Simulation
-from .telemetry import Counters, Event, Snapshot
+from .telemetry import Readouts
 from .worker import Worker
 
 __all__ = ["Engine"]
 
-SPEED_LIMIT = Limit(0.1, 10.0, "x")
-HISTORY_LIMIT = Limit(1.0, 600.0, "s")
-RECORD_LIMIT = Limit(1.0, 10000.0, "Hz")
-CHUNK_LIMIT = Limit(1.0e-4, 0.1, "s")
-LAG_LIMIT = Limit(0.01, 10.0, "s")
-KICK_DURATION = Limit(0.0, 10.0, "s", low_open=True)
-KICK_FORCE = Limit(-1.0e4, 1.0e4, "N")
-KICK_TORQUE = Limit(-1.0e3, 1.0e3, "N m")
-PAYLOAD = Limit(-1000.0, 1000.0, "kg")
 
-
-class Engine:
+class Engine(Readouts):
     """The closed loop of a preset, run in real time in its own thread (see the module notes).
 
     Parameters
@@ -269,17 +254,9 @@ class Engine:
                  priority: int | None = None, realtime: bool = False, name: str | None = None,
                  clock: Clock | None = None,
                  runner_factory=None):  # fmt: skip
-        if isinstance(preset, dict):
-            preset = preset_from_dict(preset)
-        if not isinstance(preset, Preset):
-            raise PresetError(f"must be a Preset or a preset mapping, got {type(preset).__name__}", "preset")
-        history_seconds = check_number(history_seconds, "history_seconds", HISTORY_LIMIT)
-        record_hz = check_number(record_hz, "record_hz", RECORD_LIMIT)
-        chunk_seconds = check_number(chunk_seconds, "chunk_seconds", CHUNK_LIMIT)
-        max_lag = check_number(max_lag, "max_lag", LAG_LIMIT)
-        if priority is not None and (isinstance(priority, bool) or not isinstance(priority, int)
-                                     or not -20 <= priority <= 19):  # fmt: skip
-            raise PresetError(f"must be an integer nice value in [-20, 19], got {priority!r}", "priority")
+        preset, history_seconds, record_hz, chunk_seconds, max_lag = check_options(
+            preset, history_seconds, record_hz, chunk_seconds, max_lag, priority
+        )
         self._priority = priority
         self._realtime = bool(realtime)
         self._switch_interval = switch_interval
@@ -336,9 +313,7 @@ class Engine:
 
         Fewer than ``n`` on a crash; 0 while crashed or in error.
         """
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 100_000_000:
-            raise PresetError(f"must be an integer in [1, 100000000], got {n!r}", "steps")
-        return int(self._call(Step, timeout, int(n)).result or 0)
+        return int(self._call(Step, timeout, check_steps(n)).result or 0)
 
     def reset(self, start: str | None = None, timeout: float | None = 5.0) -> None:
         """Back to the configuration's initial state (t = 0, controller memory cleared).
@@ -348,9 +323,7 @@ class Engine:
         pending kicks and the history; keeps running if it was. While a scenario
         run is armed, a reset replays it from the start (:meth:`play_scenario`).
         """
-        if start is not None and start not in ("hover", "ground"):
-            raise PresetError(f"must be 'hover' or 'ground', got {start!r}", "simulation.start")
-        self._service(self._configurator.reset(start), timeout)
+        self._service(self._configurator.reset(check_start(start)), timeout)
 
     def fly_with(self, runner_factory=None, what: str = "the built-in loop", timeout: float | None = 5.0) -> None:
         """Fly from now on with the runner ``runner_factory(packed)`` makes (as the constructor's
@@ -364,11 +337,7 @@ class Engine:
 
     def set_speed(self, speed: float, timeout: float | None = 5.0) -> None:
         """Simulated seconds per wall second, 0.1 .. 10."""
-        self._call(SetSpeed, timeout, check_number(speed, "speed", SPEED_LIMIT))
-
-    @property
-    def speed(self) -> float:
-        return self._sim.speed
+        self._call(SetSpeed, timeout, check_speed(speed))
 
     # ------------------------------------------------------ configuration
     def submit(self, changes: dict) -> Change:
@@ -395,11 +364,6 @@ class Engine:
         return change
 
     @property
-    def preset(self) -> Preset:
-        """The configuration in use."""
-        return self._sim.runner.packed.preset
-
-    @property
     def submitted(self) -> Preset:
         """The newest submitted configuration, which the next change is merged into (ahead of
         :attr:`preset` until the simulation thread takes it; a whole new preset built for
@@ -407,23 +371,11 @@ class Engine:
         with self._configurator.lock:
             return self._configurator.base
 
-    @property
-    def config_version(self) -> int:
-        return self._sim.runner.packed.version
-
-    @property
-    def configuration(self) -> Configuration:
-        """The configuration in use with its version, read together."""
-        p = self._sim.runner.packed
-        return Configuration(p.version, p.preset)
-
     # --------------------------------------------------------------- events
     def kick(self, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0), duration: float = 0.05) -> Ticket:
         """A disturbance: ``force`` [N] (inertial) and ``torque`` [N m] (body) for ``duration`` s,
         spread over the plant steps of ``duration`` from the step it is applied at."""
-        kick = Kick(tuple(check_vector(force, "kick.force", 3, KICK_FORCE)),
-                    tuple(check_vector(torque, "kick.torque", 3, KICK_TORQUE)),
-                    check_number(duration, "kick.duration", KICK_DURATION))  # fmt: skip
+        kick = make_kick(force, torque, duration)
         ticket = Ticket(self, "kick", now=self._clock.now)
         self._post(ApplyKick(ticket, kick))
         return ticket
@@ -433,8 +385,7 @@ class Engine:
 
         ``index`` is a Python index, 0-based (the event log numbers rotors from 1).
         """
-        v = check_number(value, "rotor efficiency", Limit(0.0, 1.0, ""))
-        return self._configurator.rotor_efficiency(index, v, _kind)
+        return self._configurator.rotor_efficiency(index, check_efficiency(value), _kind)
 
     def fail_rotor(self, index: int) -> Change:
         """Rotor ``index`` (a 0-based Python index) of the true vehicle stops producing thrust."""
@@ -446,7 +397,7 @@ class Engine:
 
     def add_mass(self, dm: float) -> Change:
         """Payload ``dm`` kg (negative: drop) on the true vehicle, at its CoG; the controller's belief stays."""
-        return self._configurator.add_mass(check_number(dm, "payload", PAYLOAD))
+        return self._configurator.add_mass(check_payload(dm))
 
     # ------------------------------------------------------------ scenario
     def play_scenario(self, timeout: float | None = 10.0) -> Change:
@@ -472,65 +423,15 @@ class Engine:
         """
         return self._configurator.stop(timeout)
 
-    def scenario_status(self) -> ScenarioStatus:
-        """Where the scenario is: timeline, armed/playing, next event and time to it, events fired."""
-        return scenario_status(self._sim.runner.play, self._configurator.origin.scenario, self._sim.snap.t)
-
     @property
     def scenario_origin(self) -> Preset:
         """The configuration the scenario starts from (what :meth:`play_scenario` restores)."""
         return self._configurator.origin
 
-    # ------------------------------------------------------------ telemetry
-    def snapshot(self) -> Snapshot:
-        """The latest published :class:`Snapshot` (no lock)."""
-        return self._sim.snap
-
-    def history(self, seconds: float | None = None) -> dict:
-        """The last ``seconds`` (default: all kept, at least ``history_seconds``) of decimated rows."""
-        if seconds is not None:
-            seconds = check_number(seconds, "seconds", Limit(0.0, 1e9, "s"))
-        return self._sim.ring.read(seconds)
-
-    @property
-    def history_seconds(self) -> float:
-        return self._history_seconds
-
-    @property
-    def events(self) -> list[Event]:
-        return list(self._sim.events)
-
-    @property
-    def counters(self) -> Counters:
-        return self._sim.counters()
-
+    # ------------------------- telemetry (its lock-free reads, preset and speed too: .telemetry.Readouts)
     def reset_counters(self) -> None:
         """Zero the counters (at the next step boundary)."""
         self._call(ResetCounters, 5.0)
-
-    @property
-    def status(self) -> str:
-        return self._sim.status
-
-    @property
-    def realtime(self) -> bool:
-        """Whether the simulation thread runs under real-time scheduling now (``realtime=True``
-        asked for it, the system granted it, and the thread has not left it)."""
-        return self._sim.realtime
-
-    @property
-    def crash(self):
-        """Why and when the vehicle crashed (status "crashed"), else None (a :class:`nrotor_core.runner.Crash`)."""
-        return self._sim.crash
-
-    @property
-    def error(self) -> str | None:
-        """Message of the exception that stopped the simulation (status "error"), else None."""
-        return self._sim.error
-
-    @property
-    def error_traceback(self) -> str | None:
-        return self._sim.error_tb
 
     def __repr__(self):
         return f"<Engine {self.name!r} {self.status} t={self._sim.snap.t:.3f} s v{self.config_version}>"

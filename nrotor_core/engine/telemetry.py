@@ -1,4 +1,5 @@
-"""What the engine publishes: :class:`Snapshot`, :class:`Counters` and the event log's :class:`Event`.
+"""What the engine publishes: :class:`Snapshot`, :class:`Counters` and the event log's :class:`Event`,
+and :class:`Readouts`, the :class:`~.facade.Engine`'s reads of them.
 
 A snapshot is built after every chunk and every applied command and published by one
 reference assignment; readers never lock. Its arrays are read-only copies.
@@ -15,8 +16,12 @@ from ..kernels import control as kc
 from ..kernels import estimation as ke
 from ..kernels import plant as kp
 from ..kernels.reference import reference_at
+from ..presets import Preset
+from ..scenario_player import ScenarioStatus, scenario_status
+from .arguments import check_history_seconds
+from .commands import Configuration
 
-__all__ = ["Counters", "Event", "Snapshot", "build_snapshot"]
+__all__ = ["Counters", "Event", "Readouts", "Snapshot", "build_snapshot"]
 
 _SAT_TOL = 1e-12
 
@@ -158,3 +163,80 @@ def build_snapshot(runner, *, status: str, crash, speed: float, rtf: float, erro
         rtf=rtf if status == "running" else 0.0, k=runner.k, error=error, wall=wall, estimate=estimate,
         attitude_reference=att,
     )  # fmt: skip
+
+
+class Readouts:
+    """The :class:`~.facade.Engine`'s reads of what its simulation side publishes, from any thread
+    and without a lock: whole objects read by reference (the snapshot, the runner's ``packed``
+    and ``play``, the event log, the history ring's rows). The engine provides ``_sim`` (its
+    :class:`~.simulator.Simulation`), ``_configurator`` and ``_history_seconds``.
+    """
+
+    @property
+    def speed(self) -> float:
+        return self._sim.speed
+
+    # ------------------------------------------------ configuration in use
+    @property
+    def preset(self) -> Preset:
+        """The configuration in use."""
+        return self._sim.runner.packed.preset
+
+    @property
+    def config_version(self) -> int:
+        return self._sim.runner.packed.version
+
+    @property
+    def configuration(self) -> Configuration:
+        """The configuration in use with its version, read together."""
+        p = self._sim.runner.packed
+        return Configuration(p.version, p.preset)
+
+    def scenario_status(self) -> ScenarioStatus:
+        """Where the scenario is: timeline, armed/playing, next event and time to it, events fired."""
+        return scenario_status(self._sim.runner.play, self._configurator.origin.scenario, self._sim.snap.t)
+
+    # ------------------------------------------------------------ telemetry
+    def snapshot(self) -> Snapshot:
+        """The latest published :class:`Snapshot` (no lock)."""
+        return self._sim.snap
+
+    def history(self, seconds: float | None = None) -> dict:
+        """The last ``seconds`` (default: all kept, at least ``history_seconds``) of decimated rows."""
+        return self._sim.ring.read(check_history_seconds(seconds))
+
+    @property
+    def history_seconds(self) -> float:
+        return self._history_seconds
+
+    @property
+    def events(self) -> list[Event]:
+        return list(self._sim.events)
+
+    @property
+    def counters(self) -> Counters:
+        return self._sim.counters()
+
+    @property
+    def status(self) -> str:
+        return self._sim.status
+
+    @property
+    def realtime(self) -> bool:
+        """Whether the simulation thread runs under real-time scheduling now (``realtime=True``
+        asked for it, the system granted it, and the thread has not left it)."""
+        return self._sim.realtime
+
+    @property
+    def crash(self):
+        """Why and when the vehicle crashed (status "crashed"), else None (a :class:`nrotor_core.runner.Crash`)."""
+        return self._sim.crash
+
+    @property
+    def error(self) -> str | None:
+        """Message of the exception that stopped the simulation (status "error"), else None."""
+        return self._sim.error
+
+    @property
+    def error_traceback(self) -> str | None:
+        return self._sim.error_tb
