@@ -21,6 +21,8 @@ from pathlib import Path
 from nrotor_core.errors import escape_text
 from nrotor_core.userpresets import SHIPPED_DIR
 
+from .cpu_share import session_weight
+
 DEFAULT_PRESET = "crazyflie2"
 LOOPBACK = {"127.0.0.1", "localhost", "::1"}
 #: hosts that mean "every interface of this machine"
@@ -226,6 +228,11 @@ def prepare_kernels(preset, say=print) -> float:
 
 
 def main(argv=None) -> int:
+    with session_weight():  # the server's threads hold the GIL the engine's thread needs (app.cpu_share)
+        return _main(argv)
+
+
+def _main(argv=None) -> int:
     args = _parser().parse_args(argv)
     handler = logging.StreamHandler()
     handler.setFormatter(OneLineFormatter("nrotor-lab: %(levelname)s: %(message)s"))

@@ -22,6 +22,8 @@ Chromium tab showing the plot panel's **Step responses** chart:
   process and run (targets: RTF within 1 % of 1.00, p99 lateness < 5 ms on a quiet box).
 
 The browser renders in software on the same CPU: on a 2-core box it competes with the server.
+The session's CPU weight is raised as nrotor-lab raises it (:mod:`app.cpu_share`; where not
+permitted, it says so); ``--default-weight`` leaves it, to measure what that changes.
 Exits 0 whatever the figures (``MISS`` marks a missed target).
 
     python3 benchmarks/bench_tuning.py
@@ -31,6 +33,7 @@ Exits 0 whatever the figures (``MISS`` marks a missed target).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import re
 import statistics
@@ -202,7 +205,17 @@ def main(argv=None) -> int:
     ap.add_argument("--chromium", default="/usr/bin/chromium")
     ap.add_argument("--no-realtime", action="store_true",
                     help="the engine thread without real-time scheduling (as before nrotor-lab asked for it)")  # fmt: skip
+    ap.add_argument("--default-weight", action="store_true",
+                    help="leave this session's CPU weight as it is (as before nrotor-lab raised it, app.cpu_share)")  # fmt: skip
     args = ap.parse_args(argv)
+    from app.cpu_share import session_weight
+
+    with session_weight() if not args.default_weight else contextlib.nullcontext(False) as raised:
+        print(f"session CPU weight: {'raised, as nrotor-lab raises it' if raised else 'the default'}")
+        return run(args)
+
+
+def run(args) -> int:
     from app.main import ENGINE_OPTIONS
 
     ENGINE.update(ENGINE_OPTIONS, realtime=not args.no_realtime)

@@ -10,6 +10,11 @@ scheduling and the refusal is logged once per process.
 A real-time thread that never sleeps would keep a core from everything else, so the engine
 leaves (:func:`leave_if_busy`) when its thread uses more than :data:`MAX_CPU_FRACTION` of a core
 (a preset too heavy for real time at its speed): it goes on, normally scheduled.
+
+The engine's thread takes the GIL at every chunk (5 ms), so a real-time policy is only as
+good as the process's other threads: one that holds the GIL and waits for a core delays the
+engine with it. The dashboard raises its process's share of the CPU for that
+(:mod:`app.cpu_share`).
 """
 
 from __future__ import annotations
