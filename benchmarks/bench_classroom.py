@@ -21,7 +21,9 @@ It stops at the first step that breaks real time (RTF < 0.99 or p99 >= 5 ms), at
 ``--max-students`` or after ``--budget`` seconds, and prints the students held in real time,
 the CPU and bytes per student, and what a 32-core server would hold by that model
 (``(32 * 0.85 - empty) / per student``; 0.85: :data:`app.classroom.capacity.HEADROOM`). Other
-processes on the machine count against it: the load average at the start is printed.
+processes on the machine count against it: the load average at the start is printed. The
+session's CPU weight is raised as nrotor-lab raises it (:mod:`app.cpu_share`);
+``--default-weight`` leaves it.
 
     python3 benchmarks/bench_classroom.py                  # up to 16 students, about 4 min
     python3 benchmarks/bench_classroom.py --max-students 4 --seconds 3
@@ -223,7 +225,17 @@ def main(argv=None) -> int:
                     help="nice value of the Chromium tab's processes (19: the browser as if on another machine, "
                          "using only what the server leaves)")  # fmt: skip
 
+    ap.add_argument("--default-weight", action="store_true",
+                    help="leave this session's CPU weight as it is (as before nrotor-lab raised it, app.cpu_share)")  # fmt: skip
     args = ap.parse_args(argv)
+    from app.cpu_share import session_weight
+
+    with session_weight() if not args.default_weight else contextlib.nullcontext(False) as raised:
+        print(f"session CPU weight: {'raised, as nrotor-lab raises it' if raised else 'the default'}")
+        return run(args)
+
+
+def run(args) -> int:
     from app.classroom.capacity import HEADROOM, MAX_P99_S, MIN_RTF
     from app.classroom.run import Classroom
     from app.main import prepare_kernels
