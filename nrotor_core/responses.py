@@ -16,7 +16,6 @@ reference yaw at each step, so a channel's responses are always its own loop's.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,11 +83,12 @@ def cut_step_responses(t, y, r, channel: str, *, hold: float | None = None) -> l
     angle = channel == "yaw"
     dr = wrap(np.diff(r)) if angle else np.diff(r)
     jumps = np.flatnonzero(np.abs(dr) > MIN_STEP) + 1
+    ends = np.append(jumps[1:], t.size)
     out = []
-    for j, k0 in enumerate(jumps):
-        k1 = jumps[j + 1] if j + 1 < len(jumps) else t.size
-        if k1 - k0 < 2:
-            continue
+    # a ramp or a sine changes at every sample: only the jumps held for 2 samples or more are
+    # steps, and they are picked out at once (a Python loop over every sample costs the render loop)
+    for j in np.flatnonzero(ends - jumps >= 2):
+        k0, k1 = jumps[j], ends[j]
         after = r[k0]
         size = float(dr[k0 - 1])
         before = after - size
@@ -123,8 +123,9 @@ def history_step_responses(history: dict, *, hold: float | None = None) -> dict:
         return out
     # segments of constant reference yaw; within each, x and y in its heading frame
     yaw_edges = np.flatnonzero(np.abs(wrap(np.diff(ref[:, 3]))) > MIN_STEP) + 1
-    bounds = [0, *yaw_edges.tolist(), len(t)]
-    for k0, k1 in itertools.pairwise(bounds):
+    bounds = np.array([0, *yaw_edges.tolist(), len(t)])
+    held = np.flatnonzero(np.diff(bounds) >= 2)  # a yaw ramp: every sample its own segment, none held
+    for k0, k1 in zip(bounds[held].tolist(), bounds[held + 1].tolist(), strict=True):
         psi = np.full(k1 - k0, ref[k0, 3])
         p_h = heading_frame(state[k0:k1, 0:2], psi)
         r_h = heading_frame(ref[k0:k1, 0:2], psi)

@@ -96,3 +96,31 @@ def crazyflie_preset():
     from pathlib import Path
 
     return nc.load_preset(Path(__file__).resolve().parent.parent / "presets" / "crazyflie2.yaml")
+
+
+def test_a_ramp_or_a_sine_reference_is_no_step_and_a_step_after_it_is_still_found():
+    """A reference that changes at every sample (the sawtooth and sine references) holds no step;
+    a step held after it is cut out as usual, in the heading frame of a yaw that ramped before."""
+    from nrotor_core.responses import history_step_responses
+
+    tau = 0.2
+    t = np.arange(0.0, 12.0, DT)
+    ramp = t < 4.0
+    ref = np.zeros((t.size, 4))
+    ref[:, 0] = np.where(ramp, 0.5 * np.sin(2 * np.pi * t / 2.0), 0.0)  # x: a sine, then 0, then a step at 6 s
+    ref[t >= 6.0, 0] = 0.5
+    ref[:, 3] = np.where(ramp, 0.25 * t, 1.0)  # yaw: a ramp to 1 rad, then held
+    state = np.zeros((t.size, 12))
+    state[:, 0] = _first_order(t, [(0.0, 0.0), (6.0, 0.5)], tau)  # x^(I) after the ramp, heading 1 rad
+    state[:, 5] = ref[:, 3]
+    xy_inertial = np.column_stack([np.cos(1.0) * state[:, 0], np.sin(1.0) * state[:, 0]])
+    ref_inertial = np.column_stack([np.cos(1.0) * ref[:, 0], np.sin(1.0) * ref[:, 0]])
+    state[:, 0:2] = np.where(ramp[:, None], 0.0, xy_inertial)
+    ref[:, 0:2] = np.where(ramp[:, None], ref[:, 0:2], ref_inertial)
+    assert cut_step_responses(t[ramp], ref[ramp, 0], ref[ramp, 0], "x") == []  # every sample moves: no step
+    assert cut_step_responses(t[ramp], ref[ramp, 3], ref[ramp, 3], "yaw") == []
+    cuts = history_step_responses({"t": t, "state": state, "reference": ref})
+    x = [c for c in cuts["x"] if c.size > 0.1]
+    assert [c.t0 for c in x] == pytest.approx([6.0], abs=DT / 2)  # the heading-frame x step, size 0.5
+    assert x[0].size == pytest.approx(0.5)
+    np.testing.assert_allclose(x[0].y, 1.0 - np.exp(-x[0].t / tau), atol=1e-8)
