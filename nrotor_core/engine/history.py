@@ -51,16 +51,23 @@ class HistoryRing:
                 a[: rows - first] = src[first:rows]
         self.count += rows
 
+    def _spans(self, start: int, stop: int) -> list:
+        """Rows ``start`` to ``stop`` (counts of rows written) as one or two slices of the ring."""
+        i = start % self.cap
+        n = stop - start
+        return [(i, i + n)] if i + n <= self.cap else [(i, self.cap), (0, i + n - self.cap)]
+
     def read(self, seconds: float | None) -> dict:
         """The last ``seconds`` of rows (all kept when None), copies, by :data:`HISTORY_KEYS`."""
         cap = self.cap
         c1 = self.count
         start = c1 - min(c1, self.keep)
         if seconds is not None and c1 > start:
-            t_all = self.arrays["t"][np.arange(start, c1) % cap]
-            start += int(np.searchsorted(t_all, t_all[-1] - seconds - 1e-9, side="left"))
-        idx = np.arange(start, c1) % cap
-        out = {name: a[idx] for name, a in self.arrays.items()}
+            t = self.arrays["t"]
+            t_from = t[(c1 - 1) % cap] - seconds - 1e-9
+            start += sum(int(np.searchsorted(t[a:b], t_from, side="left")) for a, b in self._spans(start, c1))
+        spans = self._spans(start, c1)
+        out = {name: np.concatenate([a[i:j] for i, j in spans]) for name, a in self.arrays.items()}
         # rows a concurrent write may have overwritten while we copied (oldest first)
         drop = self.count + ROWS_PER_CHUNK - cap - start
         if drop > 0:
