@@ -164,3 +164,26 @@ def test_rate_drop_demo_does_not_drift_from_simulate_at_its_kicks(engines, speed
     eng, replayed, _live = fly(engines, p, speed, seconds, load=load)
     assert len(eng.scenario_status().fired) >= 1
     assert_same_flight(eng, replayed)
+
+
+def test_objects_alive_when_an_engine_starts_are_kept_out_of_full_collections(engines):
+    """A full garbage collection holds the GIL the simulation thread needs at every chunk; the
+    objects alive at the start (the libraries') are frozen out of it, new garbage is still
+    collected."""
+    import gc
+
+    class Cycle:
+        pass
+
+    before = Cycle()
+    before.me = before  # alive, in a reference cycle: a collection would have to walk it
+    eng = engines(nc.load_preset(Path(__file__).resolve().parent.parent / "presets" / "crazyflie2.yaml"))
+    eng.start()
+    assert gc.get_freeze_count() > 0
+    frozen_ids = {id(o) for o in gc.get_objects(generation=None)}  # the collector's lists: frozen ones not in them
+    assert id(before) not in frozen_ids
+    garbage = Cycle()
+    garbage.me = garbage
+    del garbage
+    assert gc.collect() >= 1  # garbage made after the start is collected as ever
+    eng.stop()

@@ -278,7 +278,11 @@ class Engine(Readouts):
 
     # ------------------------------------------------------------ lifecycle
     def start(self, paused: bool = False) -> None:
-        """Start the simulation thread (running at the current speed, or paused)."""
+        """Start the simulation thread (running at the current speed, or paused).
+
+        The objects that exist by then are left out of the garbage collector's full passes
+        (:func:`~.worker.freeze_heap`), which would otherwise stall the flight for tens of ms.
+        """
         self._worker.start(paused, self._switch_interval, self._priority, on_start=lambda: register(self),
                            realtime=self._realtime)  # fmt: skip
 

@@ -7,6 +7,7 @@ thread runs: then an engine is stepped without a clock, in the caller's thread).
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import threading
@@ -16,7 +17,23 @@ from .commands import Command, Inbox, Ticket
 from .pacing import Clock
 from .simulator import Simulation
 
-__all__ = ["Worker"]
+__all__ = ["Worker", "freeze_heap"]
+
+
+def freeze_heap() -> None:
+    """Collect the garbage there is, then keep every object that exists now out of the garbage
+    collector's later passes (:func:`gc.freeze`; process-wide).
+
+    The simulation thread needs the GIL at every chunk, and a full collection holds it while
+    it walks every tracked object: with the dashboard's libraries loaded (viser, SciPy,
+    python-control, Numba: about 220,000 objects) that took 70 ms on the development box, a
+    70 ms stall of the flight now and then (bench_engine.py's lateness max read 91-95 ms). The
+    objects that exist when an engine starts are mostly the libraries', alive for good, so
+    leaving them out costs nothing; objects made later are collected as usual, and the
+    frozen ones are still freed by reference counting when their last reference goes.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 class Worker:
@@ -48,6 +65,7 @@ class Worker:
                 sim.mode = "paused" if paused else "running"
                 if switch_interval is not None and sys.getswitchinterval() > switch_interval:
                     sys.setswitchinterval(switch_interval)
+                freeze_heap()
                 self.thread = threading.Thread(target=self._run, args=(priority, realtime),
                                                name=f"nrotor-engine {self.name}", daemon=True)  # fmt: skip
                 if on_start is not None:
