@@ -397,20 +397,20 @@ BATCH_TARGET = 1.8  # simulate_batch of the 32 variants over one flight after th
 def bench_batch(np, nc, sim, reps):
     import numba
 
-    from nrotor_core import packing
+    from nrotor_core import batch, packing
     from nrotor_core.kernels import closed_loop as kcl
     from nrotor_core.references import Reference, Signal
 
     base = nc.load_preset(str(PRESET))
     variants = batch_variants(nc, Reference, Signal, base)
-    workers = sim.batch_workers()
+    workers = batch.batch_workers()
     print(
         f"== batch: nc.simulate_batch on {BATCH} variants ({FLIGHT_S:g} s flights, PID and LQR alternately, "
         f"mass +-10 %, x steps 0.5-2 m), {workers} threads, {os.cpu_count()} logical CPUs, "
         f"numba {numba.__version__} =="
     )
     t = time.perf_counter()
-    pool = sim.setup_processes(wait=True)
+    pool = batch.setup_processes(wait=True)
     print(f"set-up processes: {pool.ready if pool else 0} ready after {time.perf_counter() - t:.2f} s "
           "(started once per process; a child interpreter each)")  # fmt: skip
     t = time.perf_counter()

@@ -131,16 +131,16 @@ def bench_sweeps(nc, quick, reps):
     import numpy as np
     from distributed import Client, LocalCluster
 
-    from nrotor_core import simulation as sim
+    from nrotor_core import batch
     from nrotor_core.sweeps import sweep
 
     preset = nc.load_preset(str(PRESET))
     vary = sweep_vary(quick)
     n = math.prod(len(v) for v in vary.values())
-    workers = sim.batch_workers()
+    workers = batch.batch_workers()
     print(f"== sweep throughput: {n:,} ten-second flights (step-x test, {' x '.join(str(len(v)) for v in vary.values())}"
           f": {', '.join(vary)}), {workers} cores ==")  # fmt: skip
-    sim.setup_processes(wait=True)
+    batch.setup_processes(wait=True)
     small = {"vehicle.mass": [0.03, 0.031, 0.032, 0.033], "controller.type": ["pid", "lqr"]}
     sweep(preset, small, test="step-x", duration=1.0)  # warm: kernels loaded, set-up processes ready
     with (LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,

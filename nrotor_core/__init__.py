@@ -15,7 +15,8 @@ The modules, bottom to top: ``errors`` and ``validation``; the section schemas i
 ``config/``; the aggregate ``preset``; ``yamlio``; the change language ``changes``; the
 front door ``presets``; the physics (``rotation``, ``actuators``, ``trim``, ``dynamics``,
 ``linearisation``) and packing for the kernels (``control/``, ``estimation``, ``packing``);
-the one loop runner ``runner``; then ``simulation``, the real-time ``engine/`` package,
+the one loop runner ``runner``; then ``simulation`` (and ``batch``, many flights at once), the
+real-time ``engine/`` package,
 ``analysis`` (on ``analysis_results``, ``sampled_loop``, ``loop_margins`` and ``channel_analysis``)
 and ``explore/`` (the rotations and allocation explorers of sec. 2.6), and on
 top of them ``responses``, ``prediction`` and ``tuning`` (the tuning loop of issue 13) and
@@ -41,7 +42,8 @@ _EXPORTS = {
     "rotation": ("body_rates_from_euler_rates", "euler_rate_matrix", "euler_rate_matrix_dot",
                  "euler_rate_matrix_inv", "rotation_matrix"),
     "trim": ("FailureCase", "TrimResult", "equilibrium_thrusts", "single_failure_report", "torque_ranges", "trim"),
-    "simulation": ("SimulationResult", "simulate", "simulate_batch"),
+    "simulation": ("SimulationResult", "simulate"),
+    "batch": ("simulate_batch",),
     "analysis": ("Analysis", "analyse"),
     "engine": ("Engine",),
     "explore": ("explore_allocation", "explore_rotation"),

@@ -3,7 +3,7 @@
 The search flies the channel's standard step (:func:`nrotor_core.prediction.standard_step`:
 the non-linear closed loop of the live flight, true vehicle, controller model, rates and
 limits) for whole populations of candidate gains at once with
-:func:`nrotor_core.simulation.simulate_batch`, driven by SciPy's differential evolution
+:func:`nrotor_core.batch.simulate_batch`, driven by SciPy's differential evolution
 (``vectorized=True``: one batch per generation). A candidate is scored by
 
 * its requirement violation (``requirements:`` of the preset, :mod:`nrotor_core.config.requirements`):
@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import differential_evolution
 
+from .batch import simulate_batch
 from .changes import apply_change
 from .config.controller import LQR_CHANNELS
 from .config.reference import CHANNELS, EXCITATION_HOLD
@@ -37,7 +38,6 @@ from .errors import PresetError
 from .prediction import standard_step
 from .preset import Preset
 from .responses import StepResponse, history_step_responses
-from .simulation import simulate_batch
 from .trim import equilibrium_thrusts
 
 #: PID gains searched per channel: (loop, channel, gains) and their log-uniform ranges
@@ -144,7 +144,7 @@ def suggest_gains(preset: Preset, channel: str, *, time_budget: float = 8.0, see
 
     ``time_budget`` [s] bounds the search (it stops at the end of the generation that passes
     it); ``progress(flights, best_violation)`` is called after each generation; ``processes`` is
-    :func:`~nrotor_core.simulation.simulate_batch`'s (False: set-ups in this process). PID or LQR as
+    :func:`~nrotor_core.batch.simulate_batch`'s (False: set-ups in this process). PID or LQR as
     the preset's controller is. The standard step is the repeating test's (+-0.5 m, 45 deg,
     held :data:`~nrotor_core.config.reference.EXCITATION_HOLD` s).
 

@@ -16,11 +16,12 @@ import pytest
 from threadpoolctl import ThreadpoolController
 
 import nrotor_core as nc
+from nrotor_core.batch import one_blas_thread, setup_processes, simulate_batch
 from nrotor_core.config.scenario import Event
 from nrotor_core.kernels import closed_loop as kcl
 from nrotor_core.packing import DESIGNS
 from nrotor_core.references import Reference, Signal, reference_from_dict
-from nrotor_core.simulation import fly, one_blas_thread, setup_processes, simulate, simulate_batch
+from nrotor_core.simulation import fly, simulate
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
 
@@ -445,7 +446,8 @@ def test_batch_set_up_in_child_processes_is_simulate_bit_for_bit(preset):
 
 @pytest.mark.engine  # starts the set-up processes (child interpreters): the slower tier
 def test_a_batch_raises_the_genuine_error_of_a_refused_preset(preset):
-    bad = preset.replace(name="bad event", scenario=(Event(0.5, "fail_rotor", 7),))
+    # built past Preset.replace, which refuses rotor 7 of a quad itself: the batch's own check is tested
+    bad = dataclasses.replace(preset, name="bad event", scenario=(Event(0.5, "fail_rotor", 7),))
     for processes in (True, False):
         with pytest.raises(nc.PresetError, match="event 1 of 1") as info:
             simulate_batch([preset] * 4 + [bad] + [preset] * 4, duration=1.0, processes=processes)

@@ -16,13 +16,14 @@ import pytest
 
 import nrotor_core as nc
 from nrotor_core import packing
+from nrotor_core.batch import simulate_batch
 from nrotor_core.changes import apply_change
 from nrotor_core.config.reference import Reference, Signal
 from nrotor_core.packing import InconsistentPacking, pack, setup_loop
 from nrotor_core.rotation import rotation_matrix
 from nrotor_core.runner import Kick, LoopRunner, Records
 from nrotor_core.scenario_player import Plan, PlayState, derive_chain
-from nrotor_core.simulation import simulate, simulate_batch
+from nrotor_core.simulation import simulate
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets"
 

@@ -5,8 +5,8 @@ A sweep is cut into **chunks** of consecutive flights, each flown by
 flight's, bit for bit, on any runner.
 
 * **Locally** (the default, ``client=None``): one thread per core
-  (:func:`nrotor_core.simulation.batch_workers`) hands each chunk to one of the set-up
-  processes of :func:`nrotor_core.simulation.simulate_batch` (fresh interpreters, one per
+  (:func:`nrotor_core.batch.batch_workers`) hands each chunk to one of the set-up
+  processes of :func:`nrotor_core.batch.simulate_batch` (fresh interpreters, one per
   core, started in the background for a sweep of 8 flights or more) once they are ready,
   and flies it itself until then (``processes=False``: always). A flight's validation,
   trim and LQR design hold the GIL: in threads of one process only its kernel (which
@@ -32,8 +32,8 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import replace
 
+from ..batch import batch_setup, batch_workers, one_blas_thread
 from ..errors import PresetError
-from ..simulation import batch_setup, batch_workers, one_blas_thread
 from .chunks import run_chunk
 from .cluster import run_on_cluster
 from .metrics import TEXT_COLUMNS
@@ -182,7 +182,7 @@ def sweep(preset, vary: dict, *, test: str = "step-x", metrics=None, sample: int
         Local threads (default: the cores).
     processes : bool, optional
         Local runs: fly whole chunks in the set-up processes of
-        :func:`nrotor_core.simulation.simulate_batch` (one per core, fresh interpreters)
+        :func:`nrotor_core.batch.simulate_batch` (one per core, fresh interpreters)
         once they are ready. None (default): when ready, starting them in the background for
         8 flights or more; True: start them and wait; False: threads in this process only.
     chunk : int, optional
