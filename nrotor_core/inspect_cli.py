@@ -325,18 +325,9 @@ def cmd_allocate(args):
         + (f" (max margin {r.margin:.4g} N, rotors at it: {', '.join(map(str, r.limiting_rotors))})"
            if r.feasible else ""),
     ]  # fmt: skip
-    headers = ["#", "min [N]", "max [N]", "pseudo-inverse [N]"]
-    columns = [r.lower, r.upper, r.pseudo_inverse]
-    if r.feasible:
-        headers += ["max margin [N]", "lowest [N]", "highest [N]"]
-        columns += [r.max_margin, r.thrust_range[:, 0], r.thrust_range[:, 1]]
-    else:
-        headers.append("nearest [N]")
-        columns.append(r.nearest)
-    if r.closed_form is not None:
-        headers.append("closed form [N]")
-        columns.append(r.closed_form)
-    text.append(_table(headers, [[i + 1, *(c[i] for c in columns)] for i in range(r.n_rotors)]))
+    columns = r.rotor_columns()
+    headers = ["#", *(f"{heading} [N]" for heading, _ in columns)]
+    text.append(_table(headers, [[i + 1, *(c[i] for _, c in columns)] for i in range(r.n_rotors)]))
     if r.feasible:
         text.append("lowest / highest: each rotor's range over every solution within the limits (linear programmes)")
     if r.pseudo_inverse_violations:

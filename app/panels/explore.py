@@ -102,19 +102,10 @@ def allocation_md(vehicle, wrench) -> str:
              "within the thrust limits: " + (f"yes (max margin {number_text(r.margin)} N, rotors at it: "
                                               f"{', '.join(map(str, r.limiting_rotors))})" if r.feasible
                                               else "**no solution**")]  # fmt: skip
-    head = ["rotor", "min (N)", "max (N)", "pseudo-inverse (N)"]
-    cols = [r.lower, r.upper, r.pseudo_inverse]
-    if r.feasible:
-        head += ["max margin (N)", "lowest (N)", "highest (N)"]
-        cols += [r.max_margin, r.thrust_range[:, 0], r.thrust_range[:, 1]]
-    else:
-        head.append("nearest (N)")
-        cols.append(r.nearest)
-    if r.closed_form is not None:
-        head.append("closed form (N)")
-        cols.append(r.closed_form)
+    cols = r.rotor_columns()
+    head = ["rotor", *(f"{heading} (N)" for heading, _ in cols)]
     table = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
-    table += ["| " + " | ".join([str(i + 1), *(number_text(float(c[i])) for c in cols)]) + " |"
+    table += ["| " + " | ".join([str(i + 1), *(number_text(float(c[i])) for _, c in cols)]) + " |"
               for i in range(r.n_rotors)]  # fmt: skip
     lines += ["", *table, ""]
     if r.pseudo_inverse_violations:

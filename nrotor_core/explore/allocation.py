@@ -171,6 +171,21 @@ class AllocationReport:
         """Names of :attr:`wrench`'s components (and of :attr:`matrix`'s rows)."""
         return WRENCH if self.matrix.shape[0] == 6 else ACTUATORS
 
+    def rotor_columns(self) -> list:
+        """The per-rotor table the CLI and the dashboard show, as ``(heading, (N,) thrusts [N])``
+        pairs: the limits, the pseudo-inverse, then the max-margin solution and each rotor's
+        range (feasible) or the nearest attainable thrusts (not), and the closed form where
+        there is one."""
+        cols = [("min", self.lower), ("max", self.upper), ("pseudo-inverse", self.pseudo_inverse)]
+        if self.feasible:
+            cols += [("max margin", self.max_margin), ("lowest", self.thrust_range[:, 0]),
+                     ("highest", self.thrust_range[:, 1])]  # fmt: skip
+        else:
+            cols.append(("nearest", self.nearest))
+        if self.closed_form is not None:
+            cols.append(("closed form", self.closed_form))
+        return cols
+
     def to_dict(self) -> dict:
         """Plain JSON data (arrays as lists, None where absent)."""
         m = lambda a: None if a is None else np.asarray(a, dtype=float).tolist()  # noqa: E731
