@@ -19,8 +19,8 @@ import time
 import numpy as np
 
 from .analysis_job import analyse, trim_text
+from .chart_content import history_view
 from .panels.analysis import format_steps
-from .plots import history_view
 
 log = logging.getLogger("nrotor-lab")
 

@@ -33,6 +33,7 @@ from nrotor_core.userpresets import SHIPPED_DIR
 
 from .background import Background
 from .camera import TabCamera, framing_pose
+from .chart_content import history_view
 from .context import Context
 from .page_style import install as install_page_style
 from .panels.analysis import AnalysisPanel
@@ -49,7 +50,7 @@ from .panels.scenario import ScenarioPanel
 from .panels.simulation import SimulationPanel
 from .panels.tuning import TuningPanel
 from .panels.vehicle import VehiclePanel
-from .plots import LivePlots, history_view
+from .plots import LivePlots
 from .scene import VehicleScene, add_trail, layout_signature, update_trail
 from .state import Submitter
 from .views import TabView

@@ -20,7 +20,7 @@ import pytest
 
 import nrotor_core as nc
 from app import analysis_view as av
-from app.plots import send_data
+from app.uplot_data import send_data
 
 PRESETS = __import__("pathlib").Path(__file__).resolve().parent.parent / "presets"
 

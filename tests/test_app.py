@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 import nrotor_core as nc
-from app import camera, plots, ranges, scene
+from app import camera, chart_content, ranges, scene, uplot_data
 from app.state import Submitter
 from nrotor_core.validation import LIMITS, Limit
 from servers import raw_tab, serving, user_edit
@@ -180,16 +180,18 @@ def test_the_attitude_chart_shows_the_roll_and_pitch_references_the_attitude_loo
     assert pid.controller.type == "pid"
     r = nc.simulate(pid, duration=4.0)
     hist = {"t": r.t, "states": r.states, "references": r.references, "attitude_references": r.attitude_references}
-    view = plots.history_view(hist)
-    series, _title = plots.attitude_spec(False)
-    att = plots.chart_data(view, 10.0, pid.vehicle, False)["attitude"]
+    view = chart_content.history_view(hist)
+    series, _title = chart_content.attitude_spec(False)
+    att = chart_content.chart_data(view, 10.0, pid.vehicle, False)["attitude"]
     labels = [s["label"] for s in series]
     assert len(att) == len(series)
-    idx = plots.window_rows(r.t, 10.0)
+    idx = uplot_data.window_rows(r.t, 10.0)
     lag = round(0.1 / float(r.t[1] - r.t[0]))  # the attitude loop follows within a tenth of a second
     for axis, col in (("roll", 0), ("pitch", 1)):
-        np.testing.assert_allclose(att[labels.index(f"{axis} ref")], r.attitude_references[idx, col] * plots.DEG)
-        np.testing.assert_allclose(att[labels.index(f"{axis} (deg)")], r.states[idx, 6 + col] * plots.DEG)
+        np.testing.assert_allclose(
+            att[labels.index(f"{axis} ref")], r.attitude_references[idx, col] * chart_content.DEG
+        )
+        np.testing.assert_allclose(att[labels.index(f"{axis} (deg)")], r.states[idx, 6 + col] * chart_content.DEG)
         ref = r.attitude_references[:, col]
         k = int(np.argmax(np.abs(ref)))
         assert np.degrees(abs(ref[k])) > 1.0  # the x and y steps ask for a tilt of a degree or more
@@ -202,9 +204,9 @@ def test_the_attitude_chart_shows_the_roll_and_pitch_references_the_attitude_loo
         assert np.sign(acc[k + lag, a]) == sign * np.sign(r.attitude_references[k, col])
     data["controller"]["type"] = "lqr"
     lqr = nc.simulate(nc.preset_from_dict(data), duration=1.0)
-    view = plots.history_view({"t": lqr.t, "states": lqr.states, "references": lqr.references,
-                               "attitude_references": lqr.attitude_references})  # fmt: skip
-    att = plots.chart_data(view, 10.0, pid.vehicle, False)["attitude"]
+    view = chart_content.history_view({"t": lqr.t, "states": lqr.states, "references": lqr.references,
+                                       "attitude_references": lqr.attitude_references})  # fmt: skip
+    att = chart_content.chart_data(view, 10.0, pid.vehicle, False)["attitude"]
     assert np.isnan(att[labels.index("roll ref")]).all() and np.isnan(att[labels.index("pitch ref")]).all()
     assert np.isfinite(att[labels.index("yaw ref")]).all()
 
@@ -285,8 +287,8 @@ def test_body_rates_from_euler_rates_match_eq_2_10():
 
 
 def test_decimation_keeps_the_last_sample():
-    idx = plots.decimate(6000)
-    assert len(idx) <= plots.MAX_POINTS and idx[0] == 0 and idx[-1] == 5999
+    idx = uplot_data.decimate(6000)
+    assert len(idx) <= uplot_data.MAX_POINTS and idx[0] == 0 and idx[-1] == 5999
 
 
 # ------------------------------------------------------------------ the GUI on a real server
@@ -579,16 +581,16 @@ def test_sim_tab_status_line_shows_the_overrun_rate():
                                             (0.0, 0.15, "0.15"), (-180.0, 180.0, "-180")])  # fmt: skip
 def test_the_longest_tick_label_is_at_least_as_wide_as_the_data_extremes(lo, hi, widest):
     """uPlot writes ticks with thousands grouped and up to 3 decimals; its scale reaches past the data."""
-    label = plots.longest_tick_label(lo, hi)
+    label = uplot_data.longest_tick_label(lo, hi)
     assert label.startswith("-") == (lo < 0)
-    assert plots.label_width(label) >= plots.label_width(widest)
+    assert uplot_data.label_width(label) >= uplot_data.label_width(widest)
 
 
 def test_value_axes_are_wide_enough_for_negative_labels():
-    assert plots.value_axis_size([np.array([0.0, 0.15])]) == plots.AXIS_MIN_PX  # uPlot's default suffices
-    need = plots.label_width("-0.004") + plots.AXIS_TICK_PX + plots.AXIS_GAP_PX
-    assert need > plots.AXIS_MIN_PX  # the label uPlot's default clipped
-    assert plots.value_axis_size([np.array([-0.004, np.nan, 0.004])]) >= need
+    assert uplot_data.value_axis_size([np.array([0.0, 0.15])]) == uplot_data.AXIS_MIN_PX  # uPlot's default suffices
+    need = uplot_data.label_width("-0.004") + uplot_data.AXIS_TICK_PX + uplot_data.AXIS_GAP_PX
+    assert need > uplot_data.AXIS_MIN_PX  # the label uPlot's default clipped
+    assert uplot_data.value_axis_size([np.array([-0.004, np.nan, 0.004])]) >= need
 
 
 # ------------------------------------------------------------------ camera framing (issue 12)

@@ -24,7 +24,7 @@ import numpy as np
 import viser
 
 from .. import analysis_view as av
-from ..plots import value_axis_size
+from ..uplot_data import value_axis_size
 
 log = logging.getLogger("nrotor-lab")
 

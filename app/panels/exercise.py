@@ -32,7 +32,7 @@ from nrotor_core.exercises.loader import ExerciseError, read_source
 from nrotor_core.exercises.session import TITLES, ExerciseSession
 
 from ..context import plain
-from ..plots import placeholder
+from ..uplot_data import placeholder
 
 log = logging.getLogger("nrotor-lab")
 

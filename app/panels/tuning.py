@@ -39,7 +39,6 @@ from nrotor_core.prediction import predict_step
 from nrotor_core.responses import StepResponse
 
 from ..context import plain
-from ..plots import send_data
 from ..robustness_job import SweepProcess
 from ..tuning import (
     CHANNEL_LABELS,
@@ -55,6 +54,7 @@ from ..tuning import (
     verdict,
 )  # fmt: skip
 from ..tuning_jobs import LatestWorker
+from ..uplot_data import send_data
 
 log = logging.getLogger("nrotor-lab")
 
