@@ -34,6 +34,7 @@ from nrotor_core.sweeps import TESTS, field_change, parse_path
 
 from ..context import plain
 from ..robustness_map import METRIC_CHOICES, cell_of, metric_grid, render, value_range
+from ..uplot_data import decimate
 
 log = logging.getLogger("nrotor-lab")
 
@@ -323,7 +324,7 @@ class RobustnessPanel:
         if self.selected != cell:
             return  # another cell was chosen meanwhile: its preview follows
         t = np.asarray((ghost or now or ([0.0, 1.0], [0.0, 0.0]))[0])
-        keep = np.unique(np.linspace(0, len(t) - 1, min(len(t), PREVIEW_POINTS)).round().astype(int))
+        keep = decimate(len(t), PREVIEW_POINTS)
 
         def on(resp):
             if resp is None:
