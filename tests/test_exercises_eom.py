@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from nrotor_core.exercises import EomParams, ExerciseError, catalogue, check_eom, numba_eom
-from nrotor_core.exercises.eom_check import FAMILIES, check_vehicles, make_cases
+from nrotor_core.exercises.eom_cases import FAMILIES, check_vehicles, make_cases
 
 # ----------------------------------------------------------------------------- the student's pieces, from the script
 

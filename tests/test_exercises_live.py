@@ -21,7 +21,8 @@ from nrotor_core.changes import add_mass_change, apply_change
 from nrotor_core.dynamics import state_derivative as reference_model
 from nrotor_core.engine import Engine
 from nrotor_core.exercises import ExerciseError
-from nrotor_core.exercises.controller_check import StudentController, fly, load_controller
+from nrotor_core.exercises.controller_flight import fly
+from nrotor_core.exercises.controller_program import StudentController, load_controller
 from nrotor_core.exercises.live_code import load_live, uninterruptible_reason
 from nrotor_core.exercises.params import controller_params, gain_values
 from nrotor_core.exercises.session import ExerciseSession

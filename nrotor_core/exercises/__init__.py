@@ -16,30 +16,25 @@ The modules, bottom to top: ``loader`` (import a student's file as a fresh modul
 functions with one-line messages), ``params`` (what ``params`` holds; a controller's declared
 gains), ``diagnosis`` (the reference model in pieces and the common mistakes planted into it),
 ``compiled`` (a Numba variant of the student's code), ``templates`` (the files students start
-from, in ``template_sources/``), ``eom_check`` and ``controller_check``. They sit on top of
-the physics (``dynamics``, ``rotation``, ``trim``), ``prediction``, ``responses`` and the
-plant kernel; nothing below imports them.
+from, in ``template_sources/``); the EOM check: ``eom_cases`` (the states, thrust sets and
+vehicles it evaluates at), ``eom_report`` (its results, printable) and ``eom_check`` (the
+comparison with eq. 2.15); the controller check: ``controller_program`` (a controller file
+loaded, called at its rates, compiled), ``controller_flight`` (the closed loop around the
+plant), ``controller_report`` (each flight judged, and the report) and ``controller_check``
+(the flights of the check). They sit on top of the physics (``dynamics``, ``rotation``,
+``trim``), ``prediction``, ``responses`` and the plant kernel; nothing below imports them.
 """
 
 from __future__ import annotations
 
 from .compiled import NumbaVariant, numba_memory
-from .controller_check import (
-    MISMATCH_DURATION,
-    MISMATCH_FACTOR,
-    ControllerProgram,
-    ControllerReport,
-    Flight,
-    MismatchCheck,
-    StepCheck,
-    StudentController,
-    check_controller,
-    fly,
-    load_controller,
-    numba_controller,
-)  # fmt: skip
+from .controller_check import MISMATCH_DURATION, check_controller
+from .controller_flight import Flight, fly
+from .controller_program import ControllerProgram, StudentController, load_controller, numba_controller
+from .controller_report import MISMATCH_FACTOR, ControllerReport, MismatchCheck, StepCheck
 from .diagnosis import Mistake, catalogue
-from .eom_check import FUNCTION_NAMES, RTOL, BlockResult, EomReport, FunctionResult, Worst, check_eom, numba_eom
+from .eom_check import FUNCTION_NAMES, check_eom, numba_eom
+from .eom_report import RTOL, BlockResult, EomReport, FunctionResult, Worst
 from .loader import ExerciseError, load_exercise
 from .params import EomParams, GainSpec, controller_params, eom_params, gain_values, read_gain_specs
 from .templates import (

@@ -31,272 +31,31 @@ params)``
 A block that disagrees is reported with its worst component, case and values, and with the
 mistake(s) that reproduce it exactly (:mod:`nrotor_core.exercises.diagnosis`), or, when none
 does, with the kinds of case it fails on.
+
+The states, thrust sets and vehicles are :mod:`.eom_cases`'s; the report's classes are
+:mod:`.eom_report`'s.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..config.vehicle import Rotor, Vehicle
 from ..dynamics import STATE_NAMES, body_torques
 from ..dynamics import state_derivative as reference_state_derivative
-from ..errors import escape_text
-from ..trim import equilibrium_thrusts
 from ..validation import Limit
 from .compiled import NumbaVariant, try_njit
 from .diagnosis import PIPELINES, Mistake, Pieces, recognise, relative_errors
+from .eom_cases import FAMILIES, FAMILY_COUNTS, N_CASES_PER_VEHICLE, Case, check_vehicles, make_cases
+from .eom_report import RTOL, BlockResult, EomReport, FunctionResult, Worst
 from .loader import ExerciseError, call_checked, has_function, load_exercise, require_function, source_name
-from .params import EomParams, eom_params, resolve, writable
+from .params import resolve, writable
 
-#: relative tolerance of the check (of each component, relative to the size of its equation's terms)
-RTOL = 1e-9
 #: the tolerances a check may be asked for
 RTOL_LIMIT = Limit(0.0, 1e-3, "", low_open=True)
-#: states and thrust sets per vehicle, by family
-FAMILY_COUNTS = {"hover": 1, "level": 40, "yawed": 40, "tilted": 119, "spinning": 200}
-N_CASES_PER_VEHICLE = sum(FAMILY_COUNTS.values())
-FAMILIES = {
-    "hover": "level at rest with the thrusts of eq. 4.1 (every acceleration is zero, sec. 4.1)",
-    "level": "level (psi = 0), not turning, any thrusts",
-    "yawed": "yawed only (roll = pitch = 0), not turning",
-    "tilted": "any attitude (|pitch| <= 80 deg), not turning (psi_dot = 0)",
-    "spinning": "any attitude and Euler-angle rates up to 10 rad/s",
-}
-MAX_PITCH = math.radians(80.0)
-MAX_RATE = 10.0
-SEED = 20160314
 
 
-def _vehicle(mass, inertia, rotors, *, gravity=9.81, cog=(0.0, 0.0)) -> Vehicle:
-    return Vehicle(mass=mass, inertia=inertia, gravity=gravity, cog_offset=cog,
-                   rotors=tuple(Rotor(x=x, y=y, c=c, thrust_max=fmax) for x, y, c, fmax in rotors))  # fmt: skip
-
-
-def check_vehicles() -> list[tuple[str, str, Vehicle]]:
-    """The vehicles every EOM check uses: ``(name, what it tests, Vehicle)``, numbers given here."""
-    a = 0.1
-    quad = [(a, -a, -0.01, 4.0), (-a, -a, 0.01, 4.0), (-a, a, -0.01, 4.0), (a, a, 0.01, 4.0)]
-    b = 0.15
-    quad_big = [(b, -b, -0.012, 6.0), (-b, -b, 0.012, 6.0), (-b, b, -0.012, 6.0), (b, b, 0.012, 6.0)]
-    penta = [(0.25, 0.02, 0.015, 5.0), (0.05, 0.22, -0.011, 4.0), (-0.2, 0.12, 0.02, 6.0),
-             (-0.17, -0.16, -0.008, 5.0), (0.09, -0.24, 0.005, 3.0)]  # fmt: skip
-    return [
-        ("quad_x", "symmetric quad-rotor in x, diagonal inertia", _vehicle(0.5, [2.5e-3, 2.5e-3, 4.5e-3], quad)),
-        ("quad_cog_full", "quad-rotor with its CoG 14 mm off centre and a full inertia matrix",
-         _vehicle(0.8, [[6e-3, 4e-4, -3e-4], [4e-4, 7e-3, 2.5e-4], [-3e-4, 2.5e-4, 1.2e-2]], quad_big,
-                  cog=(0.012, -0.008))),
-        ("penta_asym", "asymmetric 5-rotor vehicle, full inertia, CoG offset, g = 3.71 m/s^2",
-         _vehicle(1.2, [[0.021, -0.0015, 0.001], [-0.0015, 0.026, -0.002], [0.001, -0.002, 0.04]], penta,
-                  gravity=3.71, cog=(-0.02, 0.015))),
-    ]  # fmt: skip
-
-
-@dataclass(frozen=True, eq=False)
-class Case:
-    """One state and thrust set on one vehicle."""
-
-    vehicle: str
-    family: str
-    state: np.ndarray
-    thrusts: np.ndarray
-    params: EomParams
-
-
-def make_cases(vehicles, seed: int = SEED) -> list[Case]:
-    """:data:`FAMILY_COUNTS` cases per vehicle (``(name, description, Vehicle)``), from a fixed seed."""
-    rng = np.random.default_rng(seed)
-    cases = []
-    for name, _what, veh in vehicles:
-        veh = veh.replace(body_drag=(0.0, 0.0, 0.0))
-        params = eom_params(veh)
-        for family, count in FAMILY_COUNTS.items():
-            for _ in range(count):
-                s = np.zeros(12)
-                s[0:3] = rng.uniform(-5.0, 5.0, 3)
-                s[3:6] = rng.uniform(-3.0, 3.0, 3)
-                if family == "hover":
-                    s[3:6] = 0.0
-                    f = equilibrium_thrusts(veh)
-                else:
-                    f = rng.uniform(veh.thrust_min, veh.thrust_max)
-                if family == "yawed":
-                    s[8] = rng.uniform(-math.pi, math.pi)
-                elif family in ("tilted", "spinning"):
-                    s[6:9] = rng.uniform(-math.pi, math.pi), rng.uniform(-MAX_PITCH, MAX_PITCH), rng.uniform(
-                        -math.pi, math.pi)  # fmt: skip
-                if family == "spinning":
-                    s[9:12] = rng.uniform(-MAX_RATE, MAX_RATE, 3)
-                cases.append(Case(name, family, s, np.asarray(f, dtype=float), params))
-    return cases
-
-
-# ----------------------------------------------------------------------------- report
-@dataclass(frozen=True)
-class Worst:
-    """The component and case where a block disagrees most (``index``: the case's place in the check's cases)."""
-
-    component: str
-    index: int
-    vehicle: str
-    family: str
-    inputs: str
-    expected: float
-    got: float
-    error: float
-
-    def describe(self) -> str:
-        return (f"worst {self.component}: expected {self.expected:.10g}, got {self.got:.10g} (relative error "
-                f"{self.error:.3g}) on vehicle {self.vehicle} ({self.family}) at {self.inputs}")  # fmt: skip
-
-
-@dataclass(frozen=True)
-class BlockResult:
-    """One block of a function's output (e.g. ``p_ddot``) compared with the reference.
-
-    Attributes
-    ----------
-    name : str
-        ``p_dot``, ``p_ddot``, ``psi_dot``, ``psi_ddot``, ``tau``, ``omega_dot``, ``R``, ...
-    equation : str
-        Where the script defines it.
-    passed : bool
-    max_error : float
-        Largest relative error over all cases and components.
-    worst : Worst or None
-        Where it is largest (None when it passed).
-    mistakes : tuple of tuple of Mistake
-        Each entry a set of mistakes that reproduces the block exactly (usually one entry).
-    failing : dict
-        ``{"families": [...], "vehicles": [...]}`` where it fails (empty when it passed).
-    hints : tuple of str
-        When no mistake is recognised: what the pattern of failing cases points at.
-    """
-
-    name: str
-    equation: str
-    passed: bool
-    max_error: float
-    worst: Worst | None = None
-    mistakes: tuple = ()
-    failing: dict = field(default_factory=dict)
-    hints: tuple = ()
-
-    @property
-    def recognised(self) -> bool:
-        return bool(self.mistakes)
-
-    def lines(self) -> list[str]:
-        if self.passed:
-            return [f"  {self.name} ({self.equation}): ok (largest relative error {self.max_error:.2g})"]
-        out = [f"  {self.name} ({self.equation}): WRONG, {self.worst.describe()}"]
-        if len(self.mistakes) == 1:
-            out += [f"    mistake: {m.text}" for m in self.mistakes[0]]
-        elif self.mistakes:
-            out.append("    it matches any of these mistakes:")
-            out += ["    - " + "; and ".join(m.text for m in combo) for combo in self.mistakes]
-        else:
-            out.append(f"    fails on: {', '.join(self.failing.get('families', []))} states; vehicles: "
-                       f"{', '.join(self.failing.get('vehicles', []))} (no common mistake reproduces it)")  # fmt: skip
-            out += [f"    hint: {h}" for h in self.hints]
-        return out
-
-    def to_dict(self) -> dict:
-        return {
-            "name": self.name, "equation": self.equation, "passed": self.passed, "max_error": self.max_error,
-            "worst": None if self.worst is None else dict(vars(self.worst)),
-            "mistakes": [[{"key": m.key, "piece": m.piece, "text": m.text} for m in combo] for combo in self.mistakes],
-            "failing": self.failing, "hints": list(self.hints),
-        }  # fmt: skip
-
-
-@dataclass(frozen=True)
-class FunctionResult:
-    """One function of the student's file: ``error`` if a call failed, else its blocks."""
-
-    name: str
-    passed: bool
-    blocks: tuple = ()
-    error: str | None = None
-
-    def lines(self) -> list[str]:
-        if self.error:
-            return [f"{self.name}: FAILED: {self.error}"]
-        out = [f"{self.name}: {'ok' if self.passed else 'WRONG'}"]
-        for b in self.blocks:
-            out += b.lines()
-        return out
-
-    def to_dict(self) -> dict:
-        return {"name": self.name, "passed": self.passed, "error": self.error,
-                "blocks": [b.to_dict() for b in self.blocks]}  # fmt: skip
-
-
-@dataclass(frozen=True)
-class EomReport:
-    """The result of :func:`check_eom`.
-
-    Attributes
-    ----------
-    source : str
-        The file checked.
-    passed : bool
-        The file loaded and every function it defines agrees with the reference.
-    functions : tuple of FunctionResult
-        One per function checked, in the order of the table above.
-    n_cases : int
-        States and thrust sets compared.
-    vehicles : tuple of (name, description)
-    tolerance : float
-    error : str or None
-        Why nothing could be checked (the file does not load, or defines none of the functions).
-    """
-
-    source: str
-    passed: bool
-    functions: tuple = ()
-    n_cases: int = 0
-    vehicles: tuple = ()
-    tolerance: float = RTOL
-    error: str | None = None
-
-    @property
-    def mistakes(self) -> list[Mistake]:
-        """Every mistake recognised, in every function and block (each once)."""
-        seen = {}
-        for f in self.functions:
-            for b in f.blocks:
-                for combo in b.mistakes[:1]:
-                    for m in combo:
-                        seen.setdefault(m.key, m)
-        return list(seen.values())
-
-    def function(self, name: str) -> FunctionResult:
-        return next(f for f in self.functions if f.name == name)
-
-    def lines(self) -> list[str]:
-        """The report as printable lines (every one escaped: the file's text cannot add lines)."""
-        head = f"EOM check of {self.source}: {'PASSED' if self.passed else 'FAILED'}"
-        if self.error:
-            return [escape_text(head), escape_text(self.error)]
-        out = [f"{head} ({self.n_cases} states and thrust sets on {len(self.vehicles)} vehicles: "
-               f"{', '.join(n for n, _ in self.vehicles)}; tolerance {self.tolerance:g} relative)"]  # fmt: skip
-        for f in self.functions:
-            out += f.lines()
-        return [escape_text(line) for line in out]
-
-    def text(self) -> str:
-        return "\n".join(self.lines())
-
-    def to_dict(self) -> dict:
-        return {"source": self.source, "passed": self.passed, "n_cases": self.n_cases, "tolerance": self.tolerance,
-                "vehicles": [{"name": n, "description": d} for n, d in self.vehicles], "error": self.error,
-                "functions": [f.to_dict() for f in self.functions]}  # fmt: skip
-
-
-# ----------------------------------------------------------------------------- functions and blocks
 _STATE_DOT_NAMES = tuple(f"full_state_dot[{i}] (d {n}/dt)" for i, n in enumerate(STATE_NAMES))
 _FULL_ORDER = "[p_dot, p_ddot, psi_dot, psi_ddot] (sec. 3.1.2)"
 
@@ -565,5 +324,6 @@ def numba_eom(source, preset=None) -> NumbaVariant:
     return try_njit(module, ("state_derivative",), run, source_name(module))
 
 
+# the cases' and the report's public names are imported from eom_cases and eom_report, and still offered here
 __all__ = ["FAMILIES", "FUNCTION_NAMES", "N_CASES_PER_VEHICLE", "RTOL", "BlockResult", "Case", "EomReport",
            "FunctionResult", "Worst", "check_eom", "check_vehicles", "make_cases", "numba_eom"]  # fmt: skip

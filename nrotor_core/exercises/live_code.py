@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .compiled import NumbaVariant, numba_memory
-from .controller_check import ControllerProgram, load_controller, numba_controller
+from .controller_program import ControllerProgram, load_controller, numba_controller
 from .eom_check import numba_eom
 from .loader import (
     ExerciseError,
