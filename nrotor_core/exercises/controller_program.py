@@ -110,7 +110,8 @@ def load_controller(source) -> ControllerProgram:
     return ControllerProgram(src, module, architecture, functions, rates, read_gain_specs(module))
 
 
-def _steps(rate_hz: float, dt: float) -> int:
+def controller_steps(rate_hz: float, dt: float) -> int:
+    """Plant steps between two calls of a controller declared at ``rate_hz`` (the nearest, at least 1)."""
     return max(1, round(1.0 / (rate_hz * dt)))
 
 
@@ -139,10 +140,10 @@ class StudentController:
         self.functions = dict(functions or program.functions)
         self._memory = numba_memory if functions else dict
         if program.architecture == "single":
-            self.every = {"controller": _steps(program.rates["RATE_HZ"], dt)}
+            self.every = {"controller": controller_steps(program.rates["RATE_HZ"], dt)}
         else:
-            self.every = {"outer_controller": _steps(program.rates["OUTER_RATE_HZ"], dt),
-                          "inner_controller": _steps(program.rates["INNER_RATE_HZ"], dt)}  # fmt: skip
+            self.every = {"outer_controller": controller_steps(program.rates["OUTER_RATE_HZ"], dt),
+                          "inner_controller": controller_steps(program.rates["INNER_RATE_HZ"], dt)}  # fmt: skip
         self.reset()
 
     @property

@@ -39,6 +39,7 @@ from ..kernels import control as kc
 from ..kernels import stepwise as ks
 from ..packing import pack
 from ..runner import LoopRunner, Records
+from .controller_program import controller_steps
 from .live_code import (
     CALL_LIMIT_S,
     FIRST_CALL_LIMIT_S,
@@ -61,11 +62,6 @@ EOM_WHAT = "12 numbers [p_dot, p_ddot, psi_dot, psi_ddot] (eq. 2.15)"
 def _copied(memory):
     """A copy of one function's memory: a plain dict (whatever it holds) or a Numba typed dict."""
     return copy.deepcopy(memory) if isinstance(memory, dict) else memory.copy()
-
-
-def controller_steps(rate_hz: float, dt: float) -> int:
-    """Plant steps between two calls of a controller declared at ``rate_hz`` (the nearest, at least 1)."""
-    return max(1, round(1.0 / (rate_hz * dt)))
 
 
 class ResidualRing:
