@@ -278,9 +278,10 @@ def line_of(tree, path: str) -> int | None:
             if not index or int(index) >= len(node):
                 break
             key = int(index)
-        elif isinstance(node, LineDict):
-            text = name or (json.loads(quoted) if quoted else None)
-            key = text if text in node else next((k for k in node if str(k) == text), _MISSING)
+        elif isinstance(node, LineDict):  # [3] in an index map ({3: ...}), a name, or a quoted key
+            text = name or (json.loads(quoted) if quoted else index)
+            wanted = int(index) if index else text
+            key = wanted if wanted in node else next((k for k in node if str(k) == text), _MISSING)
             if key is _MISSING:
                 break
         else:

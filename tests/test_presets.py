@@ -585,3 +585,13 @@ def test_preset_replace_keeps_every_rotor_count_equal_to_the_vehicles():
     with pytest.raises(nc.PresetError, match="rotor"):
         failing_six.replace(vehicle=cf.vehicle)  # rotor 6 of a quad
     assert cf.replace(vehicle=hexa.vehicle).vehicle.n_rotors == 6  # a model that follows the vehicle: any count
+
+
+def test_a_bad_value_in_an_element_change_names_its_own_line():
+    """``rotors: {1: ...}`` in a scenario event is an index map: the field's line is found by the
+    number, through the map, not left at the event's."""
+    text = BASE + "scenario:\n  - t: 1.0\n    vehicle:\n      rotors:\n        1:\n          efficiency: 5\n"
+    with pytest.raises(nc.PresetError) as info:
+        nc.parse_preset(text)
+    assert info.value.path == "scenario[0].vehicle.rotors[1].efficiency"
+    assert info.value.line == line_containing(text, "efficiency: 5"), str(info.value)
