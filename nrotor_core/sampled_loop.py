@@ -38,8 +38,6 @@ _INNER_MEMORY = {
     name: [kc.M_INT + kc.R_ROLL + i, kc.M_DER + kc.R_ROLL + i, kc.M_PREV_W + i, kc.M_TAU + i]
     for name, i in INNER_AXES.items()
 }
-# input index of each channel: outer u = [f_total, wx, wy, wz]; inner u = [tx, ty, tz]
-_OUTER_INPUT = {"x": 2, "y": 1, "z": 0, "yaw": 3}
 
 
 def _jacobian(f, z0, scale):
