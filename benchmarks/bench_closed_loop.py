@@ -385,10 +385,21 @@ class PartTimer:
 
 
 def fresh(variants, k):
-    """``variants`` with every mass scaled by ``1 + 1e-9 k``: for each ``k`` a set of flights no
-    earlier one shares a design with (in this process or a set-up process), so that every
-    repeat of every row designs all its flights, as 32 really different flights would."""
-    return [p.replace(vehicle=p.vehicle.replace(mass=p.vehicle.mass * (1.0 + 1e-9 * k))) for p in variants]
+    """``variants`` with every mass and every LQR weight ``R`` scaled by ``1 + 1e-9 k``: for each
+    ``k`` a set of flights no earlier one shares a design with (in this process or a set-up
+    process; neither a flight's design nor one channel's LQR row), so that every repeat of every
+    row designs all its flights, as 32 really different flights would. Within one set the
+    flights share what such flights share: the LQR rows of the channels the mass does not enter."""
+    s = 1.0 + 1e-9 * k
+
+    def scaled(lqr):
+        w = {c: dataclasses.replace(lqr.weights(c), R=lqr.weights(c).R * s) for c in ("x", "y", "z", "yaw")}
+        rate = {a: dataclasses.replace(w_a, R=w_a.R * s) for a, w_a in lqr.rate.items()}
+        return dataclasses.replace(lqr, rate=rate, **w)
+
+    return [p.replace(vehicle=p.vehicle.replace(mass=p.vehicle.mass * s),
+                      controller=dataclasses.replace(p.controller, lqr=scaled(p.controller.lqr)))
+            for p in variants]  # fmt: skip
 
 
 BATCH_TARGET = 1.8  # simulate_batch of the 32 variants over one flight after the other, whole call, 2 cores

@@ -74,10 +74,12 @@ def bench_design(nc, reps):
     blas = [(i["internal_api"], i["num_threads"]) for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
     print(f"== LQR design: 7 channels of {preset.name} (python-control dlqr), BLAS {blas} ==")
     times = {"limited": [], "unlimited": []}
-    for _ in range(reps):
+    for _ in range(reps):  # each design from scratch: no channel row kept from an earlier one
+        lqr_mod.CHANNEL_GAINS.clear()
         t = time.perf_counter()
         a = lqr_mod.design_gains(cfg, vc, h_out, h_in)
         times["limited"].append(time.perf_counter() - t)
+        lqr_mod.CHANNEL_GAINS.clear()
         t = time.perf_counter()
         b = lqr_mod._design_gains(cfg, vc, h_out, h_in)  # BLAS as the process has it
         times["unlimited"].append(time.perf_counter() - t)

@@ -12,7 +12,8 @@ the true vehicle and ``controller.model``), the controller's arrays
 (:func:`shared_controller_arrays`: allocation, trim feed-forward, torque authority and the
 LQR gains, keyed by the controller's model vehicle, the controller type, its rates, limits
 and LQR weights, and ``dt``; the PID table is rebuilt for each flight, so a PID gain change
-reuses the rest) and the estimators' initial memory (keyed by the arrays it is computed
+reuses the rest; within an LQR design each channel's row is shared on its own,
+:data:`nrotor_core.control.lqr.CHANNEL_GAINS`) and the estimators' initial memory (keyed by the arrays it is computed
 from). Keys hold every number bit for bit, and the function that designs (a replaced one
 never meets an older design), so a shared design is the one the flight would have computed
 itself: a flight is the same whether its design was shared or not. A sweep
@@ -23,10 +24,7 @@ no one has yet wait for one computation of it.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +33,7 @@ from .config.controller import ControllerConfig
 from .config.simulation import SimulationConfig
 from .config.vehicle import Vehicle
 from .control.pack import ControllerArrays, controller_arrays, initial_memory, pid_table
+from .design_cache import DesignCache, freeze
 from .estimation import carry_estimator_memory, estimation_arrays, initial_estimator_memory
 from .kernels import closed_loop as kcl
 from .kernels import control as kc
@@ -187,114 +186,21 @@ def _cols(a) -> int:
 
 
 # ------------------------------------------------------------------ shared designs
-class _Pending:
-    """A design being computed by one thread; the others wait for it (or for its error)."""
-
-    __slots__ = ("done", "error", "value")
-
-    def __init__(self):
-        self.done = threading.Event()
-        self.value = None
-        self.error = None
-
-
-class DesignCache:
-    """Designs shared between flights, least recently used dropped beyond ``maxsize``.
-
-    :meth:`get` returns the value stored under ``key``, computing it with ``compute()`` the
-    first time; while one thread computes, others asking for the same key wait for it. An
-    error is not stored (the next caller tries again). ``hits`` and ``misses`` count the
-    look-ups since :meth:`clear`.
-    """
-
-    def __init__(self, maxsize: int = 1024):
-        self.maxsize = maxsize
-        self._entries: OrderedDict = OrderedDict()
-        self._lock = threading.Lock()
-        self.hits = 0
-        self.misses = 0
-
-    def __len__(self) -> int:
-        return len(self._entries)
-
-    def clear(self) -> None:
-        """Forget every design and zero the counters (benchmarks; a design is never stale)."""
-        with self._lock:
-            self._entries.clear()
-            self.hits = self.misses = 0
-
-    def get(self, key, compute):
-        with self._lock:
-            entry = self._entries.get(key)
-            if entry is None:
-                entry = self._entries[key] = _Pending()
-                self.misses += 1
-                mine = True
-            else:
-                self._entries.move_to_end(key)
-                self.hits += 1
-                mine = False
-        if mine:
-            try:
-                value = compute()
-            except BaseException as err:
-                with self._lock:
-                    self._entries.pop(key, None)
-                entry.error = err
-                entry.done.set()
-                raise
-            with self._lock:
-                self._entries[key] = value
-                while len(self._entries) > self.maxsize:
-                    self._entries.popitem(last=False)
-            entry.value = value
-            entry.done.set()
-            return value
-        if isinstance(entry, _Pending):
-            entry.done.wait()
-            if entry.error is not None:
-                raise entry.error
-            return entry.value
-        return entry
-
-
 #: the designs shared by every flight of this process (:func:`setup_loop`)
 DESIGNS = DesignCache()
-
-
-def _freeze(value):
-    """A hashable key holding ``value`` exactly: floats by their bits (``-0.0`` is not ``0.0``)."""
-    if isinstance(value, bool) or value is None or isinstance(value, str):
-        return value
-    if isinstance(value, float):
-        return ("f", value.hex())
-    if isinstance(value, int):
-        return ("i", value)
-    if isinstance(value, dict):
-        return ("d", tuple(sorted((str(k), _freeze(v)) for k, v in value.items())))
-    if isinstance(value, (list, tuple)):
-        return ("l", tuple(_freeze(v) for v in value))
-    if isinstance(value, np.ndarray):
-        return ("a", value.shape, value.dtype.str, value.tobytes())
-    if isinstance(value, np.generic):
-        return _freeze(value.item())
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):  # a Vehicle, a Rotor: its public fields
-        fields = (f.name for f in dataclasses.fields(value) if not f.name.startswith("_"))
-        return ("c", type(value).__name__, tuple(_freeze(getattr(value, name)) for name in fields))
-    raise TypeError(f"internal error: no design key for a {type(value).__name__}")
 
 
 def vehicle_key(vehicle: Vehicle):
     """Every field of ``vehicle`` and of each of its rotors, bit for bit (what a design computed
     from it depends on); a field added to :class:`~nrotor_core.config.vehicle.Vehicle` or
     :class:`~nrotor_core.config.vehicle.Rotor` is part of the key without a change here."""
-    return _freeze(vehicle)
+    return freeze(vehicle)
 
 
 def shared_controller_vehicle(vehicle: Vehicle, controller: ControllerConfig) -> Vehicle:
     """:func:`~nrotor_core.preset.controller_vehicle`, shared (vehicles are immutable)."""
     make = controller_vehicle  # looked up now: a replaced function (a test's) never meets an older design
-    key = ("vehicle_c", make, vehicle_key(vehicle), _freeze(controller.model))
+    key = ("vehicle_c", make, vehicle_key(vehicle), freeze(controller.model))
     return DESIGNS.get(key, lambda: make(vehicle, controller))
 
 
@@ -307,9 +213,9 @@ def shared_controller_arrays(controller: ControllerConfig, vehicle_c: Vehicle, d
     (:func:`~nrotor_core.control.pack.pid_table`); every array is a fresh copy.
     """
     make = controller_arrays
-    lqr = _freeze(controller.lqr.to_dict()) if controller.type == "lqr" else None
-    key = ("controller", make, controller.type, _freeze(controller.inner_rate_hz), _freeze(controller.outer_rate_hz),
-           _freeze(controller.limits.to_dict()), lqr, vehicle_key(vehicle_c), float(dt).hex())  # fmt: skip
+    lqr = freeze(controller.lqr.to_dict()) if controller.type == "lqr" else None
+    key = ("controller", make, controller.type, freeze(controller.inner_rate_hz), freeze(controller.outer_rate_hz),
+           freeze(controller.limits.to_dict()), lqr, vehicle_key(vehicle_c), float(dt).hex())  # fmt: skip
     c = DESIGNS.get(key, lambda: make(controller, vehicle_c, dt))
     return ControllerArrays(cs=c.cs.copy(), pid=pid_table(controller), lqr=c.lqr.copy(), Jc=c.Jc.copy(),
                             alloc=c.alloc.copy(), n_inner=c.n_inner, n_outer=c.n_outer, h_inner=c.h_inner,

@@ -63,6 +63,9 @@ def _bounds(vehicle: Vehicle):
 def trim(vehicle: Vehicle) -> TrimResult:
     """Equilibrium thrusts of eq. 4.1 with the largest margin to the thrust limits.
 
+    Where the healthy rotors leave one solution only (a quad-rotor: ``M_layout`` square and
+    invertible) it is solved directly; where they leave many (N >= 5, tilted rotors) a linear
+    programme (HiGHS) chooses the widest margin, then the one nearest the middle of the ranges.
     Results are cached by the fields trim depends on (mass, gravity, CoG
     offset, rotors), so re-validating a configuration after a gain change
     costs no linear programme.
@@ -129,6 +132,38 @@ def _solve_trim(vehicle: Vehicle) -> TrimResult:
     idx = np.flatnonzero(healthy)
     if idx.size == 0:
         raise TrimError("every rotor has failed (efficiency 0): nothing can hold hover")
+    f = None if vehicle.tilted else _unique_solution(M, w, lo, hi, idx, vehicle.weight)
+    if f is None:
+        f = _widest_solution(vehicle, M, w, M_full, w_full, lo, hi, healthy, idx)
+    gaps = np.where(healthy, np.minimum(f - lo, hi - f), np.inf)
+    margin = float(np.min(gaps))
+    limiting = tuple(int(i) for i in np.flatnonzero(gaps <= margin + 1e-9 * vehicle.weight))
+    eff = vehicle.efficiency
+    commands = np.divide(f, eff, out=np.zeros(n), where=healthy)
+    return TrimResult(thrusts=f, commands=commands, margin=margin, limiting=limiting)
+
+
+def _unique_solution(M, w, lo, hi, idx, weight):
+    """The thrusts of eq. 4.1 where they are the only ones (the healthy columns of ``M`` are
+    independent: a quad-rotor, or a vehicle left with as many healthy rotors as rows) and hold
+    hover within the limits; else None (no such solution, or many: the linear programme
+    chooses, :func:`_widest_solution`)."""
+    Mh = M[:, idx]
+    if idx.size > Mh.shape[0] or np.linalg.matrix_rank(Mh) < idx.size:
+        return None
+    f = np.zeros(M.shape[1])
+    f[idx] = np.linalg.lstsq(Mh, w, rcond=None)[0]
+    if np.max(np.abs(M @ f - w)) > 1e-9 * weight * max(1.0, np.max(np.abs(M))):
+        return None  # inconsistent (e.g. a quad-rotor without one rotor cannot balance the torques)
+    if np.any(f[idx] < lo[idx]) or np.any(f[idx] > hi[idx]):
+        return None
+    return f
+
+
+def _widest_solution(vehicle, M, w, M_full, w_full, lo, hi, healthy, idx):
+    """The thrusts of eq. 4.1 with the largest margin to the thrust limits (HiGHS), the one
+    nearest the middle of the ranges among equals; raises :class:`TrimError` where none hold."""
+    n = vehicle.n_rotors
     # variables [f_1..f_N, t]; maximise t subject to f_i - lo_i >= t, hi_i - f_i >= t
     cost = np.zeros(n + 1)
     cost[-1] = -1.0
@@ -153,14 +188,7 @@ def _solve_trim(vehicle: Vehicle) -> TrimResult:
             res.status = 2
     if res.status != 0:
         raise TrimError(_infeasible_reason(vehicle, M_full, lo, hi))
-    margin = float(res.x[-1])
-    f = _central_solution(M, w, lo, hi, healthy, margin, res.x[:n])
-    gaps = np.where(healthy, np.minimum(f - lo, hi - f), np.inf)
-    margin = float(np.min(gaps))
-    limiting = tuple(int(i) for i in np.flatnonzero(gaps <= margin + 1e-9 * vehicle.weight))
-    eff = vehicle.efficiency
-    commands = np.divide(f, eff, out=np.zeros(n), where=healthy)
-    return TrimResult(thrusts=f, commands=commands, margin=margin, limiting=limiting)
+    return _central_solution(M, w, lo, hi, healthy, float(res.x[-1]), res.x[:n])
 
 
 def equilibrium_thrusts(vehicle: Vehicle) -> np.ndarray:

@@ -142,6 +142,29 @@ def test_symmetric_quad_trim_is_mg_over_4_each(request, fixture):
     np.testing.assert_allclose(nc.equilibrium_thrusts(veh), np.full(4, veh.weight / 4), rtol=1e-12)
 
 
+@pytest.mark.parametrize("fixture", ["crazyflie", "quad_1500g"])
+def test_a_quad_trim_is_the_one_solution_of_eq_4_1_wherever_the_cog_is(request, fixture):
+    """A quad-rotor's M_layout is square and invertible: eq. 4.1 has one solution, f = M^-1 [m g, 0, 0, 0],
+    for every CoG offset that leaves it inside the limits (no choice left for a margin to make); an offset that
+    pushes one rotor past its limit has no trim, and the message says why."""
+    veh = request.getfixturevalue(fixture)
+    arm = max(abs(r.x) for r in veh.rotors)
+    lo, hi = limits(veh)
+    for cog in [(0.0, 0.0), (0.2 * arm, 0.0), (0.0, -0.3 * arm), (0.1 * arm, 0.15 * arm)]:
+        v = veh.replace(cog_offset=cog)
+        expected = np.linalg.solve(M_by_hand(v), hover_wrench(v))
+        t = nc.trim(v)
+        np.testing.assert_allclose(t.thrusts, expected, rtol=1e-12, atol=1e-15 * v.weight)
+        assert t.margin == pytest.approx(margin_of(expected, lo, hi), abs=1e-12 * v.weight)
+    # far enough off centre that the rotors beside the CoG would need more than thrust_max
+    beyond = [cog for cog in ((0.9 * arm, 0.9 * arm), (-0.95 * arm, 0.9 * arm))
+              if np.any(np.linalg.solve(M_by_hand(veh.replace(cog_offset=cog)), hover_wrench(veh)) > hi)]  # fmt: skip
+    assert beyond
+    for cog in beyond:
+        with pytest.raises(nc.TrimError, match="hover"):
+            nc.trim(veh.replace(cog_offset=cog))
+
+
 @pytest.mark.parametrize("fixture", ["hexa", "octo", "asym_hexa", "smiley"])
 def test_trim_margin_is_at_least_that_of_any_other_feasible_trim(request, fixture):
     """Sec. 4.3.1: among all f with M f = [mg,0,0,0] inside the limits the trim keeps the largest distance to the

@@ -177,6 +177,33 @@ def test_lqr_uses_the_controller_models_mass_and_gravity(crazyflie):
     assert not np.allclose(light[2, :2], expected[2, :2])
 
 
+def test_flights_that_differ_in_mass_share_every_channel_design_but_z(crazyflie):
+    """Eq. 4.12: the mass enters the z channel alone (B = 1/m); x, y, yaw (g and 1) and the rate axes (J) do not.
+    So a second mass designs one channel row, and the table is the one designed from scratch, bit for bit."""
+    from nrotor_core.control.lqr import CHANNEL_GAINS
+
+    cfg, heavy = LQRConfig(), crazyflie.replace(mass=crazyflie.mass * 1.2)
+    CHANNEL_GAINS.clear()
+    first = design_gains(cfg, crazyflie, 0.01, 0.002)
+    assert crazyflie.inertia[0, 0] == crazyflie.inertia[1, 1]  # so the roll and pitch rate axes are one design
+    assert CHANNEL_GAINS.misses == 6 and CHANNEL_GAINS.hits == 1
+    shared = design_gains(cfg, heavy, 0.01, 0.002)
+    assert CHANNEL_GAINS.misses == 7 and CHANNEL_GAINS.hits == 7
+    shared[0, 0] = -1.0  # a caller's change stays its own
+    CHANNEL_GAINS.clear()
+    cold = design_gains(cfg, heavy, 0.01, 0.002)
+    np.testing.assert_array_equal(design_gains(cfg, heavy, 0.01, 0.002), cold)
+    assert cold[0, 0] != -1.0
+    np.testing.assert_array_equal(np.delete(cold, 2, axis=0), np.delete(first, 2, axis=0))
+    assert not np.array_equal(cold[2], first[2])
+    expected = expected_table(cfg, heavy, 0.01, 0.002, 1.0 / np.diag(heavy.inertia))
+    np.testing.assert_allclose(cold, expected, rtol=1e-7)
+    # a weight changed in one channel designs that channel again, and only that one
+    misses = CHANNEL_GAINS.misses
+    design_gains(LQRConfig(x=LQRWeights((2.0, 0.3, 0.1), 1.0)), heavy, 0.01, 0.002)
+    assert CHANNEL_GAINS.misses == misses + 1
+
+
 def test_zoh_of_the_x_channel_matches_its_closed_form():
     """The triple-integrator chain p' = v, v' = g pitch, pitch' = u held over h."""
     h, g = 0.01, G

@@ -26,6 +26,12 @@ Continuous loops use ``control.lqr``; a loop running at a discrete rate uses
 action augments a channel with the integral of its first state's error; in
 discrete time the integrator is the one the controller runs,
 ``z[k+1] = z[k] + h e[k]``.
+
+**Shared channel designs.** A channel's gain row depends only on its own ``(A, B)``, weights
+and step, so :func:`channel_gain` keeps each row it designs (:data:`CHANNEL_GAINS`, keyed by
+those numbers bit for bit): flights that differ in the mass alone share every channel's row
+but z's (x, y and yaw do not depend on the mass, the rate axes only on the inertia), and a
+weight change in one channel designs that channel alone.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from ..config.controller import LQR_CHANNELS, LQR_RATE_AXES, LQRConfig
+from ..design_cache import DesignCache, freeze
 from ..kernels import control as kc
 from ..linearisation import inner_model, outer_model
 
@@ -46,6 +53,9 @@ _BLAS = ThreadpoolController()
 # (states of the 9-state outer model, input column) per channel
 _OUTER_SLICES = {"x": ([0, 3, 7], 2), "y": ([1, 4, 6], 1), "z": ([2, 5], 0), "yaw": ([8], 3)}
 _ROWS = {"x": kc.L_X, "y": kc.L_Y, "z": kc.L_Z, "yaw": kc.L_YAW}
+
+#: the channel gain rows designed in this process (:func:`channel_gain`, module notes)
+CHANNEL_GAINS = DesignCache(maxsize=4096)
 
 
 def channel_models(vehicle_c) -> dict:
@@ -78,7 +88,18 @@ def discretise(A, B, h):
 
 
 def channel_gain(A, B, Q, R, h=None, integral=False) -> np.ndarray:
-    """LQR gain row ``K`` for one channel (``u = -K x``), continuous or at step ``h``."""
+    """LQR gain row ``K`` for one channel (``u = -K x``), continuous or at step ``h``.
+
+    A row designed before from the same numbers is shared (:data:`CHANNEL_GAINS`); the
+    returned array is a fresh copy.
+    """
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    Q, R = tuple(float(q) for q in Q), float(R)
+    key = (freeze(A), freeze(B), freeze(Q), freeze(R), freeze(None if h is None else float(h)), bool(integral))
+    return CHANNEL_GAINS.get(key, lambda: _channel_gain(A, B, Q, R, h, integral)).copy()
+
+
+def _channel_gain(A, B, Q, R, h, integral) -> np.ndarray:
     if h is not None:
         A, B = discretise(A, B, h)
     if integral:
