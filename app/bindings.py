@@ -114,13 +114,32 @@ def change_at(path: Iterable, value) -> dict:
 
 
 class Binding:
-    """One control and its field; ``seq``: the submitter's number of its edit not yet shown back."""
+    """One control and its field; ``seq``: the submitter's number of its edit not yet shown back;
+    ``shown``: ``(value, control's value)`` after the refresh that last showed it (None: never)."""
 
-    __slots__ = ("handle", "read", "seq", "show", "write")
+    __slots__ = ("handle", "read", "seq", "show", "shown", "write")
 
     def __init__(self, handle, read, write, show):
         self.handle, self.read, self.write, self.show = handle, read, write, show
         self.seq: int | None = None
+        self.shown: tuple | None = None
+
+    def still_shows(self, value) -> bool:
+        """Whether the control shows ``value`` as the last refresh left it: the same value to show,
+        and the control's own value untouched since (no edit, refused or not, changed it)."""
+        return self.shown is not None and _same(value, self.shown[0]) and _same(self.handle.value, self.shown[1])
+
+
+def _same(a, b) -> bool:
+    """``a == b`` of one type (1 is not 1.0 nor True); False where ``==`` gives no answer (arrays)."""
+    if a is b:
+        return True
+    if type(a) is not type(b):
+        return False
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):
+        return False
 
 
 def _initial(read, view, default):
@@ -352,8 +371,9 @@ class Bindings:
                 continue
             try:
                 value = b.read(view)
-                if value is not KEEP:
+                if value is not KEEP and (recentre or not b.still_shows(value)):  # (most controls: unchanged)
                     b.show(b.handle, value, recentre)
+                    b.shown = (value, b.handle.value)
             except Exception:
                 log.debug("showing %r failed", getattr(b.handle, "label", b.handle), exc_info=True)
         for fn in after:
@@ -376,9 +396,10 @@ class Bindings:
 class Follower:
     """A thread that shows the engine's configuration in every control whenever its version changes.
 
-    Polls ``engine.configuration`` every :attr:`POLL_S` (reading it costs a few microseconds;
-    a refresh of the 150-odd controls a few milliseconds); after a refresh in which some control
-    kept an edit in flight, it refreshes those again at the next poll.
+    Polls ``engine.configuration`` every :attr:`POLL_S` (reading it costs a few microseconds; a
+    refresh reads the 150-odd controls and writes those whose value changed, about a millisecond);
+    after a refresh in which some control kept an edit in flight, it refreshes those again at
+    the next poll.
     ``listeners`` (callables of the preset) run once per new version: texts that depend on
     the configuration (the header, tables).
     """

@@ -491,8 +491,41 @@ def bench_batch(np, nc, sim, reps):
     print(" processes; kernel = closed_loop calls; results = copying out the SimulationResults, which")
     print(" simulate_batch skips: it keeps the kernel's rows)")
     print(f"batch vs one by one: max |state difference| {diff:.1e}")
+    print(f"this machine's own ceiling: {compute_scaling(workers):.2f}x for {workers} threads of pure arithmetic "
+          "(a Numba loop without memory traffic, best of 5) over one: no batch can beat it")  # fmt: skip
     print()
     return ratio
+
+
+def compute_scaling(workers: int, reps: int = 5) -> float:
+    """Speed-up of ``workers`` threads each running the same arithmetic loop (Numba, no GIL, no
+    memory traffic) over one thread running it ``workers`` times: what the cores give at best
+    (on a virtual machine, cores shared with others give less than ``workers``)."""
+    import numba
+
+    @numba.njit(nogil=True)
+    def spin(n):
+        s = 0.0
+        for i in range(n):
+            s += (i % 7) * 1e-3
+        return s
+
+    n = 20_000_000
+    spin(10)
+    best = 0.0
+    for _ in range(reps):
+        t = time.perf_counter()
+        for _ in range(workers):
+            spin(n)
+        one = time.perf_counter() - t
+        threads = [threading.Thread(target=spin, args=(n,)) for _ in range(workers)]
+        t = time.perf_counter()
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+        best = max(best, one / (time.perf_counter() - t))
+    return best
 
 
 def main(argv=None):

@@ -206,6 +206,29 @@ def test_a_refresh_shows_the_engines_values_without_sending_a_change(gui_engine)
     assert b.view.version == eng.config_version
 
 
+def test_a_refresh_writes_only_the_controls_whose_value_changed(gui_engine):
+    """A gain change shows in its own control; the other controls are not written again (a
+    refresh is every control: 165 on the Crazyflie). A control whose own value moved meanwhile
+    (a stale or refused entry) shows the engine's value again, changed or not."""
+    gui, eng, sub, _ = gui_engine
+    b = Bindings(eng, sub, gui)
+    kp = b.slider(("controller", "pid", "position", "x", "kp"), "pos x kp", GAIN)
+    ki = b.slider(("controller", "pid", "position", "x", "ki"), "pos x ki", GAIN)
+    shown = []
+    for binding in b._items:
+        binding.show = lambda h, v, r, show=binding.show: (shown.append(h), show(h, v, r))
+    assert b.refresh() and shown == [kp, ki]
+    shown.clear()
+    eng.submit({"controller": {"pid": {"position": {"x": {"kp": 7.5}}}}}).wait(5.0)
+    assert b.refresh() and shown == [kp] and kp.value == 7.5
+    shown.clear()
+    ki_value = ki.value
+    ki.value = ki_value + 1.0  # written behind the bindings' back
+    assert b.refresh() and shown == [ki] and ki.value == ki_value
+    shown.clear()
+    assert b.refresh(recentre=True) and shown == [kp, ki]  # a preset load shows (and re-centres) them all
+
+
 def test_an_edit_in_flight_keeps_what_the_user_typed_until_it_is_applied(gui_engine):
     gui, eng, sub, _ = gui_engine
     b = Bindings(eng, sub, gui)
