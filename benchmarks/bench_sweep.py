@@ -131,10 +131,10 @@ def same_tables(a, b) -> bool:
 
 def bench_sweeps(nc, quick, reps):
     import numpy as np
-    from distributed import Client, LocalCluster
 
     from nrotor_core import batch
     from nrotor_core.sweeps import sweep
+    from nrotor_core.sweeps.cluster import connect
 
     preset = nc.load_preset(str(PRESET))
     vary = sweep_vary(quick)
@@ -145,8 +145,7 @@ def bench_sweeps(nc, quick, reps):
     batch.setup_processes(wait=True)
     small = {"vehicle.mass": [0.03, 0.031, 0.032, 0.033], "controller.type": ["pid", "lqr"]}
     sweep(preset, small, test="step-x", duration=1.0)  # warm: kernels loaded, set-up processes ready
-    with (LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
-          Client(cluster) as client):  # fmt: skip
+    with connect(f"local:{workers}") as client:  # the cluster `--dask local:N` starts
         t = time.perf_counter()
         sweep(preset, small, test="step-x", duration=1.0, client=client)  # each worker imports and loads the kernels
         print(

@@ -2,7 +2,9 @@
 
 ``client`` is a ``dask.distributed.Client``, a scheduler address (``"tcp://host:8786"``)
 or ``"local:N"``: a ``LocalCluster`` of N worker processes with one thread each, started
-for the sweep and closed after it. Dask is optional (``pip install 'nrotor-lab[sweep]'``);
+for the sweep and closed after it, without Dask's sampling profiler in the workers (it takes
+each worker's GIL every 10 ms to read the stacks: about a tenth of a sweep's time on the
+2-core development box, for a profile no one reads). Dask is optional (``pip install 'nrotor-lab[sweep]'``);
 it is imported only here, when a cluster is asked for.
 
 Each chunk is a task (:func:`nrotor_core.sweeps.chunks.run_chunk`) carrying the plan
@@ -55,8 +57,12 @@ def connect(spec):
         n = int(local.group(1))
         if not 1 <= n <= 1024:
             raise SweepError(f"local:N needs 1 to 1024 workers, got {n}")
-        with d.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                            silence_logs=logging.ERROR) as cluster, d.Client(cluster) as client:  # fmt: skip
+        import dask
+
+        with dask.config.set({"distributed.worker.profile.enabled": False}):  # the workers take it at their start
+            cluster = d.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                     silence_logs=logging.ERROR)  # fmt: skip
+        with cluster, d.Client(cluster) as client:
             yield client
         return
     try:
