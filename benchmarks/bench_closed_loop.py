@@ -428,8 +428,10 @@ def bench_batch(np, nc, sim, reps):
     nc.simulate_batch(variants, duration=0.01, processes=True)  # compile / load from cache, both ways
     nc.simulate_batch(variants[:2], duration=0.01, processes=False)
     print(f"first simulate_batch calls of this process (kernels from the cache): {time.perf_counter() - t:.2f} s")
+    batch.COSTS.clear()  # what the warm-up's tiny flights measured: the default decides on the timed ones
     rows = {
-        "procs": ("nc.simulate_batch (set-up processes)", lambda v: nc.simulate_batch(v, FLIGHT_S, processes=True)),
+        "default": ("nc.simulate_batch (default)", lambda v: nc.simulate_batch(v, FLIGHT_S)),
+        "procs": ("nc.simulate_batch(processes=True)", lambda v: nc.simulate_batch(v, FLIGHT_S, processes=True)),
         "threads": ("nc.simulate_batch(processes=False)", lambda v: nc.simulate_batch(v, FLIGHT_S, processes=False)),
         "single": ("nc.simulate, one after the other", lambda v: [nc.simulate(p, FLIGHT_S) for p in v]),
     }
@@ -463,7 +465,7 @@ def bench_batch(np, nc, sim, reps):
     # the same flights every way (the timed rows each flew their own masses)
     same = fresh(variants, 0)
     single = [nc.simulate(p, FLIGHT_S) for p in same]
-    diff = max(float(np.max(np.abs(a.states - b.states))) for processes in (True, False)
+    diff = max(float(np.max(np.abs(a.states - b.states))) for processes in (None, True, False)
                for a, b in zip(nc.simulate_batch(same, FLIGHT_S, processes=processes), single, strict=True))  # fmt: skip
     head = (f"{'run':<40}{'reps':>5}{'best':>10}{'median':>10}{'steps/s':>10}   "
             f"{'setup_loop here':>15}{'kernel':>8}{'results':>9}   (thread-seconds, best repeat)")  # fmt: skip
@@ -481,11 +483,13 @@ def bench_batch(np, nc, sim, reps):
           f"{statistics.median(flights['fly2']) * 1e3:>8.1f}ms{steps / f2 / 1e6:>8.3f} M")  # fmt: skip
     print(f"{'fly 32 prepared flights, one thread':<40}{reps:>5}{f1 * 1e3:>8.1f}ms"
           f"{statistics.median(flights['fly1']) * 1e3:>8.1f}ms{steps / f1 / 1e6:>8.3f} M")  # fmt: skip
-    (pw, pm), (tw, tm), (sw, sm) = best["procs"], best["threads"], best["single"]
-    ratio = sw / pw
-    print(f"speed-up over one by one, whole call: {ratio:.2f}x best ({sm / pm:.2f}x median) with set-up processes, "
-          f"{sw / tw:.2f}x ({sm / tm:.2f}x) threads only; flying alone {f1 / f2:.2f}x on {workers} threads   "
-          f"target >= {BATCH_TARGET}x   {'PASS' if ratio >= BATCH_TARGET else 'MISS'}")  # fmt: skip
+    (dw, dm), (pw, pm), (tw, tm), (sw, sm) = best["default"], best["procs"], best["threads"], best["single"]
+    ratio = sw / dw
+    way = "set-up processes" if batch.setup_bound() else "threads: the set-ups cost less than the flights"
+    print(f"speed-up over one by one, whole call: {ratio:.2f}x best ({sm / dm:.2f}x median) as called by default "
+          f"({way}); {sw / pw:.2f}x ({sm / pm:.2f}x) with set-up processes, {sw / tw:.2f}x ({sm / tm:.2f}x) threads "
+          f"only; flying alone {f1 / f2:.2f}x on {workers} threads   target >= {BATCH_TARGET}x   "
+          f"{'PASS' if ratio >= BATCH_TARGET else 'MISS'}")  # fmt: skip
     print("(every repeat of every row flies 32 flights that share no design with any earlier one; setup_loop here =")
     print(" set-ups done in this process (validation, trim, LQR design, packing), the rest ran in the set-up")
     print(" processes; kernel = closed_loop calls; results = copying out the SimulationResults, which")

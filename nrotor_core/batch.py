@@ -3,9 +3,9 @@
 A flight is :func:`nrotor_core.simulation.prepare` (validation, trim, designs, packing: Python
 holding the GIL) then :func:`nrotor_core.simulation.fly` (the kernel, releasing it).
 :func:`simulate_batch` flies the kernels in threads, one per core, and prepares the flights in
-child processes (:class:`SetupProcesses`) where they are ready, with BLAS at one thread
-(:func:`one_blas_thread`); local sweeps (:mod:`nrotor_core.sweeps`) use the same threads and
-processes for whole chunks of flights.
+these threads or, where set-ups bound the batches (:func:`setup_bound`), in child processes
+(:class:`SetupProcesses`), with BLAS at one thread (:func:`one_blas_thread`); local sweeps
+(:mod:`nrotor_core.sweeps`) use the same threads and processes for whole chunks of flights.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from contextlib import contextmanager
 from dataclasses import replace
 from multiprocessing.connection import Connection
@@ -31,8 +32,9 @@ from .simulation import LIMITS, Flight, SimulationResult, fly, prepare
 from .userpresets import SHIPPED_DIR
 from .validation import check_number
 
-__all__ = ["PROCESS_MIN_FLIGHTS", "SetupProcesses", "batch_setup", "batch_workers", "close_setup_processes",
-           "one_blas_thread", "serve_setups", "setup_processes", "simulate_batch"]  # fmt: skip
+__all__ = ["COSTS", "PROCESS_MIN_FLIGHTS", "Costs", "SetupProcesses", "batch_setup", "batch_workers",
+           "close_setup_processes", "one_blas_thread", "serve_setups", "setup_bound", "setup_processes",
+           "simulate_batch"]  # fmt: skip
 
 
 def batch_workers() -> int:
@@ -75,11 +77,15 @@ def simulate_batch(presets, duration: float | None = None, *, workers: int | Non
 
     A flight's set-up (validation, trim, python-control's LQR design, packing) is Python
     holding the GIL; its kernel is Numba releasing it. The kernels fly in ``workers`` threads
-    (default :func:`batch_workers`, the cores); the set-ups run in the set-up processes
-    (:class:`SetupProcesses`, one per core) where they are ready, else in these threads.
-    ``processes``: None (default) uses the set-up processes once they are running and starts
-    them, in the background, for a batch of :data:`PROCESS_MIN_FLIGHTS` or more; True starts
-    them and waits for them; False never uses them. Flights that need the same design share it
+    (default :func:`batch_workers`, the cores); the set-ups run in these threads, or in the
+    set-up processes (:class:`SetupProcesses`, one per core) where those are used and ready.
+    ``processes``: None (default) uses them where set-ups bound the batch: once the set-ups
+    measured in this process take more CPU than the flights (:func:`setup_bound`; scenarios
+    with rotor failures on a hexa- or octo-rotor, whose trims need a linear programme each),
+    starting them in the background for a batch of :data:`PROCESS_MIN_FLIGHTS` or more and
+    using them once they are running; where set-ups are cheaper than the kernels (the
+    Crazyflie's 1-4 ms against 4 ms) threads alone are faster. True starts them and waits for
+    them; False never uses them. Flights that need the same design share it
     (:data:`nrotor_core.packing.DESIGNS`, per process). BLAS runs with one thread meanwhile
     (:func:`one_blas_thread`).
 
@@ -100,7 +106,14 @@ def simulate_batch(presets, duration: float | None = None, *, workers: int | Non
         duration = check_number(duration, "duration", LIMITS["duration"])
     n = max(1, workers or batch_workers())
     pool = batch_setup(len(presets), n, processes)
-    prepare_one, children = (pool.prepare, pool.ready) if pool is not None else (prepare, 0)
+    children = pool.ready if pool is not None else 0
+
+    def set_up(preset):  # (flight, CPU seconds of its set-up)
+        if pool is not None:
+            return pool.call(prepare, preset, duration, timed=True)
+        t0 = time.thread_time()
+        return prepare(preset, duration), time.thread_time() - t0
+
     results, errors = [None] * len(presets), {}
     jobs, lock, stop = iter(range(len(presets))), threading.Lock(), threading.Event()
 
@@ -111,7 +124,10 @@ def simulate_batch(presets, duration: float | None = None, *, workers: int | Non
             if i is None:
                 return
             try:
-                results[i] = fly(prepare_one(presets[i], duration), copy=False)
+                flight, setup_s = set_up(presets[i])
+                t0 = time.thread_time()
+                results[i] = fly(flight, copy=False)
+                COSTS.note(setup_s, time.thread_time() - t0)
             except Exception as err:  # noqa: BLE001 - raised below, in order, once every flight is done
                 errors[i] = err
 
@@ -134,8 +150,46 @@ def simulate_batch(presets, duration: float | None = None, *, workers: int | Non
     return results
 
 
+# ------------------------------------------------------------------ set-ups or kernels
+class Costs:
+    """Running means of the CPU a flight's set-up and its flying took in this process's batches
+    (``time.thread_time`` in the thread or set-up process that did it, so GIL waits do not
+    count), over about the last 20 flights."""
+
+    WEIGHT = 0.05
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self.setup: float | None = None
+        self.fly: float | None = None
+
+    def note(self, setup: float, fly_s: float) -> None:
+        """One flight: the CPU seconds of its set-up (here or in a set-up process) and of its flying."""
+        with self._lock:
+            self.setup = setup if self.setup is None else self.setup + self.WEIGHT * (setup - self.setup)
+            self.fly = fly_s if self.fly is None else self.fly + self.WEIGHT * (fly_s - self.fly)
+
+    def clear(self) -> None:
+        """Forget what was measured (benchmarks: a warm-up's tiny flights are not a batch's)."""
+        with self._lock:
+            self.setup = self.fly = None
+
+
+#: the set-up and flying costs measured in this process (:func:`setup_bound`)
+COSTS = Costs()
+
+
+def setup_bound() -> bool:
+    """Whether the set-ups of this process's batches took more CPU than their flights: then the
+    set-up processes pay for themselves (a batch's threads set up one at a time, holding the
+    GIL, while the kernels fly in parallel); else threads alone are faster. False until both
+    were measured."""
+    setup, fly_s = COSTS.setup, COSTS.fly
+    return setup is not None and fly_s is not None and setup > fly_s
+
+
 # ------------------------------------------------------------------ set-up processes
-#: a batch of this many flights starts the set-up processes (in the background)
+#: a set-up-bound batch of this many flights starts the set-up processes (in the background)
 PROCESS_MIN_FLIGHTS = 8
 _POOL = None
 _POOL_LOCK = threading.Lock()
@@ -232,25 +286,28 @@ class SetupProcesses:
             self._changed.notify_all()
         child.close()
 
-    def call(self, function, *args):
+    def call(self, function, *args, timed: bool = False):
         """``function(*args)`` in a child process (``function`` a module-level function of
         nrotor_core, pickled by name; the child imports its module); runs it here instead
         when no child is left, and when the child raised (so the error raised is the
-        genuine one)."""
+        genuine one). ``timed``: ``(result, CPU seconds it took where it ran)``."""
         child = None
         while child is None and self._ready > 0:
             with contextlib.suppress(queue.Empty):
                 child = self._idle.get(timeout=0.1)
-        if child is None:
-            return function(*args)
-        try:
-            child.tx.send((function, args))
-            kind, value = child.rx.recv()
-        except (EOFError, OSError, pickle.PicklingError):
-            self._drop(child)
-            return function(*args)
-        self._idle.put(child)
-        return value if kind == "ok" else function(*args)
+        if child is not None:
+            try:
+                child.tx.send((function, args))
+                kind, value, cpu = child.rx.recv()
+            except (EOFError, OSError, pickle.PicklingError):
+                self._drop(child)
+            else:
+                self._idle.put(child)
+                if kind == "ok":
+                    return (value, cpu) if timed else value
+        t0 = time.thread_time()
+        value = function(*args)
+        return (value, time.thread_time() - t0) if timed else value
 
     def prepare(self, preset, duration: float | None = None) -> Flight:
         """:func:`prepare` in a child process (see :meth:`call`)."""
@@ -266,7 +323,7 @@ class SetupProcesses:
 
 def serve_setups(fd_in: int, fd_out: int) -> None:
     """The loop of a set-up process (:class:`SetupProcesses`): ``(function, args)`` in,
-    ``("ok", function(*args))`` or ``("error", text)`` out, until its pipe closes."""
+    ``("ok", function(*args), CPU seconds)`` or ``("error", text, 0.0)`` out, until its pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; the pipe ends us
     rx, tx = Connection(fd_in, writable=False), Connection(fd_out, readable=False)
     with contextlib.suppress(Exception):  # load the kernels (set-up and flight) before saying ready
@@ -282,10 +339,12 @@ def serve_setups(fd_in: int, fd_out: int) -> None:
             function, args = rx.recv()
         except (EOFError, OSError):
             return
+        t0 = time.thread_time()
         try:
-            tx.send(("ok", function(*args)))
+            value = function(*args)
+            tx.send(("ok", value, time.thread_time() - t0))
         except Exception as err:  # noqa: BLE001 - the parent runs it again and raises the genuine error
-            tx.send(("error", f"{type(err).__name__}: {err}"))
+            tx.send(("error", f"{type(err).__name__}: {err}", 0.0))
 
 
 def setup_processes(n: int | None = None, *, wait: bool = False) -> SetupProcesses | None:
@@ -305,12 +364,16 @@ def setup_processes(n: int | None = None, *, wait: bool = False) -> SetupProcess
     return pool
 
 
-def batch_setup(n_flights: int, workers: int, processes: bool | None = None):
-    """The set-up processes to use for a batch of ``n_flights`` on ``workers`` threads: those
-    of :func:`setup_processes` once ready (started, in the background, for
-    :data:`PROCESS_MIN_FLIGHTS` flights or more; ``processes`` as in :func:`simulate_batch`),
-    else None (set up in this process)."""
+def batch_setup(n_flights: int, workers: int, processes: bool | None = None, *, whole_flights: bool = False):
+    """The set-up processes to use for a batch of ``n_flights`` on ``workers`` threads: with
+    ``processes`` None, those of :func:`setup_processes` once ready (started, in the
+    background, for :data:`PROCESS_MIN_FLIGHTS` flights or more) where set-ups bound the
+    batches (:func:`setup_bound`) or the children fly ``whole_flights`` (a local sweep's
+    chunks: set-up, kernel and metrics, all in parallel); with True, those (started and waited
+    for); else None (set up in this process)."""
     if processes is False or workers < 2 or n_flights < 2:
+        return None
+    if processes is None and not (whole_flights or setup_bound()):
         return None
     pool = _POOL
     if processes or n_flights >= PROCESS_MIN_FLIGHTS or pool is not None:

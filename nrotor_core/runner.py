@@ -106,26 +106,29 @@ def crash_from_status(status, sim) -> Crash | None:
     return Crash(code, float(status[1]), value, reason)
 
 
-def allocate_records(n_rec: int, n: int) -> tuple:
+def allocate_records(n_rec: int, n: int, *, new=np.zeros) -> tuple:
     """The kernel's record arrays for ``n_rec`` rows and ``n`` rotors, in the order of
     :data:`RECORD_NAMES`: ``(t, state, reference, commands, thrusts, internals, estimate,
-    body_rates, attitude_reference)``."""
+    body_rates, attitude_reference)``; made by ``new`` (``np.zeros``; ``np.empty`` where only
+    the rows the kernel writes are ever read: it writes every column of each)."""
     return (
-        np.zeros(n_rec), np.zeros((n_rec, 12)), np.zeros((n_rec, 4)),
-        np.zeros((n_rec, n)), np.zeros((n_rec, n)), np.zeros((n_rec, kcl.N_AUX)), np.zeros((n_rec, 12)),
-        np.zeros((n_rec, 3)), np.zeros((n_rec, 3)),
+        new(n_rec), new((n_rec, 12)), new((n_rec, 4)),
+        new((n_rec, n)), new((n_rec, n)), new((n_rec, kcl.N_AUX)), new((n_rec, 12)),
+        new((n_rec, 3)), new((n_rec, 3)),
     )  # fmt: skip
 
 
 class Records:
     """Preallocated rows a runner appends to: the kernel's record arrays and the saturation flags.
 
-    ``rows`` rows are valid; :meth:`clear` starts over (the engine reuses one per chunk).
+    ``rows`` rows are valid, the rest is never read: the arrays are allocated uninitialised
+    (zeroing 4 MB for a 10 s flight at 1 kHz cost half a millisecond holding the GIL, as long as
+    its kernel on one thread of a batch); :meth:`clear` starts over (the engine reuses one per chunk).
     """
 
     def __init__(self, capacity: int, n_rotors: int):
-        self.arrays = allocate_records(capacity, n_rotors)
-        self.saturated = np.zeros((capacity, n_rotors), dtype=bool)
+        self.arrays = allocate_records(capacity, n_rotors, new=np.empty)
+        self.saturated = np.empty((capacity, n_rotors), dtype=bool)
         self.rows = 0
 
     @property

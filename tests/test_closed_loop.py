@@ -427,6 +427,26 @@ def test_batch_of_different_rotor_counts_and_steps_is_simulate_on_each(preset):
     assert batch[1].thrusts.shape[1] == 6 and batch[2].t[1] == pytest.approx(0.0005)
 
 
+def test_a_batch_sets_up_in_its_threads_unless_set_ups_cost_more_than_the_flights(preset, monkeypatch):
+    """The set-up processes pay for themselves only where set-ups, which hold the GIL, bound a
+    batch: the default measures both costs (CPU seconds, here and in the set-up processes) and
+    uses them then; a sweep's whole chunks use them anyway."""
+    from nrotor_core import batch
+
+    costs = batch.Costs()
+    monkeypatch.setattr(batch, "COSTS", costs)
+    assert not batch.setup_bound()  # nothing measured yet
+    simulate_batch(_variants(preset), duration=2.0, processes=False)
+    assert costs.setup > 0 and costs.fly > 0  # measured as the threads flew
+    costs.clear()
+    costs.note(0.001, 0.004)  # the Crazyflie: a 1 ms set-up, a 4 ms flight
+    assert not batch.setup_bound() and batch.batch_setup(32, 2) is None
+    for _ in range(100):  # an octo-rotor's failure scenario: a 30 ms set-up
+        costs.note(0.030, 0.005)
+    assert batch.setup_bound()
+    assert batch.batch_setup(32, 2, False) is None and batch.batch_setup(1, 2) is None
+
+
 @pytest.mark.engine  # starts the set-up processes (child interpreters): the slower tier
 def test_batch_set_up_in_child_processes_is_simulate_bit_for_bit(preset):
     """The set-ups run in child interpreters (issue 15): the flights are still simulate()'s."""

@@ -89,7 +89,7 @@ def _run_local(plan: SweepPlan, workers, chunk, progress, cancelled, processes=N
     """``(results, complete, interrupted)`` of the plan's flights on local threads."""
     n = plan.n_flights
     size = chunk or max(1, min(16, n // (workers * 8)))
-    children = batch_setup(n, workers, processes)
+    children = batch_setup(n, workers, processes, whole_flights=True)
     light = replace(plan, sampled=()) if plan.sampled is not None else plan  # a chunk carries its own points
     starts = iter(range(0, n, size))
     stop = threading.Event()
