@@ -121,9 +121,9 @@ def allocate_records(n_rec: int, n: int, *, new=np.zeros) -> tuple:
 class Records:
     """Preallocated rows a runner appends to: the kernel's record arrays and the saturation flags.
 
-    ``rows`` rows are valid, the rest is never read: the arrays are allocated uninitialised
-    (zeroing 4 MB for a 10 s flight at 1 kHz cost half a millisecond holding the GIL, as long as
-    its kernel on one thread of a batch); :meth:`clear` starts over (the engine reuses one per chunk).
+    ``rows`` rows are valid and the rest is never read, so the arrays are allocated
+    uninitialised (zeroing the 4 MB of a 10 s flight at 1 kHz took half a millisecond, holding
+    the GIL); :meth:`clear` starts over (the engine reuses one per chunk).
     """
 
     def __init__(self, capacity: int, n_rotors: int):
