@@ -14,7 +14,9 @@ and, over ``--seconds``, the bench reads:
 * the worst real-time factor and the worst p99 lateness over all engines (``Engine.counters``);
 * the server's CPU (the classroom's process and every session's process: engines, dashboards,
   viser loops; not the browser's, nor the scripted students' own threads in this process) per
-  wall second, and per student above the empty classroom's; the Chromium tab's CPU beside it;
+  wall second, and per student above the empty classroom's; beside it the Chromium tab's CPU and
+  the scripted students' (their websocket readers and edits: on these cores, though a real
+  class's browsers run elsewhere);
 * the bytes per second each scripted tab receives.
 
 It stops at the first step that breaks real time (RTF < 0.99 or p99 >= 5 ms), at
@@ -188,7 +190,9 @@ def measure(room, students: Students, seconds: float) -> dict:
     c0, k0, br0, w0 = cpu_now(room), clients_cpu_seconds(students), browser_cpu_seconds(), time.perf_counter()
     time.sleep(seconds)
     wall = time.perf_counter() - w0
-    cpu = (cpu_now(room) - c0 - (clients_cpu_seconds(students) - k0)) / wall
+    clients = (clients_cpu_seconds(students) - k0) / wall
+    cpu = cpu_now(room) - c0 - clients * wall
+    cpu /= wall
     browser = (browser_cpu_seconds() - br0) / wall
     named = [(s.name, c) for s, c in ((s, s.fresh_counters()) for s in sessions) if c.rtf > 0]  # (0: not running)
     counters = [c for _n, c in named]
@@ -201,6 +205,7 @@ def measure(room, students: Students, seconds: float) -> dict:
         "p99": max((c.lateness_p99 for c in counters), default=float("nan")),
         "cpu": cpu,
         "browser": browser,
+        "clients": clients,
         "worst": worst,
         "bytes": sum(rates) / len(rates) if rates else float("nan"),
     }
@@ -274,7 +279,7 @@ def run(args) -> int:
             print("student 1 is a headless Chromium tab (its CPU is the browser's processes: 'browser CPU', not in "
                   "the server's)")  # fmt: skip
         print(f"{'students':>8} {'flying':>6} {'min RTF':>8} {'p99 ms':>7} {'server CPU':>10} {'CPU/student':>11} "
-              f"{'kB/s/tab':>8} {'browser CPU':>11}")  # fmt: skip
+              f"{'kB/s/tab':>8} {'browser CPU':>11} {'scripted CPU':>12}")  # fmt: skip
         held, broken = None, False
         while len(room.pool.all()) < args.max_students and time.perf_counter() - t_start < args.budget:
             name = f"student{len(room.pool.all()) + 1:02d}"
@@ -291,7 +296,7 @@ def run(args) -> int:
             rows.append(r)
             print(f"{r['n']:>8} {r['flying']:>6} {r['rtf']:>8.3f} {1e3 * r['p99']:>7.2f} {100 * r['cpu']:>9.0f}% "
                   f"{100 * r['per']:>10.1f}% {r['bytes'] / 1e3:>8.1f} {100 * r['browser']:>10.0f}%"
-                  f"{'' if ok else '   real time broken, worst: ' + r['worst']}")  # fmt: skip
+                  f"{100 * r['clients']:>12.0f}%{'' if ok else '   real time broken, worst: ' + r['worst']}")  # fmt: skip
             if ok and not broken:
                 held = r  # the last step of a run unbroken from the first
             broken = broken or not ok
